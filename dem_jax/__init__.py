@@ -1,0 +1,27 @@
+"""dem-jax: a differentiable 2-D discrete element simulator of granular flow in JAX."""
+
+from .errors import Diagnostics, ErrorCode, SimulationError
+from .params import ContactParams, damping_ratio, make_params
+from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
+from .state import (
+    Contacts,
+    Particles,
+    SimConfig,
+    SimState,
+    Walls,
+    box_walls,
+    make_config,
+    make_discs,
+    make_walls,
+    no_walls,
+)
+from .timestep import collision_time, shortest_collision_time, stable_timestep
+from .validate import validate_all
+
+__all__ = [
+    "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
+    "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
+    "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",
+    "rebuild_state", "resize", "rollout", "run", "shortest_collision_time", "stable_timestep",
+    "validate_all",
+]

@@ -1,0 +1,117 @@
+"""Error flags raised inside a run and the host-side exception that decodes them.
+
+Inside ``jit`` nothing raises: every step ORs bits into ``Diagnostics.flags`` and keeps the
+largest value it needed for each fixed capacity. The host driver checks once per chunk and
+raises :class:`SimulationError`, whose message names the capacity (or the setting) to change
+and the value that would have sufficed.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import jax.numpy as jnp
+import numpy as np
+
+from .struct import pytree_dataclass
+
+
+class ErrorCode(enum.IntFlag):
+    NEIGHBOR_OVERFLOW = 1  # a particle had more neighbours than max_neighbors
+    CELL_OVERFLOW = 2  # a grid cell held more particles than cell_capacity
+    WALL_OVERFLOW = 4  # a particle was near more wall segments than max_wall_contacts
+    SKIN_EXCEEDED = 8  # a particle moved more than skin/2 between two rebuilds
+    NAN = 16  # a position, velocity or spin became NaN or inf
+    ESCAPED = 32  # an active particle left the domain box
+
+
+CAPACITY_FIELDS = {
+    ErrorCode.NEIGHBOR_OVERFLOW: "max_neighbors",
+    ErrorCode.CELL_OVERFLOW: "cell_capacity",
+    ErrorCode.WALL_OVERFLOW: "max_wall_contacts",
+}
+
+
+@pytree_dataclass
+class Diagnostics:
+    """Running error state carried through a run (all scalars, int32 unless noted).
+
+    flags: OR of :class:`ErrorCode` bits.
+    max_neighbors: the largest neighbour count any particle needed at any rebuild.
+    max_cell_occupancy: the largest number of particles in one grid cell.
+    max_wall_contacts: the largest number of wall segments near one particle.
+    max_displacement: float [m], the largest displacement since the last rebuild.
+    """
+
+    flags: jnp.ndarray
+    max_neighbors: jnp.ndarray
+    max_cell_occupancy: jnp.ndarray
+    max_wall_contacts: jnp.ndarray
+    max_displacement: jnp.ndarray
+
+    @staticmethod
+    def zeros(dtype=jnp.float32) -> "Diagnostics":
+        z = jnp.zeros((), jnp.int32)
+        return Diagnostics(z, z, z, z, jnp.zeros((), dtype))
+
+    def merge(self, other: "Diagnostics") -> "Diagnostics":
+        return Diagnostics(
+            self.flags | other.flags,
+            jnp.maximum(self.max_neighbors, other.max_neighbors),
+            jnp.maximum(self.max_cell_occupancy, other.max_cell_occupancy),
+            jnp.maximum(self.max_wall_contacts, other.max_wall_contacts),
+            jnp.maximum(self.max_displacement, other.max_displacement),
+        )
+
+
+class SimulationError(RuntimeError):
+    """Raised by the host driver when a chunk set an error flag.
+
+    Attributes:
+      code: the :class:`ErrorCode` bits that were set.
+      needed: for capacity errors, a dict {config field: value that would have sufficed}.
+      member: the ensemble member index, where the run was batched.
+    """
+
+    def __init__(self, message, code, needed=None, member=None):
+        super().__init__(message)
+        self.code = ErrorCode(int(code))
+        self.needed = needed or {}
+        self.member = member
+
+
+def describe(diag, config, step_range=None) -> tuple[str, dict]:
+    """Turn a (host, unbatched) Diagnostics into a message and the capacities needed."""
+    flags = ErrorCode(int(np.asarray(diag.flags)))
+    where = f" in steps {step_range[0]}..{step_range[1]}" if step_range else ""
+    lines, needed = [], {}
+    values = {
+        ErrorCode.NEIGHBOR_OVERFLOW: int(diag.max_neighbors),
+        ErrorCode.CELL_OVERFLOW: int(diag.max_cell_occupancy),
+        ErrorCode.WALL_OVERFLOW: int(diag.max_wall_contacts),
+    }
+    for bit, field in CAPACITY_FIELDS.items():
+        if flags & bit:
+            value = values[bit]
+            needed[field] = value
+            lines.append(
+                f"{bit.name}: {field}={getattr(config, field)} but {value} were needed; "
+                f"set SimConfig.{field} >= {value} (or run with grow=True)"
+            )
+    if flags & ErrorCode.SKIN_EXCEEDED:
+        lines.append(
+            f"SKIN_EXCEEDED: a particle moved {float(diag.max_displacement):.3g} m between "
+            f"neighbour rebuilds, more than skin/2 = {config.skin / 2:.3g} m; contacts could be "
+            "missed. Lower rebuild_every, raise skin, or lower dt."
+        )
+    if flags & ErrorCode.NAN:
+        lines.append(
+            "NAN: a position, velocity or spin became NaN or inf; the timestep is probably too "
+            "large for the stiffness (see dem_jax.timestep.stable_timestep) or an input is bad."
+        )
+    if flags & ErrorCode.ESCAPED:
+        lines.append(
+            f"ESCAPED: an active particle left the domain box lo={config.domain_lo}, "
+            f"hi={config.domain_hi}; enlarge the domain or close the geometry."
+        )
+    return "simulation error" + where + ":\n  " + "\n  ".join(lines), needed

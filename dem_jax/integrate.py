@@ -1,0 +1,196 @@
+"""Force assembly and the velocity-Verlet step.
+
+``step(state, params, config) -> state`` is pure. Forces use the full (N, K) slot list: each
+pair is computed in both rows, so no scatter is needed for particle-particle forces (faster on
+XLA:CPU than a half list, DESIGN.md). Wall forces are scattered onto segments with
+``segment_sum`` to give the force and moment on each wall.
+
+Integration (seed eqs. 4-5; velocity Verlet, second order):
+  v_half = v + dt/2 a(t);  x(t+dt) = x + dt v_half;  (same for omega, angle)
+  a(t+dt) = F(x(t+dt), v_half) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt).
+Damping and the tangential spring increment use the half-step velocities.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .contact import pair_forces
+from .errors import ErrorCode
+from .neighbors import minimum_image_dx, segment_closest_point
+from .params import ContactParams, damping_ratio
+from .state import Contacts, Particles, SimConfig, SimState, Walls
+
+
+def _table(table, mi, mj):
+    """Per-contact lookup of an (M, M') table; a 1x1 table is used as a scalar (no gather)."""
+    if table.shape == (1, 1):
+        return table[0, 0]
+    return table[mi, mj]
+
+
+def _safe_unit(dx, dy, mask):
+    d2 = dx * dx + dy * dy
+    ok = mask & (d2 > 0)
+    d = jnp.sqrt(jnp.where(ok, d2, 1.0))  # double-where: finite gradients at d = 0
+    return jnp.where(ok, dx / d, 1.0), jnp.where(ok, dy / d, 0.0), jnp.where(ok, d, 0.0)
+
+
+def particle_contact_forces(pos, vel, omega, particles: Particles, idx, xi, params: ContactParams, config: SimConfig, dt):
+    """Particle-particle forces over the (N, K) slots.
+
+    Returns force (N, 2) [N], torque (N,) [N m], xi_new (N, K) [m].
+    """
+    n = pos.shape[0]
+    mask = idx < n
+    j = jnp.minimum(idx, n - 1)
+    x, y = pos[:, 0], pos[:, 1]
+    vx, vy = vel[:, 0], vel[:, 1]
+    r, m = particles.radius, particles.mass
+    dx = minimum_image_dx(x[j] - x[:, None], config)
+    dy = y[j] - y[:, None]
+    nx, ny, d = _safe_unit(dx, dy, mask)
+    rj = r[j]
+    overlap = r[:, None] + rj - d
+    touching = mask & (overlap > 0)
+    mi, mj = m[:, None], m[j]
+    m_eff = mi * mj / (mi + mj)
+    mat_i, mat_j = particles.material[:, None], particles.material[j]
+    fx, fy, ft, _, xi_new = pair_forces(
+        nx, ny, overlap, touching,
+        vx[j] - vx[:, None], vy[j] - vy[:, None],
+        omega[:, None] * r[:, None] + omega[j] * rj,
+        m_eff, xi, params.kn, params.kt,
+        damping_ratio(_table(params.eps, mat_i, mat_j)), params.ct_ratio,
+        _table(params.mu, mat_i, mat_j), dt,
+    )
+    force = jnp.stack([fx.sum(1), fy.sum(1)], axis=1)
+    torque = r * ft.sum(1)
+    return force, torque, xi_new
+
+
+def wall_velocity_at(walls: Walls, seg, qx, qy):
+    """Velocity [m/s] of segment ``seg`` at the point q (rigid motion: vel + omega x (q - c))."""
+    w = walls.omega[seg]
+    return (
+        walls.vel[seg, 0] - w * (qy - walls.center[seg, 1]),
+        walls.vel[seg, 1] + w * (qx - walls.center[seg, 0]),
+    )
+
+
+def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, widx, wxi, params: ContactParams, dt):
+    """Particle-wall forces over the (N, Kw) wall slots.
+
+    Returns force (N, 2), torque (N,), wxi_new (N, Kw), wall_force (S, 2) (force on each
+    segment), wall_moment (S,) (moment of that force about the segment's centre).
+    """
+    s = walls.n
+    mask = widx < s
+    seg = jnp.minimum(widx, s - 1)
+    px, py = pos[:, 0:1], pos[:, 1:2]
+    qx, qy = segment_closest_point(px, py, walls.a[seg, 0], walls.a[seg, 1], walls.b[seg, 0], walls.b[seg, 1])
+    nx, ny, d = _safe_unit(qx - px, qy - py, mask)
+    r = particles.radius[:, None]
+    overlap = r - d
+    touching = mask & (overlap > 0)
+    wvx, wvy = wall_velocity_at(walls, seg, qx, qy)
+    mat_i, mat_w = particles.material[:, None], walls.material[seg]
+    fx, fy, ft, _, wxi_new = pair_forces(
+        nx, ny, overlap, touching,
+        wvx - vel[:, 0:1], wvy - vel[:, 1:2], omega[:, None] * r,
+        particles.mass[:, None], wxi, params.kn, params.kt,
+        damping_ratio(_table(params.eps_wall, mat_i, mat_w)), params.ct_ratio,
+        _table(params.mu_wall, mat_i, mat_w), dt,
+    )
+    force = jnp.stack([fx.sum(1), fy.sum(1)], axis=1)
+    torque = particles.radius * ft.sum(1)
+    seg_flat = jnp.where(mask, seg, s).reshape(-1)  # empty slots go to a dropped bin
+    on_wall_x = jax.ops.segment_sum(-fx.reshape(-1), seg_flat, s + 1)[:s]
+    on_wall_y = jax.ops.segment_sum(-fy.reshape(-1), seg_flat, s + 1)[:s]
+    arm_x = qx - walls.center[seg, 0]
+    arm_y = qy - walls.center[seg, 1]
+    moment = jax.ops.segment_sum((arm_x * -fy - arm_y * -fx).reshape(-1), seg_flat, s + 1)[:s]
+    return force, torque, wxi_new, jnp.stack([on_wall_x, on_wall_y], axis=1), moment
+
+
+def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts: Contacts, params: ContactParams, config: SimConfig, dt):
+    """Total contact force and torque on every particle, and the wall loads.
+
+    Returns (force (N,2), torque (N,), contacts with updated springs,
+    wall_force (S,2), wall_moment (S,)).
+    """
+    force, torque, xi = particle_contact_forces(
+        pos, vel, omega, particles, contacts.nbr_idx, contacts.nbr_xi, params, config, dt
+    )
+    contacts = contacts.replace(nbr_xi=xi)
+    if walls.n == 0:
+        zero = jnp.zeros((0,), pos.dtype)
+        return force, torque, contacts, zero.reshape(0, 2), zero
+    wf, wt, wxi, wall_force, wall_moment = wall_contact_forces(
+        pos, vel, omega, particles, walls, contacts.wall_idx, contacts.wall_xi, params, dt
+    )
+    contacts = contacts.replace(wall_xi=wxi)
+    return force + wf, torque + wt, contacts, wall_force, wall_moment
+
+
+def _accelerations(force, torque, particles: Particles, gravity):
+    act = particles.active
+    acc = jnp.where(act[:, None], force / particles.mass[:, None] + gravity, 0.0)
+    alpha = jnp.where(act, torque / particles.inertia, 0.0)
+    return acc, alpha
+
+
+def wrap_positions(pos, config: SimConfig):
+    if not config.periodic_x:
+        return pos
+    x0 = config.domain_lo[0]
+    return pos.at[:, 0].set(x0 + jnp.mod(pos[:, 0] - x0, config.period_x))
+
+
+def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
+    """One velocity-Verlet step (eqs. 4-5). Pure; the neighbour slots are not rebuilt here."""
+    p = state.particles
+    dt = config.dt
+    act = p.active
+    acc, alpha = _accelerations(state.force, state.torque, p, params.gravity)
+    vel_half = p.vel + 0.5 * dt * acc
+    omega_half = p.omega + 0.5 * dt * alpha
+    pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
+    angle = p.angle + dt * omega_half
+    # Predictor: full-step velocities for the velocity-dependent forces (second order).
+    vel_pred = p.vel + dt * acc
+    omega_pred = p.omega + dt * alpha
+    force, torque, contacts, wall_force, wall_moment = compute_forces(
+        pos, vel_pred, omega_pred, p, state.walls, state.contacts, params, config, dt
+    )
+    acc, alpha = _accelerations(force, torque, p, params.gravity)
+    vel = vel_half + 0.5 * dt * acc
+    omega = omega_half + 0.5 * dt * alpha
+
+    # In-run checks: flags only, the host driver raises.
+    disp = minimum_image_dx(pos[:, 0] - contacts.ref_pos[:, 0], config), pos[:, 1] - contacts.ref_pos[:, 1]
+    max_disp = jnp.sqrt(jnp.max(jnp.where(act, disp[0] ** 2 + disp[1] ** 2, 0.0)))
+    finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel)) & jnp.all(jnp.isfinite(omega))
+    lo = jnp.asarray(config.domain_lo, pos.dtype)
+    hi = jnp.asarray(config.domain_hi, pos.dtype)
+    inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
+    flags = (
+        jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
+        | jnp.where(finite, 0, ErrorCode.NAN)
+        | jnp.where(inside, 0, ErrorCode.ESCAPED)
+    ).astype(jnp.int32)
+    diag = state.diag.replace(
+        flags=state.diag.flags | flags,
+        max_displacement=jnp.maximum(state.diag.max_displacement, max_disp),
+    )
+    return state.replace(
+        particles=p.replace(pos=pos, vel=vel, angle=angle, omega=omega),
+        contacts=contacts,
+        force=force,
+        torque=torque,
+        wall_force=wall_force,
+        wall_moment=wall_moment,
+        step=state.step + 1,
+        diag=diag,
+    )

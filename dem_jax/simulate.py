@@ -1,0 +1,290 @@
+"""Runs: a pure scan-based ``rollout`` and a chunked host driver ``run``.
+
+``rollout`` is jittable and differentiable (grad / jvp / vmap) end to end. Its schedule is
+fixed: a neighbour rebuild at every step number divisible by ``rebuild_every``, then that
+many steps (a nested scan, so ``vmap`` never turns a ``cond`` into a rebuild every step).
+Because the schedule depends only on the absolute step number, a run split into chunks at
+multiples of ``rebuild_every`` is the same run.
+
+``run`` is the host driver: it validates the inputs, runs jitted chunks, checks the error
+flags once per chunk, raises :class:`~dem_jax.errors.SimulationError` (or, with ``grow=True``,
+enlarges the overflowing capacity and replays the chunk), shows progress, and returns the
+final state plus the recorded observables as numpy arrays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from typing import Callable, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
+from .integrate import compute_forces
+from .integrate import step as verlet_step
+from .neighbors import rebuild
+from .params import ContactParams
+from .state import Particles, SimConfig, SimState, Walls, empty_contacts
+from .validate import validate_all
+
+
+def init_state(particles: Particles, walls: Walls, params: ContactParams, config: SimConfig) -> SimState:
+    """Build the contact slots and the initial forces (springs start at zero). Jittable."""
+    contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos)
+    contacts, diag = rebuild(particles, walls, contacts, config)
+    force, torque, _, wall_force, wall_moment = compute_forces(
+        particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0
+    )
+    return SimState(
+        particles=particles,
+        contacts=contacts,
+        walls=walls,
+        force=force,
+        torque=torque,
+        wall_force=wall_force,
+        wall_moment=wall_moment,
+        step=jnp.zeros((), jnp.int32),
+        diag=Diagnostics.zeros(particles.pos.dtype).merge(diag),
+    )
+
+
+def rebuild_state(state: SimState, config: SimConfig) -> SimState:
+    contacts, diag = rebuild(state.particles, state.walls, state.contacts, config)
+    merged = state.diag.merge(diag).replace(max_displacement=state.diag.max_displacement)
+    return state.replace(contacts=contacts, diag=merged)
+
+
+def _steps(state, params, config, n):
+    def body(s, _):
+        return verlet_step(s, params, config), None
+
+    return jax.lax.scan(body, state, None, length=n)[0]
+
+
+def rollout(
+    state: SimState,
+    params: ContactParams,
+    config: SimConfig,
+    n_steps: int,
+    observe: Optional[Callable] = None,
+    record_every: Optional[int] = None,
+    checkpoint: bool = False,
+):
+    """Advance ``n_steps`` (a multiple of ``config.rebuild_every``). Pure and jittable.
+
+    Args:
+      observe: ``observe(state, params) -> pytree`` recorded every ``record_every`` steps
+        (which must divide, or be a multiple of, ``rebuild_every``, and divide n_steps).
+      checkpoint: wrap each rebuild block in ``jax.checkpoint`` (reverse-mode memory).
+    Returns:
+      (final state, records) with records stacked along a leading axis of
+      n_steps // record_every (None without ``observe``).
+    """
+    ns = config.rebuild_every
+    if n_steps % ns:
+        raise ValueError(f"n_steps={n_steps} must be a multiple of SimConfig.rebuild_every={ns}")
+    n_blocks = n_steps // ns
+    maybe_ckpt = jax.checkpoint if checkpoint else (lambda f: f)
+
+    @maybe_ckpt
+    def block(s):
+        return _steps(rebuild_state(s, config), params, config, ns)
+
+    if observe is None:
+        return jax.lax.scan(lambda s, _: (block(s), None), state, None, length=n_blocks)[0], None
+
+    m = int(record_every or ns)
+    if n_steps % m:
+        raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
+    if m % ns == 0:
+        def record(s, _):
+            s = jax.lax.scan(lambda c, _: (block(c), None), s, None, length=m // ns)[0]
+            return s, observe(s, params)
+
+        return jax.lax.scan(record, state, None, length=n_steps // m)
+    if ns % m == 0:
+        @maybe_ckpt
+        def block_rec(s):
+            s = rebuild_state(s, config)
+
+            def sub(c, _):
+                c = _steps(c, params, config, m)
+                return c, observe(c, params)
+
+            return jax.lax.scan(sub, s, None, length=ns // m)
+
+        state, rec = jax.lax.scan(lambda s, _: block_rec(s), state, None, length=n_blocks)
+        return state, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), rec)
+    raise ValueError(
+        f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}"
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_chunk(config: SimConfig, n_steps: int, observe, record_every):
+    def chunk(state, params):
+        return rollout(state, params, config, n_steps, observe, record_every)
+
+    return jax.jit(chunk)
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_init(config: SimConfig):
+    return jax.jit(lambda p, w, prm: init_state(p, w, prm, config))
+
+
+def resize(state: SimState, config: SimConfig) -> SimState:
+    """Re-allocate the contact slots of ``state`` for a config with other capacities.
+
+    Tangential history of persisting pairs is kept (rebuilding matches partners by id).
+    """
+    old = state.contacts
+    n = state.particles.n
+    k_old, kw_old = old.nbr_idx.shape[1], old.wall_idx.shape[1]
+    k, kw = config.max_neighbors, config.max_wall_contacts
+
+    def fit(a, width, fill):
+        if a.shape[1] >= width:
+            return a[:, :width]
+        pad = jnp.full((n, width - a.shape[1]), fill, a.dtype)
+        return jnp.concatenate([a, pad], axis=1)
+
+    # Widening only appends empty slots; the rebuild then fills and re-matches them.
+    contacts = old.replace(
+        nbr_idx=fit(old.nbr_idx, max(k, k_old), n),
+        nbr_xi=fit(old.nbr_xi, max(k, k_old), 0),
+        wall_idx=fit(old.wall_idx, max(kw, kw_old), state.walls.n),
+        wall_xi=fit(old.wall_xi, max(kw, kw_old), 0),
+    )
+    new_contacts, diag = jax.jit(lambda p, w, c: rebuild(p, w, c, config))(state.particles, state.walls, contacts)
+    return state.replace(contacts=new_contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What ``run`` returns.
+
+    state: the final SimState. records: the observables (numpy, leading axis = records).
+    config: the config the run ended with (larger capacities if it grew).
+    times: (R,) [s] time of each record. wall_time: [s] host wall-clock of the run.
+    """
+
+    state: SimState
+    records: object
+    config: SimConfig
+    times: np.ndarray
+    wall_time: float
+
+
+def _grown(config: SimConfig, needed: dict) -> SimConfig:
+    changes = {}
+    for field, value in needed.items():
+        current = getattr(config, field)
+        changes[field] = max(int(math.ceil(value * 1.25)), current + 1)
+    return config.replace(**changes)
+
+
+def run(
+    particles_or_state,
+    params: ContactParams,
+    config: SimConfig,
+    n_steps: int,
+    walls: Optional[Walls] = None,
+    observe: Optional[Callable] = None,
+    record_every: Optional[int] = None,
+    chunk_steps: Optional[int] = None,
+    grow: bool = False,
+    progress: bool = False,
+    allow_large_dt: bool = False,
+    max_overlap: float = 0.05,
+) -> RunResult:
+    """Run a simulation from Particles (+ Walls) or from a SimState, on the host.
+
+    Args:
+      particles_or_state: Particles (then ``walls`` may be given) or a SimState to continue.
+      n_steps: steps to run; a multiple of rebuild_every (and of record_every).
+      observe, record_every: see :func:`rollout`. Pass a module-level function, not a fresh
+        lambda, so that repeated calls reuse the compiled program.
+      chunk_steps: steps per jitted chunk between host checks (default: about 20 chunks,
+        rounded to whole records and rebuilds).
+      grow: on a capacity overflow, enlarge the capacity and replay the chunk instead of
+        raising. The returned ``config`` has the capacities used.
+      progress: show a tqdm progress bar.
+    Raises:
+      ValueError for bad inputs (naming the field), SimulationError for an in-run failure.
+    """
+    t0 = time.perf_counter()
+    if isinstance(particles_or_state, SimState):
+        state = particles_or_state
+        validate_all(state.particles, state.walls, params, config, allow_large_dt, max_overlap=float("inf"))
+    else:
+        from .state import no_walls
+
+        walls = no_walls(particles_or_state.pos.dtype) if walls is None else walls
+        validate_all(particles_or_state, walls, params, config, allow_large_dt, max_overlap)
+        state = _compiled_init(config)(particles_or_state, walls, params)
+        state, config = _check_init(state, params, config, grow, walls)
+
+    unit = math.lcm(config.rebuild_every, int(record_every or config.rebuild_every))
+    if n_steps % unit:
+        raise ValueError(f"n_steps={n_steps} must be a multiple of {unit} (rebuild_every and record_every)")
+    if int(state.step) % config.rebuild_every:
+        raise ValueError(f"the state is at step {int(state.step)}, not a multiple of rebuild_every={config.rebuild_every}")
+    if chunk_steps is None:
+        chunk_steps = unit * max(1, (n_steps // unit) // 20)
+    chunk_steps = max(unit, (min(chunk_steps, n_steps) // unit) * unit)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", desc="simulate", leave=False)
+    records, done = [], 0
+    try:
+        while done < n_steps:
+            n = min(chunk_steps, n_steps - done)
+            start_step = int(state.step)
+            new_state, rec = _compiled_chunk(config, n, observe, record_every)(state, params)
+            flags = ErrorCode(int(new_state.diag.flags))
+            if flags:
+                message, needed = describe(new_state.diag, config, (start_step, start_step + n))
+                only_capacity = not (flags & ~ErrorCode(sum(CAPACITY_FIELDS)))
+                if grow and only_capacity:
+                    config = _grown(config, needed)
+                    state = resize(state, config)
+                    continue
+                raise SimulationError(message, flags, needed)
+            state = new_state
+            if rec is not None:
+                records.append(jax.tree_util.tree_map(np.asarray, rec))
+            done += n
+            if bar is not None:
+                bar.update(n)
+    finally:
+        if bar is not None:
+            bar.close()
+    out = None
+    if records:
+        out = jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=0), *records)
+    m = int(record_every or config.rebuild_every)
+    t_end = int(state.step) * config.dt
+    times = t_end - config.dt * m * np.arange(len(np.atleast_1d(jax.tree_util.tree_leaves(out)[0])) if out is not None else 0)[::-1]
+    return RunResult(state=state, records=out, config=config, times=times, wall_time=time.perf_counter() - t0)
+
+
+def _check_init(state, params, config, grow, walls):
+    """Capacity flags from the very first build: grow or raise before any step."""
+    while True:
+        flags = ErrorCode(int(state.diag.flags))
+        if not flags:
+            return state, config
+        message, needed = describe(state.diag, config, (0, 0))
+        if not grow:
+            raise SimulationError(message, flags, needed)
+        config = _grown(config, needed)
+        state = _compiled_init(config)(state.particles, walls, params)

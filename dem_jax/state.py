@@ -1,0 +1,277 @@
+"""State pytrees and the static configuration.
+
+Units are SI. The model is two-dimensional: discs of radius r and density rho carry mass
+``rho * pi * r**2 * depth`` (kg; with the default depth of 1 m this is kg per metre of depth)
+and moment of inertia ``m r**2 / 2``; forces are N (per metre of depth), stiffnesses N/m.
+
+Shapes: N particles, K neighbour slots per particle, S wall segments, Kw wall slots per
+particle. Padding rows (``active == False``) are masked everywhere and never interact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Optional
+
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import Diagnostics
+from .struct import pytree_dataclass
+
+
+@pytree_dataclass
+class Particles:
+    """Per-particle arrays.
+
+    pos: (N, 2) [m] centre positions.
+    vel: (N, 2) [m/s] velocities.
+    angle: (N,) [rad] orientation.
+    omega: (N,) [rad/s] spin (counter-clockwise positive).
+    radius: (N,) [m].
+    mass: (N,) [kg] (per unit depth unless a depth was given at creation).
+    inertia: (N,) [kg m^2] moment of inertia about the centre.
+    material: (N,) int32 index into the material tables of ContactParams.
+    active: (N,) bool; False marks a padding row.
+    """
+
+    pos: jnp.ndarray
+    vel: jnp.ndarray
+    angle: jnp.ndarray
+    omega: jnp.ndarray
+    radius: jnp.ndarray
+    mass: jnp.ndarray
+    inertia: jnp.ndarray
+    material: jnp.ndarray
+    active: jnp.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.pos.shape[0]
+
+
+def make_discs(
+    pos,
+    radius,
+    density: float = 2500.0,
+    vel=None,
+    omega=None,
+    material=None,
+    active=None,
+    depth: float = 1.0,
+    dtype=None,
+) -> Particles:
+    """Build a :class:`Particles` of uniform-density discs.
+
+    Args:
+      pos: (N, 2) [m]. radius: (N,) or scalar [m]. density: scalar or (N,) [kg/m^3].
+      vel: (N, 2) [m/s], default zero. omega: (N,) [rad/s], default zero.
+      material: (N,) int, default 0. active: (N,) bool, default all True.
+      depth: [m] out-of-plane thickness used for the mass (default 1 m: per unit depth).
+      dtype: float dtype; default float64 if x64 is enabled else float32.
+    """
+    dtype = dtype or jnp.zeros(()).dtype
+    pos = np.asarray(pos, dtype=np.float64)
+    n = pos.shape[0]
+    radius = np.broadcast_to(np.asarray(radius, np.float64), (n,))
+    density = np.broadcast_to(np.asarray(density, np.float64), (n,))
+    mass = density * np.pi * radius**2 * depth
+    return Particles(
+        pos=jnp.asarray(pos, dtype),
+        vel=jnp.asarray(np.zeros((n, 2)) if vel is None else vel, dtype),
+        angle=jnp.zeros((n,), dtype),
+        omega=jnp.asarray(np.zeros(n) if omega is None else omega, dtype),
+        radius=jnp.asarray(radius, dtype),
+        mass=jnp.asarray(mass, dtype),
+        inertia=jnp.asarray(0.5 * mass * radius**2, dtype),
+        material=jnp.asarray(np.zeros(n) if material is None else material, jnp.int32),
+        active=jnp.asarray(np.ones(n, bool) if active is None else active, bool),
+    )
+
+
+@pytree_dataclass
+class Walls:
+    """Straight wall segments from a to b, with rigid velocity.
+
+    a, b: (S, 2) [m] end points in the world frame.
+    vel: (S, 2) [m/s] translational velocity of the segment.
+    omega: (S,) [rad/s] angular velocity of the segment about ``center``.
+    center: (S, 2) [m] centre of rotation; the wall velocity at a point q is
+      ``vel + omega x (q - center)``.
+    material: (S,) int32 wall-material index into ContactParams.mu_wall / eps_wall.
+    """
+
+    a: jnp.ndarray
+    b: jnp.ndarray
+    vel: jnp.ndarray
+    omega: jnp.ndarray
+    center: jnp.ndarray
+    material: jnp.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.a.shape[0]
+
+
+def make_walls(a, b, material=None, vel=None, omega=None, center=None, dtype=None) -> Walls:
+    """Build :class:`Walls` from end points a, b: (S, 2) [m]."""
+    dtype = dtype or jnp.zeros(()).dtype
+    a = np.asarray(a, np.float64).reshape(-1, 2)
+    b = np.asarray(b, np.float64).reshape(-1, 2)
+    s = a.shape[0]
+    return Walls(
+        a=jnp.asarray(a, dtype),
+        b=jnp.asarray(b, dtype),
+        vel=jnp.asarray(np.zeros((s, 2)) if vel is None else vel, dtype),
+        omega=jnp.asarray(np.zeros(s) if omega is None else omega, dtype),
+        center=jnp.asarray(0.5 * (a + b) if center is None else center, dtype),
+        material=jnp.asarray(np.zeros(s) if material is None else material, jnp.int32),
+    )
+
+
+def box_walls(lo, hi, material=0, open_top=False, dtype=None) -> Walls:
+    """Four (or three, with ``open_top``) segments bounding the rectangle lo..hi [m]."""
+    (x0, y0), (x1, y1) = lo, hi
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    a = [corners[i] for i in range(4)]
+    b = [corners[(i + 1) % 4] for i in range(4)]
+    if open_top:
+        del a[2], b[2]
+    return make_walls(a, b, material=np.full(len(a), material), dtype=dtype)
+
+
+def no_walls(dtype=None) -> Walls:
+    return make_walls(np.zeros((0, 2)), np.zeros((0, 2)), dtype=dtype)
+
+
+@pytree_dataclass
+class Contacts:
+    """Fixed-capacity contact slots with tangential spring history.
+
+    nbr_idx: (N, K) int32 partner index, N for an empty slot.
+    nbr_xi: (N, K) [m] tangential spring elongation of each slot (scalar along the contact
+      tangent t = (-n_y, n_x), n pointing from the row particle to its partner; the same
+      value sits in both rows of a pair).
+    wall_idx: (N, Kw) int32 segment index, S for an empty slot.
+    wall_xi: (N, Kw) [m] tangential spring of each wall slot.
+    ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
+    """
+
+    nbr_idx: jnp.ndarray
+    nbr_xi: jnp.ndarray
+    wall_idx: jnp.ndarray
+    wall_xi: jnp.ndarray
+    ref_pos: jnp.ndarray
+
+
+@pytree_dataclass
+class SimState:
+    """Everything that evolves during a run.
+
+    force: (N, 2) [N] and torque: (N,) [N m] of the last force evaluation (velocity Verlet
+      needs them at the start of the next step).
+    wall_force: (S, 2) [N] total force the particles exert on each segment, last step.
+    wall_moment: (S,) [N m] moment of that force about each segment's ``center``.
+    step: () int32 number of steps taken. time = step * dt.
+    diag: running :class:`Diagnostics`.
+    """
+
+    particles: Particles
+    contacts: Contacts
+    walls: Walls
+    force: jnp.ndarray
+    torque: jnp.ndarray
+    wall_force: jnp.ndarray
+    wall_moment: jnp.ndarray
+    step: jnp.ndarray
+    diag: Diagnostics
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Static configuration: everything that decides shapes or the compiled program.
+
+    Changing a field recompiles (on purpose); changing parameter values never does.
+
+    dt: [s] timestep.
+    domain_lo, domain_hi: (x, y) [m] the box the cell grid covers; an active particle
+      outside it sets ESCAPED.
+    cell_size: [m] grid spacing, >= 2 * max radius + skin.
+    skin: [m] neighbour-list margin; a particle may move skin/2 between rebuilds.
+    rebuild_every: steps between neighbour rebuilds (fixed schedule, cheap under vmap).
+    max_neighbors: K, neighbour slots per particle.
+    cell_capacity: particles one grid cell can hold.
+    max_wall_contacts: Kw, wall slots per particle.
+    periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
+    """
+
+    dt: float
+    domain_lo: tuple
+    domain_hi: tuple
+    cell_size: float
+    skin: float
+    rebuild_every: int = 20
+    max_neighbors: int = 8
+    cell_capacity: int = 8
+    max_wall_contacts: int = 4
+    periodic_x: bool = False
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        (x0, y0), (x1, y1) = self.domain_lo, self.domain_hi
+        nx = max(1, int(math.floor((x1 - x0) / self.cell_size)))
+        ny = max(1, int(math.ceil((y1 - y0) / self.cell_size)))
+        if self.periodic_x and nx < 3:
+            raise ValueError(
+                "periodic_x needs at least 3 cells across: domain width "
+                f"{x1 - x0} m < 3 * cell_size = {3 * self.cell_size} m"
+            )
+        return nx, ny
+
+    @property
+    def period_x(self) -> float:
+        return self.domain_hi[0] - self.domain_lo[0]
+
+    def replace(self, **kw) -> "SimConfig":
+        return dataclasses.replace(self, **kw)
+
+
+def make_config(
+    particles: Particles,
+    dt: float,
+    domain_lo,
+    domain_hi,
+    skin: Optional[float] = None,
+    **kwargs,
+) -> SimConfig:
+    """A SimConfig with the grid sized for ``particles``.
+
+    skin defaults to 0.2 * the smallest active diameter; cell_size to 2 * max radius + skin
+    (in a periodic domain it is widened so that a whole number of cells spans the period).
+    """
+    r = np.asarray(particles.radius)[np.asarray(particles.active)]
+    skin = float(0.4 * r.min()) if skin is None else float(skin)
+    cell = float(2 * r.max() + skin)
+    if kwargs.get("periodic_x"):
+        width = float(domain_hi[0] - domain_lo[0])
+        cell = width / max(1, math.floor(width / cell))
+    return SimConfig(
+        dt=float(dt),
+        domain_lo=tuple(float(v) for v in domain_lo),
+        domain_hi=tuple(float(v) for v in domain_hi),
+        cell_size=cell,
+        skin=skin,
+        **kwargs,
+    )
+
+
+def empty_contacts(n: int, k: int, kw: int, n_walls: int, pos) -> Contacts:
+    dtype = pos.dtype
+    return Contacts(
+        nbr_idx=jnp.full((n, k), n, jnp.int32),
+        nbr_xi=jnp.zeros((n, k), dtype),
+        wall_idx=jnp.full((n, kw), n_walls, jnp.int32),
+        wall_xi=jnp.zeros((n, kw), dtype),
+        ref_pos=pos,
+    )

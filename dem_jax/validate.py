@@ -1,0 +1,181 @@
+"""Checks at the door (DESIGN.md contract 6), run on the host before anything is traced.
+
+Each error is a ValueError naming the field and the allowed range.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
+
+
+def _concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _finite(name, x):
+    x = np.asarray(x)
+    if not np.all(np.isfinite(x)):
+        bad = np.argwhere(~np.isfinite(x))[0]
+        raise ValueError(f"{name} must be finite; found {x[tuple(bad)]} at index {tuple(bad.tolist())}")
+
+
+def validate_params(params) -> None:
+    leaves = [params.kn, params.kt, params.ct_ratio, params.mu, params.eps, params.mu_wall, params.eps_wall, params.gravity]
+    if not all(_concrete(v) for v in leaves):
+        return  # traced (inside grad/jit): validated by the caller with concrete values
+    for name in ("kn", "kt", "ct_ratio", "mu", "eps", "mu_wall", "eps_wall", "gravity"):
+        _finite(f"ContactParams.{name}", getattr(params, name))
+    if not float(params.kn) > 0:
+        raise ValueError(f"ContactParams.kn must be > 0 [N/m]; got {float(params.kn)}")
+    if not float(params.kt) >= 0:
+        raise ValueError(f"ContactParams.kt must be >= 0 [N/m]; got {float(params.kt)}")
+    if not float(params.ct_ratio) >= 0:
+        raise ValueError(f"ContactParams.ct_ratio must be >= 0; got {float(params.ct_ratio)}")
+    for name in ("eps", "eps_wall"):
+        v = np.asarray(getattr(params, name))
+        if np.any(v <= 0) or np.any(v > 1):
+            raise ValueError(f"ContactParams.{name} must lie in (0, 1]; got min {v.min()}, max {v.max()}")
+    for name in ("mu", "mu_wall"):
+        v = np.asarray(getattr(params, name))
+        if np.any(v < 0):
+            raise ValueError(f"ContactParams.{name} must be >= 0; got min {v.min()}")
+    for name in ("mu", "eps"):
+        v = np.asarray(getattr(params, name))
+        if not np.allclose(v, v.T):
+            raise ValueError(f"ContactParams.{name} must be a symmetric (M, M) table")
+
+
+def validate_particles(particles, config, params=None, max_overlap: float = 0.05) -> None:
+    """Radii, masses, finiteness, domain, materials and initial overlaps.
+
+    max_overlap: the largest allowed initial overlap as a fraction of the smaller radius.
+    """
+    act = np.asarray(particles.active)
+    if not act.any():
+        raise ValueError("Particles.active: no active particle")
+    pos = np.asarray(particles.pos)
+    for name in ("pos", "vel", "omega", "radius", "mass", "inertia"):
+        _finite(f"Particles.{name}", np.asarray(getattr(particles, name))[act])
+    for name in ("radius", "mass", "inertia"):
+        v = np.asarray(getattr(particles, name))[act]
+        if np.any(v <= 0):
+            i = int(np.flatnonzero(act)[np.argmax(v <= 0)])
+            raise ValueError(f"Particles.{name} must be > 0; particle {i} has {v[v <= 0][0]}")
+    r = np.asarray(particles.radius)[act]
+    if config is not None:
+        lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
+        p = pos[act]
+        outside = np.any((p < lo) | (p > hi), axis=1)
+        if config.periodic_x:
+            outside = (p[:, 1] < lo[1]) | (p[:, 1] > hi[1])
+        if outside.any():
+            i = int(np.flatnonzero(act)[np.argmax(outside)])
+            raise ValueError(
+                f"Particles.pos: particle {i} at {pos[i].tolist()} lies outside the domain "
+                f"{config.domain_lo}..{config.domain_hi}; enlarge SimConfig.domain_lo/domain_hi"
+            )
+        if config.cell_size < 2 * r.max() + config.skin - 1e-12:
+            raise ValueError(
+                f"SimConfig.cell_size={config.cell_size} must be >= 2 * max radius + skin = "
+                f"{2 * r.max() + config.skin}"
+            )
+    if params is not None and _concrete(params.mu):
+        mat = np.asarray(particles.material)[act]
+        if mat.min() < 0 or mat.max() >= params.n_materials:
+            raise ValueError(
+                f"Particles.material must be in [0, {params.n_materials}) (the size of ContactParams.mu); "
+                f"got {mat.min()}..{mat.max()}"
+            )
+    worst = max_initial_overlap(particles)
+    if worst > max_overlap:
+        raise ValueError(
+            f"Particles.pos: initial overlap {worst:.3g} of the smaller radius exceeds "
+            f"max_overlap={max_overlap}; relax the packing or raise max_overlap"
+        )
+
+
+def max_initial_overlap(particles) -> float:
+    """Largest pair overlap / smaller radius over active particles (O(N) via a cell grid)."""
+    act = np.asarray(particles.active)
+    pos, r = np.asarray(particles.pos, np.float64)[act], np.asarray(particles.radius, np.float64)[act]
+    if len(r) < 2:
+        return 0.0
+    cell = 2 * r.max()
+    keys = np.floor((pos - pos.min(0)) / cell).astype(np.int64)
+    buckets: dict = {}
+    for i, k in enumerate(map(tuple, keys)):
+        buckets.setdefault(k, []).append(i)
+    worst = 0.0
+    for (cx, cy), members in buckets.items():
+        a = np.array(members)
+        near = [buckets.get((cx + dx, cy + dy), []) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
+        b = np.array([j for group in near for j in group])
+        d = np.linalg.norm(pos[a, None] - pos[None, b], axis=2)
+        ov = (r[a, None] + r[None, b] - d) / np.minimum(r[a, None], r[None, b])
+        ov[a[:, None] == b[None, :]] = 0
+        worst = max(worst, float(ov.max()))
+    return worst
+
+
+def validate_walls(walls, params=None) -> None:
+    if walls.n == 0:
+        return
+    for name in ("a", "b", "vel", "omega", "center"):
+        _finite(f"Walls.{name}", getattr(walls, name))
+    length = np.linalg.norm(np.asarray(walls.b) - np.asarray(walls.a), axis=1)
+    if np.any(length <= 0):
+        raise ValueError(f"Walls: segment {int(np.argmax(length <= 0))} has zero length (a == b)")
+    if params is not None and _concrete(params.mu_wall):
+        mat = np.asarray(walls.material)
+        if mat.min() < 0 or mat.max() >= params.n_wall_materials:
+            raise ValueError(
+                f"Walls.material must be in [0, {params.n_wall_materials}) (columns of ContactParams.mu_wall); "
+                f"got {mat.min()}..{mat.max()}"
+            )
+
+
+def validate_config(config) -> None:
+    if not config.dt > 0:
+        raise ValueError(f"SimConfig.dt must be > 0 [s]; got {config.dt}")
+    if not config.skin > 0:
+        raise ValueError(f"SimConfig.skin must be > 0 [m]; got {config.skin}")
+    for name in ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts"):
+        if int(getattr(config, name)) < 1:
+            raise ValueError(f"SimConfig.{name} must be >= 1; got {getattr(config, name)}")
+    lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
+    if lo.shape != (2,) or hi.shape != (2,) or np.any(hi <= lo):
+        raise ValueError(f"SimConfig.domain_lo < domain_hi must hold in x and y; got {config.domain_lo}, {config.domain_hi}")
+    config.grid_shape  # raises for a too-narrow periodic domain
+
+
+def validate_timestep(particles, params, config, allow_large_dt: bool = False) -> None:
+    """dt must resolve the shortest collision with >= 20 steps (unless explicitly allowed)."""
+    if allow_large_dt or not _concrete(params.kn):
+        return
+    t_c = shortest_collision_time(particles, params)
+    limit = t_c / MIN_STEPS_PER_COLLISION
+    if config.dt > limit * (1 + 1e-9):
+        raise ValueError(
+            f"SimConfig.dt={config.dt:.4g} s exceeds the stable limit t_c/{MIN_STEPS_PER_COLLISION} = "
+            f"{limit:.4g} s (t_c = {t_c:.4g} s for the lightest pair at kn={float(params.kn):.4g} N/m); "
+            "use dem_jax.stable_timestep(...) or pass allow_large_dt=True"
+        )
+    speed = np.linalg.norm(np.asarray(particles.vel), axis=1)[np.asarray(particles.active)].max()
+    travel = speed * config.dt * config.rebuild_every
+    if travel > 0.5 * config.skin:
+        raise ValueError(
+            f"SimConfig.rebuild_every={config.rebuild_every}: the fastest particle ({speed:.3g} m/s) "
+            f"moves {travel:.3g} m between rebuilds, more than skin/2 = {0.5 * config.skin:.3g} m; "
+            "lower rebuild_every or dt, or raise skin"
+        )
+
+
+def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05) -> None:
+    validate_config(config)
+    validate_params(params)
+    validate_walls(walls, params)
+    validate_particles(particles, config, params, max_overlap=max_overlap)
+    validate_timestep(particles, params, config, allow_large_dt=allow_large_dt)
