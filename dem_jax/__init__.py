@@ -1,5 +1,6 @@
 """dem-jax: a differentiable 2-D discrete element simulator of granular flow in JAX."""
 
+from . import generate, measure
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .params import ContactParams, damping_ratio, make_params
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run

@@ -253,8 +253,9 @@ def run(
             flags = ErrorCode(int(new_state.diag.flags))
             if flags:
                 message, needed = describe(new_state.diag, config, (start_step, start_step + n))
-                only_capacity = not (flags & ~ErrorCode(sum(CAPACITY_FIELDS)))
-                if grow and only_capacity:
+                # A capacity overflow drops contacts, which can set other flags as a
+                # consequence (skin, NaN): grow and replay; a flag that persists then raises.
+                if grow and flags & ErrorCode(sum(CAPACITY_FIELDS)):
                     config = _grown(config, needed)
                     state = resize(state, config)
                     continue

@@ -23,13 +23,14 @@ def collision_time(kn, m_eff, eps):
 def shortest_collision_time(particles, params) -> float:
     """t_c of the stiffest, lightest, most elastic contact the system can have.
 
-    Particle pairs use m_ij = m_min / 2 (two lightest particles), walls m_ij = m_min; the
-    most elastic eps gives the shortest t_c.
+    Particle pairs use m_ij = m_min / 2 (two lightest particles; a single particle has no
+    pair), walls m_ij = m_min; the most elastic eps gives the shortest t_c.
     """
     mass = np.asarray(particles.mass)[np.asarray(particles.active)]
     m_min = float(mass.min())
+    m_eff = m_min / 2 if mass.size > 1 else m_min
     eps_max = max(float(np.max(params.eps)), float(np.max(params.eps_wall)))
-    return float(collision_time(params.kn, m_min / 2, eps_max))
+    return float(collision_time(params.kn, m_eff, eps_max))
 
 
 def stable_timestep(particles, params, steps_per_collision: int = 25, rebuild_every=None, u_max=None) -> float:

@@ -1,0 +1,55 @@
+"""The pair kernel against the closed forms of seed eqs. (2)-(3)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dem_jax.contact import pair_forces
+from dem_jax.params import damping_ratio
+
+
+def call(overlap=1e-5, vx=0.0, vy=0.0, spin=0.0, xi=0.0, kn=1e5, kt=3e4, eps=0.5, ct_ratio=0.5, mu=0.5, dt=1e-6, nx=1.0, ny=0.0):
+    a = lambda v: jnp.asarray(v, jnp.float64)
+    return pair_forces(a(nx), a(ny), a(overlap), a(overlap) > 0, a(vx), a(vy), a(spin), a(1e-3), a(xi),
+                       a(kn), a(kt), damping_ratio(a(eps)), a(ct_ratio), a(mu), dt)
+
+
+def test_hooke_value_and_no_force_apart():
+    fx, fy, ft, fn, xi = call(overlap=2e-5)
+    assert float(fn) == pytest.approx(1e5 * 2e-5)
+    assert float(fx) == pytest.approx(-2.0)  # pushes i away from a partner in +x
+    fx, fy, ft, fn, xi = call(overlap=-1e-6, vx=-1.0)
+    assert float(fx) == float(fy) == float(ft) == float(xi) == 0.0
+
+
+def test_damping_matches_gamma_formula():
+    eps, kn, m = 0.3, 1e5, 1e-3
+    le = np.log(eps)
+    gamma = -le / np.sqrt(np.pi**2 + le**2)
+    assert float(damping_ratio(jnp.asarray(eps))) == pytest.approx(gamma, rel=1e-12)
+    # partner approaching at 0.1 m/s: F_n = C_n v_n, C_n = 2 gamma sqrt(m k)
+    _, _, _, fn, _ = call(overlap=1e-12, vx=-0.1, eps=eps, kn=kn, dt=0.0)
+    assert float(fn) == pytest.approx(2 * gamma * np.sqrt(m * kn) * 0.1 + kn * 1e-12, rel=1e-9)
+    assert float(damping_ratio(jnp.asarray(1.0))) == 0.0
+
+
+def test_coulomb_cap_exactly_when_trial_exceeds_limit():
+    kn, kt, ov, mu = 1e5, 3e4, 1e-5, 0.4
+    limit = mu * kn * ov
+    for xi0, sliding in [(0.5 * limit / kt, False), (2.0 * limit / kt, True)]:
+        _, _, ft, fn, xi = call(overlap=ov, xi=xi0, kt=kt, mu=mu, dt=0.0, eps=1.0)
+        if sliding:
+            assert float(ft) == pytest.approx(limit)
+            assert float(xi) == pytest.approx(limit / kt)  # spring reset to the limit
+        else:
+            assert float(ft) == pytest.approx(kt * xi0)
+            assert float(xi) == pytest.approx(xi0)
+
+
+def test_pair_is_antisymmetric():
+    # Row i sees n, partner velocity v; row j sees -n, -v, same spin term: F_j = -F_i.
+    args = dict(overlap=3e-6, vx=0.2, vy=-0.3, spin=0.05, xi=1e-7)
+    fi = call(nx=0.6, ny=0.8, **args)
+    fj = call(nx=-0.6, ny=-0.8, **{**args, "vx": -0.2, "vy": 0.3})
+    np.testing.assert_allclose(np.array(fi[:2]), -np.array(fj[:2]), rtol=1e-14)
+    assert float(fi[2]) == pytest.approx(float(fj[2]), rel=1e-14)  # same scalar F_t -> torques r_i F_t, r_j F_t
