@@ -19,7 +19,7 @@ from .struct import pytree_dataclass
 class ErrorCode(enum.IntFlag):
     NEIGHBOR_OVERFLOW = 1  # a particle had more neighbours than max_neighbors
     CELL_OVERFLOW = 2  # a grid cell held more particles than cell_capacity
-    WALL_OVERFLOW = 4  # a particle was near more wall segments than max_wall_contacts
+    WALL_OVERFLOW = 4  # more particle-wall pairs were near than max_wall_contacts
     SKIN_EXCEEDED = 8  # a particle moved more than skin/2 between two rebuilds
     NAN = 16  # a position, velocity or spin became NaN or inf
     ESCAPED = 32  # an active particle left the domain box
@@ -39,7 +39,7 @@ class Diagnostics:
     flags: OR of :class:`ErrorCode` bits.
     max_neighbors: the largest neighbour count any particle needed at any rebuild.
     max_cell_occupancy: the largest number of particles in one grid cell.
-    max_wall_contacts: the largest number of wall segments near one particle.
+    max_wall_contacts: the largest number of particle-wall pairs within reach.
     max_displacement: float [m], the largest displacement since the last rebuild.
     """
 

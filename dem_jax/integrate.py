@@ -1,9 +1,10 @@
-"""Force assembly and the velocity-Verlet step.
+"""Force assembly and the predictor-corrector velocity-Verlet step.
 
 ``step(state, params, config) -> state`` is pure. Forces use the full (N, K) slot list: each
 pair is computed in both rows, so no scatter is needed for particle-particle forces (faster on
 XLA:CPU than a half list, DESIGN.md). Wall forces are scattered onto segments with
-``segment_sum`` to give the force and moment on each wall.
+``segment_sum`` over the global particle-wall pair list, to give the force and moment on
+each wall segment.
 
 Integration (seed eqs. 4-5; velocity Verlet, second order):
   v_half = v + dt/2 a(t);  x(t+dt) = x + dt v_half;  (same for omega, angle)
@@ -79,39 +80,40 @@ def wall_velocity_at(walls: Walls, seg, qx, qy):
     )
 
 
-def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, widx, wxi, params: ContactParams, dt):
-    """Particle-wall forces over the (N, Kw) wall slots.
+def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, pid, sid, wxi, params: ContactParams, dt):
+    """Particle-wall forces over the global list of Mw (particle, segment) pair slots.
 
-    Returns force (N, 2), torque (N,), wxi_new (N, Kw), wall_force (S, 2) (force on each
-    segment), wall_moment (S,) (moment of that force about the segment's centre).
+    Returns force (N, 2) and torque (N,) on the particles, wxi_new (Mw,), wall_force (S, 2)
+    (force on each segment) and wall_moment (S,) (moment of that force about the segment's
+    ``center``).
     """
-    s = walls.n
-    mask = widx < s
-    seg = jnp.minimum(widx, s - 1)
-    px, py = pos[:, 0:1], pos[:, 1:2]
+    n, s = particles.n, walls.n
+    mask = sid < s
+    p = jnp.minimum(pid, n - 1)
+    seg = jnp.minimum(sid, s - 1)
+    px, py = pos[p, 0], pos[p, 1]
     qx, qy = segment_closest_point(px, py, walls.a[seg, 0], walls.a[seg, 1], walls.b[seg, 0], walls.b[seg, 1])
     nx, ny, d = _safe_unit(qx - px, qy - py, mask)
-    r = particles.radius[:, None]
+    r = particles.radius[p]
     overlap = r - d
     touching = mask & (overlap > 0)
     wvx, wvy = wall_velocity_at(walls, seg, qx, qy)
-    mat_i, mat_w = particles.material[:, None], walls.material[seg]
     fx, fy, ft, _, wxi_new = pair_forces(
         nx, ny, overlap, touching,
-        wvx - vel[:, 0:1], wvy - vel[:, 1:2], omega[:, None] * r,
-        particles.mass[:, None], wxi, params.kn, params.kt,
-        damping_ratio(_table(params.eps_wall, mat_i, mat_w)), params.ct_ratio,
-        _table(params.mu_wall, mat_i, mat_w), dt,
+        wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * r,
+        particles.mass[p], wxi, params.kn, params.kt,
+        damping_ratio(_table(params.eps_wall, particles.material[p], walls.material[seg])), params.ct_ratio,
+        _table(params.mu_wall, particles.material[p], walls.material[seg]), dt,
     )
-    force = jnp.stack([fx.sum(1), fy.sum(1)], axis=1)
-    torque = particles.radius * ft.sum(1)
-    seg_flat = jnp.where(mask, seg, s).reshape(-1)  # empty slots go to a dropped bin
-    on_wall_x = jax.ops.segment_sum(-fx.reshape(-1), seg_flat, s + 1)[:s]
-    on_wall_y = jax.ops.segment_sum(-fy.reshape(-1), seg_flat, s + 1)[:s]
+    to_particle = jnp.where(mask, p, n)  # empty slots go to a dropped bin
+    force = jnp.stack([jax.ops.segment_sum(fx, to_particle, n + 1)[:n], jax.ops.segment_sum(fy, to_particle, n + 1)[:n]], axis=1)
+    torque = jax.ops.segment_sum(r * ft, to_particle, n + 1)[:n]
+    to_seg = jnp.where(mask, seg, s)
     arm_x = qx - walls.center[seg, 0]
     arm_y = qy - walls.center[seg, 1]
-    moment = jax.ops.segment_sum((arm_x * -fy - arm_y * -fx).reshape(-1), seg_flat, s + 1)[:s]
-    return force, torque, wxi_new, jnp.stack([on_wall_x, on_wall_y], axis=1), moment
+    wall_force = jnp.stack([jax.ops.segment_sum(-fx, to_seg, s + 1)[:s], jax.ops.segment_sum(-fy, to_seg, s + 1)[:s]], axis=1)
+    moment = jax.ops.segment_sum(arm_x * -fy - arm_y * -fx, to_seg, s + 1)[:s]
+    return force, torque, wxi_new, wall_force, moment
 
 
 def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts: Contacts, params: ContactParams, config: SimConfig, dt):
@@ -128,7 +130,7 @@ def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts
         zero = jnp.zeros((0,), pos.dtype)
         return force, torque, contacts, zero.reshape(0, 2), zero
     wf, wt, wxi, wall_force, wall_moment = wall_contact_forces(
-        pos, vel, omega, particles, walls, contacts.wall_idx, contacts.wall_xi, params, dt
+        pos, vel, omega, particles, walls, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, params, dt
     )
     contacts = contacts.replace(wall_xi=wxi)
     return force + wf, torque + wt, contacts, wall_force, wall_moment

@@ -33,15 +33,16 @@ def pair_overlaps(state: SimState, config: SimConfig):
 
 
 def wall_overlaps(state: SimState):
-    """(N, Kw) overlap [m] of every wall slot."""
+    """(Mw,) overlap [m] of every particle-wall pair slot."""
     p, c, w = state.particles, state.contacts, state.walls
     if w.n == 0:
-        return jnp.zeros(c.wall_idx.shape, p.pos.dtype)
-    seg = jnp.minimum(c.wall_idx, w.n - 1)
-    px, py = p.pos[:, 0:1], p.pos[:, 1:2]
+        return jnp.zeros(c.wall_xi.shape, p.pos.dtype)
+    seg = jnp.minimum(c.wall_sid, w.n - 1)
+    i = jnp.minimum(c.wall_pid, p.n - 1)
+    px, py = p.pos[i, 0], p.pos[i, 1]
     qx, qy = segment_closest_point(px, py, w.a[seg, 0], w.a[seg, 1], w.b[seg, 0], w.b[seg, 1])
-    ov = p.radius[:, None] - jnp.sqrt((qx - px) ** 2 + (qy - py) ** 2)
-    return jnp.where((c.wall_idx < w.n) & (ov > 0), ov, 0.0)
+    ov = p.radius[i] - jnp.sqrt((qx - px) ** 2 + (qy - py) ** 2)
+    return jnp.where((c.wall_sid < w.n) & (ov > 0), ov, 0.0)
 
 
 def elastic_energy(state: SimState, params: ContactParams, config: SimConfig):

@@ -9,7 +9,9 @@ Build (jittable, fixed shapes):
      candidates, kept when |x_j - x_i| < r_i + r_j + skin;
   4. kept candidates are compacted into K slots with a prefix count and a scatter.
 Counts above the capacities set overflow bits (never a silent drop) and the value needed is
-recorded. Wall segments are searched by brute force over the (few) segments per particle.
+recorded. Wall segments are searched by brute force over particles x segments at each
+rebuild; the pairs within reach go into one global list of ``max_wall_contacts`` slots, so
+the per-step wall work scales with the particles near walls, not with N.
 
 After a rebuild the tangential spring of every pair that persists is carried over from its
 old slot (matched by partner id); new pairs start at zero.
@@ -115,22 +117,40 @@ def segment_closest_point(px, py, ax, ay, bx, by):
     return ax + s * ex, ay + s * ey
 
 
-def build_wall_slots(particles: Particles, walls: Walls, config: SimConfig):
-    """Wall slots (N, Kw) of segments within r + skin of each particle, padding S."""
+def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
+    """The (particle, segment) pairs closer than r + skin, packed into one global list.
+
+    Returns (pid (Mw,), sid (Mw,)) int32 with Mw = ``config.max_wall_contacts`` (empty slots
+    hold N and S) and the number of pairs found. The list is in ascending order of the key
+    pid * S + sid, which makes history matching a binary search.
+    """
     n, s = particles.n, walls.n
-    kw = config.max_wall_contacts
+    mw = config.max_wall_contacts
     if s == 0:
-        return jnp.full((n, kw), 0, jnp.int32), jnp.zeros((), jnp.int32)
+        return jnp.full((mw,), n, jnp.int32), jnp.full((mw,), 0, jnp.int32), jnp.zeros((), jnp.int32)
     px, py = particles.pos[:, 0:1], particles.pos[:, 1:2]
     qx, qy = segment_closest_point(
         px, py, walls.a[None, :, 0], walls.a[None, :, 1], walls.b[None, :, 0], walls.b[None, :, 1]
     )
     dx, dy = qx - px, qy - py
     reach = particles.radius[:, None] + config.skin
-    keep = particles.active[:, None] & (dx * dx + dy * dy < reach * reach)
-    cand = jnp.broadcast_to(jnp.arange(s, dtype=jnp.int32), (n, s))
-    idx, counts = compact(cand, keep, kw, s)
-    return idx, jnp.max(counts)
+    near = (particles.active[:, None] & (dx * dx + dy * dy < reach * reach)).reshape(-1)
+    rank = jnp.cumsum(near, dtype=jnp.int32)
+    slot = jnp.where(near & (rank <= mw), rank - 1, mw)
+    flat = jnp.arange(n * s, dtype=jnp.int32)
+    pid = jnp.full((mw + 1,), n, jnp.int32).at[slot].set(flat // s, mode="drop")[:mw]
+    sid = jnp.full((mw + 1,), s, jnp.int32).at[slot].set(flat % s, mode="drop")[:mw]
+    return pid, sid, rank[-1]
+
+
+def carry_wall_history(pid, sid, old_pid, old_sid, old_xi, n_walls: int):
+    """Tangential spring of each new wall pair, from the old list (matched by key)."""
+    width = n_walls + 1
+    new_key = pid * width + sid
+    old_key = old_pid * width + old_sid  # ascending (empty slots last, largest key)
+    at = jnp.clip(jnp.searchsorted(old_key, new_key), 0, old_key.shape[0] - 1)
+    hit = (old_key[at] == new_key) & (sid < n_walls)
+    return jnp.where(hit, old_xi[at], 0.0)
 
 
 def carry_history(new_idx, old_idx, old_xi, fill: int):
@@ -147,7 +167,7 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
     """
     n, s = particles.n, walls.n
     idx, need_k, occupancy = build_neighbors(particles, config)
-    widx, need_kw = build_wall_slots(particles, walls, config)
+    pid, sid, need_kw = build_wall_list(particles, walls, config)
     flags = (
         jnp.where(need_k > config.max_neighbors, ErrorCode.NEIGHBOR_OVERFLOW, 0)
         | jnp.where(occupancy > config.cell_capacity, ErrorCode.CELL_OVERFLOW, 0)
@@ -156,8 +176,9 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
     new = Contacts(
         nbr_idx=idx,
         nbr_xi=carry_history(idx, contacts.nbr_idx, contacts.nbr_xi, n),
-        wall_idx=widx,
-        wall_xi=carry_history(widx, contacts.wall_idx, contacts.wall_xi, s),
+        wall_pid=pid,
+        wall_sid=sid,
+        wall_xi=carry_wall_history(pid, sid, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, s),
         ref_pos=particles.pos,
     )
     diag = Diagnostics(

@@ -141,25 +141,25 @@ def _compiled_init(config: SimConfig):
 def resize(state: SimState, config: SimConfig) -> SimState:
     """Re-allocate the contact slots of ``state`` for a config with other capacities.
 
-    Tangential history of persisting pairs is kept (rebuilding matches partners by id).
+    The tangential history of every persisting pair is kept: the slots are widened with
+    empty entries, then a rebuild re-matches partners by id.
     """
     old = state.contacts
-    n = state.particles.n
-    k_old, kw_old = old.nbr_idx.shape[1], old.wall_idx.shape[1]
-    k, kw = config.max_neighbors, config.max_wall_contacts
+    n, s = state.particles.n, state.walls.n
+    k = max(config.max_neighbors, old.nbr_idx.shape[1])
+    mw = max(config.max_wall_contacts, old.wall_xi.shape[0])
 
-    def fit(a, width, fill):
-        if a.shape[1] >= width:
-            return a[:, :width]
-        pad = jnp.full((n, width - a.shape[1]), fill, a.dtype)
-        return jnp.concatenate([a, pad], axis=1)
+    def widen(a, width, fill):
+        pad = [(0, 0)] * a.ndim
+        pad[-1] = (0, width - a.shape[-1])
+        return jnp.pad(a, pad, constant_values=fill)
 
-    # Widening only appends empty slots; the rebuild then fills and re-matches them.
     contacts = old.replace(
-        nbr_idx=fit(old.nbr_idx, max(k, k_old), n),
-        nbr_xi=fit(old.nbr_xi, max(k, k_old), 0),
-        wall_idx=fit(old.wall_idx, max(kw, kw_old), state.walls.n),
-        wall_xi=fit(old.wall_xi, max(kw, kw_old), 0),
+        nbr_idx=widen(old.nbr_idx, k, n),
+        nbr_xi=widen(old.nbr_xi, k, 0),
+        wall_pid=widen(old.wall_pid, mw, n),
+        wall_sid=widen(old.wall_sid, mw, s),
+        wall_xi=widen(old.wall_xi, mw, 0),
     )
     new_contacts, diag = jax.jit(lambda p, w, c: rebuild(p, w, c, config))(state.particles, state.walls, contacts)
     return state.replace(contacts=new_contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))

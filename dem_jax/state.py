@@ -4,8 +4,8 @@ Units are SI. The model is two-dimensional: discs of radius r and density rho ca
 ``rho * pi * r**2 * depth`` (kg; with the default depth of 1 m this is kg per metre of depth)
 and moment of inertia ``m r**2 / 2``; forces are N (per metre of depth), stiffnesses N/m.
 
-Shapes: N particles, K neighbour slots per particle, S wall segments, Kw wall slots per
-particle. Padding rows (``active == False``) are masked everywhere and never interact.
+Shapes: N particles, K neighbour slots per particle, S wall segments, Mw particle-wall
+pair slots in total. Padding rows (``active == False``) are masked everywhere and never interact.
 """
 
 from __future__ import annotations
@@ -153,14 +153,16 @@ class Contacts:
     nbr_xi: (N, K) [m] tangential spring elongation of each slot (scalar along the contact
       tangent t = (-n_y, n_x), n pointing from the row particle to its partner; the same
       value sits in both rows of a pair).
-    wall_idx: (N, Kw) int32 segment index, S for an empty slot.
-    wall_xi: (N, Kw) [m] tangential spring of each wall slot.
+    wall_pid: (Mw,) int32 particle of each particle-wall pair slot, N for an empty slot.
+    wall_sid: (Mw,) int32 segment of each pair slot, S for an empty slot.
+    wall_xi: (Mw,) [m] tangential spring of each pair slot.
     ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
     """
 
     nbr_idx: jnp.ndarray
     nbr_xi: jnp.ndarray
-    wall_idx: jnp.ndarray
+    wall_pid: jnp.ndarray
+    wall_sid: jnp.ndarray
     wall_xi: jnp.ndarray
     ref_pos: jnp.ndarray
 
@@ -202,7 +204,7 @@ class SimConfig:
     rebuild_every: steps between neighbour rebuilds (fixed schedule, cheap under vmap).
     max_neighbors: K, neighbour slots per particle.
     cell_capacity: particles one grid cell can hold.
-    max_wall_contacts: Kw, wall slots per particle.
+    max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
     periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
     """
 
@@ -214,7 +216,7 @@ class SimConfig:
     rebuild_every: int = 20
     max_neighbors: int = 8
     cell_capacity: int = 8
-    max_wall_contacts: int = 4
+    max_wall_contacts: int = 256
     periodic_x: bool = False
 
     @property
@@ -243,15 +245,20 @@ def make_config(
     domain_lo,
     domain_hi,
     skin: Optional[float] = None,
+    walls: Optional["Walls"] = None,
     **kwargs,
 ) -> SimConfig:
     """A SimConfig with the grid sized for ``particles``.
 
     skin defaults to 0.2 * the smallest active diameter; cell_size to 2 * max radius + skin
     (in a periodic domain it is widened so that a whole number of cells spans the period).
+    With ``walls`` given, max_wall_contacts defaults to twice the particle-wall pairs of the
+    initial state plus 64 (room for the bed to spread; overflow is flagged, never dropped).
     """
     r = np.asarray(particles.radius)[np.asarray(particles.active)]
     skin = float(0.4 * r.min()) if skin is None else float(skin)
+    if walls is not None and walls.n and "max_wall_contacts" not in kwargs:
+        kwargs["max_wall_contacts"] = 2 * count_wall_pairs(particles, walls, skin) + 64
     cell = float(2 * r.max() + skin)
     if kwargs.get("periodic_x"):
         width = float(domain_hi[0] - domain_lo[0])
@@ -266,12 +273,24 @@ def make_config(
     )
 
 
-def empty_contacts(n: int, k: int, kw: int, n_walls: int, pos) -> Contacts:
+def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
+    """Number of (particle, segment) pairs closer than r + skin (host, numpy)."""
+    p = np.asarray(particles.pos, np.float64)[:, None, :]
+    a, b = np.asarray(walls.a, np.float64)[None], np.asarray(walls.b, np.float64)[None]
+    e = b - a
+    t = np.clip(np.sum((p - a) * e, -1) / np.sum(e * e, -1), 0.0, 1.0)
+    d = np.linalg.norm(a + t[..., None] * e - p, axis=-1)
+    r = np.asarray(particles.radius, np.float64)[:, None]
+    return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
+
+
+def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos) -> Contacts:
     dtype = pos.dtype
     return Contacts(
         nbr_idx=jnp.full((n, k), n, jnp.int32),
         nbr_xi=jnp.zeros((n, k), dtype),
-        wall_idx=jnp.full((n, kw), n_walls, jnp.int32),
-        wall_xi=jnp.zeros((n, kw), dtype),
+        wall_pid=jnp.full((mw,), n, jnp.int32),
+        wall_sid=jnp.full((mw,), n_walls, jnp.int32),
+        wall_xi=jnp.zeros((mw,), dtype),
         ref_pos=pos,
     )

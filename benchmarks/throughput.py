@@ -1,0 +1,99 @@
+"""Throughput of the engine on dense settled packings (issue 2 benchmark).
+
+For each N: compile time, particle-steps per second in float32 and float64, and peak memory
+(XLA's compiled memory analysis: arguments + outputs + temporaries of one chunk).
+
+    python benchmarks/throughput.py                 # N = 1000, 4000, 16000, 64000
+    python benchmarks/throughput.py --n 16000 --rebuild-every 10 100 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)  # float64 available; each run picks its dtype
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import dem_jax as dj  # noqa: E402
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from packing import KN, settled_packing  # noqa: E402
+
+
+def setup(n, dtype, rebuild_every):
+    packing, width, height = settled_packing(n)
+    parts = dj.make_discs(packing["pos"], packing["radius"], dtype=dtype)
+    params = dj.make_params(kn=KN, mu=0.5, eps=0.5, dtype=dtype)
+    dt = dj.stable_timestep(parts, params)
+    lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
+    cfg = dj.make_config(parts, dt, lo, hi, rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, cell_capacity=8)
+    walls = dj.box_walls((0.0, 0.0), (width, height + 1e-3), dtype=dtype)
+    state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
+    return state, params, cfg
+
+
+def bench(n, dtype, rebuild_every, steps):
+    state, params, cfg = setup(n, dtype, rebuild_every)
+    steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
+    fn = jax.jit(lambda s, p: dj.rollout(s, p, cfg, steps)[0])
+    t0 = time.perf_counter()
+    compiled = fn.lower(state, params).compile()
+    compile_s = time.perf_counter() - t0
+    mem = compiled.memory_analysis()
+    peak = None
+    if mem is not None:
+        peak = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+    out = compiled(state, params)  # warm-up
+    jax.block_until_ready(out)
+    if int(out.diag.flags):
+        raise RuntimeError(f"benchmark run set flags {dj.ErrorCode(int(out.diag.flags))!r}")
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(out, params))
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    return {
+        "n": n,
+        "dtype": jnp.dtype(dtype).name,
+        "rebuild_every": rebuild_every,
+        "steps": steps,
+        "compile_s": round(compile_s, 3),
+        "seconds": round(best, 4),
+        "particle_steps_per_s": n * steps / best,
+        "peak_bytes": peak,
+        "contacts_per_particle": float(dj.measure.coordination(out, cfg)),
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
+    ap.add_argument("--rebuild-every", type=int, nargs="+", default=[10, 100])
+    ap.add_argument("--dtype", nargs="+", default=["float32", "float64"])
+    ap.add_argument("--particle-steps", type=float, default=2e7, help="work per timed call")
+    ap.add_argument("--json", action="store_true", help="print one JSON object last")
+    args = ap.parse_args(argv)
+    rows = []
+    print(f"{'N':>7} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5}")
+    for n in args.n:
+        steps = int(max(200, args.particle_steps // n))
+        for dtype in args.dtype:
+            for ns in args.rebuild_every:
+                r = bench(n, jnp.dtype(dtype), ns, steps)
+                rows.append(r)
+                peak = f"{r['peak_bytes'] / 1e6:8.1f}" if r["peak_bytes"] else "     n/a"
+                print(f"{n:>7} {r['dtype']:>8} {ns:>4} {r['compile_s']:>9.2f} {r['particle_steps_per_s'] / 1e6:>13.2f} {peak} {r['contacts_per_particle']:>5.2f}", flush=True)
+    if args.json:
+        print(json.dumps({"benchmark": "throughput", "device": str(jax.devices()[0]), "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
