@@ -24,8 +24,13 @@ def box_for(n):
     return width
 
 
-def settled_packing(n: int, seed: int = 0, settle_steps: int = 6000, verbose: bool = True):
-    """Returns (Particles float64 numpy dict, width, height) of a settled bed of n discs."""
+def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int = 200):
+    """Returns ({"pos", "radius"} float64 numpy, width, height) of a settled bed of n discs.
+
+    The lattice fill falls under gravity and is relaxed by quenching: cycles of 400 steps
+    after each of which every velocity is set to zero, until the fastest particle moves
+    slower than 2 mm/s at the end of a cycle. Cached under ~/.cache/dem-jax (DEM_JAX_CACHE).
+    """
     path = CACHE / f"packing_{n}_{seed}.npz"
     if path.exists():
         d = np.load(path)
@@ -35,21 +40,22 @@ def settled_packing(n: int, seed: int = 0, settle_steps: int = 6000, verbose: bo
     top = float(np.max(parts.pos[:, 1])) + D_MAX
     params = dj.make_params(kn=KN, mu=0.3, eps=0.3)
     dt = dj.stable_timestep(parts, params)
-    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (width + 1e-3, top + 1e-3), rebuild_every=5, skin=0.5e-3)
     walls = dj.box_walls((0.0, 0.0), (width, top))
-    if verbose:
-        print(f"settling N={n} for {settle_steps} steps ...", flush=True)
-    res = dj.run(parts, params, cfg, settle_steps, walls=walls, grow=True)
-    # then damp the remaining motion with high dissipation until it is nearly still
-    params2 = dj.make_params(kn=KN, mu=0.3, eps=0.05)
-    for _ in range(20):
-        res = dj.run(res.state, params2, res.config, settle_steps // 2, grow=True)
-        vmax = float(np.max(np.linalg.norm(np.asarray(res.state.particles.vel), axis=1)))
-        if verbose:
-            print(f"  settling: max speed {vmax:.2e} m/s", flush=True)
-        if vmax < 1e-3:
+    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (width + 1e-3, top + 1e-3), rebuild_every=5, skin=0.5e-3, walls=walls)
+    state = dj.run(parts, params, cfg, 5, walls=walls, grow=True)
+    cfg = state.config
+    state = state.state
+    for cycle in range(max_cycles):
+        res = dj.run(state, params, cfg, 400, grow=True)
+        cfg = res.config
+        p = res.state.particles
+        vmax = float(np.max(np.linalg.norm(np.asarray(p.vel), axis=1)))
+        if verbose and cycle % 10 == 0:
+            print(f"  N={n} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
+        state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
+        if vmax < 2e-3:
             break
-    p = res.state.particles
+    p = state.particles
     pos, radius = np.asarray(p.pos, np.float64), np.asarray(p.radius, np.float64)
     height = float(np.max(pos[:, 1] + radius))
     CACHE.mkdir(parents=True, exist_ok=True)

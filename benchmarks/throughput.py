@@ -27,14 +27,23 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from packing import KN, settled_packing  # noqa: E402
 
 
+def max_cell_occupancy(pos, cfg):
+    nx, ny = cfg.grid_shape
+    c = np.floor((pos - np.asarray(cfg.domain_lo)) / cfg.cell_size).astype(int)
+    return int(np.bincount(np.clip(c[:, 0], 0, nx - 1) + nx * np.clip(c[:, 1], 0, ny - 1)).max())
+
+
 def setup(n, dtype, rebuild_every):
     packing, width, height = settled_packing(n)
     parts = dj.make_discs(packing["pos"], packing["radius"], dtype=dtype)
     params = dj.make_params(kn=KN, mu=0.5, eps=0.5, dtype=dtype)
     dt = dj.stable_timestep(parts, params)
     lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
-    cfg = dj.make_config(parts, dt, lo, hi, rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, cell_capacity=8)
     walls = dj.box_walls((0.0, 0.0), (width, height + 1e-3), dtype=dtype)
+    cfg = dj.make_config(parts, dt, lo, hi, rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, walls=walls)
+    # Size the cell capacity to the packing (the rebuild cost grows with it): measured
+    # occupancy + 2. An overflow would be flagged, and the benchmark refuses flagged runs.
+    cfg = cfg.replace(cell_capacity=max_cell_occupancy(packing["pos"], cfg) + 2)
     state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
     return state, params, cfg
 
@@ -70,6 +79,7 @@ def bench(n, dtype, rebuild_every, steps):
         "particle_steps_per_s": n * steps / best,
         "peak_bytes": peak,
         "contacts_per_particle": float(dj.measure.coordination(out, cfg)),
+        "cell_capacity": cfg.cell_capacity,
     }
 
 

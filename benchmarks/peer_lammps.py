@@ -1,0 +1,118 @@
+"""Side-by-side throughput against LAMMPS (the peer), same packing, same contact law.
+
+LAMMPS (Debian package ``lammps``: ``apt-get install lammps``) runs 2-D
+``pair_style gran/hooke/history`` with ``fix enforce2d``, ``fix wall/gran`` box walls and
+gravity on ONE core (serial ``lmp``); dem-jax runs the same settled packing (same N, radii,
+positions, density, kn, kt, mu, rebuild interval, skin) in float32 on this machine's cores.
+Both print particle-steps per second; the ratio is ours / LAMMPS.
+
+    python benchmarks/peer_lammps.py --n 4000 16000 --rebuild-every 10 100 [--json]
+
+Differences that do not change the work per step: LAMMPS damps with gamma_n * m_eff (one
+gamma_n, set here for the mean pair mass) where dem-jax uses 2 gamma sqrt(m_eff k_n) per pair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+import throughput  # noqa: E402
+from packing import KN, settled_packing  # noqa: E402
+
+import dem_jax as dj  # noqa: E402
+
+
+def write_lammps(tmp: pathlib.Path, n: int, rebuild_every: int, steps: int):
+    packing, width, height = settled_packing(n)
+    pos, r = packing["pos"], packing["radius"]
+    top = height + 1e-3
+    parts = dj.make_discs(pos, r)
+    params = dj.make_params(kn=KN, mu=0.5, eps=0.5)
+    dt = dj.stable_timestep(parts, params)
+    m_mean = float(np.mean(np.asarray(parts.mass)))
+    gamma = float(dj.damping_ratio(0.5))
+    gamma_n = 2 * gamma * np.sqrt(KN / (m_mean / 2))  # LAMMPS: F_damp = m_eff gamma_n v_n
+    data = ["LAMMPS data file: dem-jax settled packing", "", f"{n} atoms", "1 atom types", "",
+            f"-0.001 {width + 0.001} xlo xhi", f"-0.001 {top + 0.002} ylo yhi", "-0.0005 0.0005 zlo zhi", "",
+            "Atoms # sphere", ""]
+    for i, ((x, y), ri) in enumerate(zip(pos, r), start=1):
+        data.append(f"{i} 1 {2 * ri:.9e} 2500.0 {x:.9e} {y:.9e} 0.0")
+    (tmp / "packing.data").write_text("\n".join(data) + "\n")
+    kt = 2.0 / 7.0 * KN
+    script = f"""
+units si
+dimension 2
+atom_style sphere
+boundary f f p
+newton off
+comm_modify vel yes
+read_data packing.data
+set type 1 density/disc 2500.0
+pair_style gran/hooke/history {KN} {kt} {gamma_n} {0.5 * gamma_n} 0.5 1
+pair_coeff * *
+neighbor 0.0002 bin
+neigh_modify every {rebuild_every} delay 0 check no
+fix grav all gravity 9.81 vector 0 -1 0
+fix integ all nve/sphere disc
+fix 2d all enforce2d
+fix wx all wall/gran hooke/history {KN} {kt} {gamma_n} {0.5 * gamma_n} 0.5 1 xplane 0.0 {width}
+fix wy all wall/gran hooke/history {KN} {kt} {gamma_n} {0.5 * gamma_n} 0.5 1 yplane 0.0 {top}
+timestep {dt}
+thermo 0
+run 200
+run {steps}
+"""
+    (tmp / "in.bench").write_text(script)
+
+
+def run_lammps(n, rebuild_every, steps, lmp="lmp"):
+    with tempfile.TemporaryDirectory() as d:
+        tmp = pathlib.Path(d)
+        write_lammps(tmp, n, rebuild_every, steps)
+        out = subprocess.run([lmp, "-in", "in.bench", "-log", "none"], cwd=tmp, capture_output=True, text=True, timeout=3600,
+                             env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+        if out.returncode:
+            raise RuntimeError(f"LAMMPS failed:\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
+        loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", out.stdout)
+        seconds, procs, nsteps, atoms = loops[-1]
+        return {"seconds": float(seconds), "procs": int(procs), "steps": int(nsteps), "atoms": int(atoms),
+                "particle_steps_per_s": int(atoms) * int(nsteps) / float(seconds)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, nargs="+", default=[4000, 16000])
+    ap.add_argument("--rebuild-every", type=int, nargs="+", default=[10, 100])
+    ap.add_argument("--particle-steps", type=float, default=4e7)
+    ap.add_argument("--lmp", default=shutil.which("lmp") or "lmp")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if not shutil.which(args.lmp):
+        sys.exit("LAMMPS not found: install Debian's package with `apt-get install lammps` (binary `lmp`)")
+    rows = []
+    print(f"{'N':>7} {'n_s':>4} {'LAMMPS M/s':>11} {'dem-jax f32 M/s':>16} {'ratio':>6}")
+    for n in args.n:
+        steps = int(max(500, args.particle_steps // n))
+        for ns in args.rebuild_every:
+            steps_ns = steps // ns * ns
+            peer = run_lammps(n, ns, steps_ns, args.lmp)
+            ours = throughput.bench(n, np.float32, ns, steps_ns)
+            ratio = ours["particle_steps_per_s"] / peer["particle_steps_per_s"]
+            rows.append({"n": n, "rebuild_every": ns, "lammps": peer, "dem_jax": ours, "ratio": ratio})
+            print(f"{n:>7} {ns:>4} {peer['particle_steps_per_s'] / 1e6:>11.2f} {ours['particle_steps_per_s'] / 1e6:>16.2f} {ratio:>6.2f}", flush=True)
+    if args.json:
+        print(json.dumps({"benchmark": "peer_lammps", "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()

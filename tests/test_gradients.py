@@ -1,0 +1,111 @@
+"""Gradients through whole runs: AD against central finite differences (float64),
+forward against reverse mode, vmap of gradients against a loop.
+
+Finite differences of a DEM run see discrete events (a contact starting one step earlier)
+that AD of the discrete map cannot; the step h is chosen below the spacing of such events,
+and the bed is pre-settled so that most contacts persist while a driven wall shears it
+(both sticking and sliding contacts occur).
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dem_jax as dj
+
+NAMES = ["mu", "eps", "kn", "kt", "mu_wall", "eps_wall", "wall_speed"]
+THETA0 = np.array([0.5, 0.5, 1e4, 3e3, 0.4, 0.6, 0.01])
+H = np.array([1e-6, 1e-6, 1e-3, 1e-3, 1e-6, 1e-6, 1e-8])
+
+
+@functools.lru_cache(maxsize=1)
+def settled_bed():
+    parts = dj.generate.lattice_discs(jax.random.PRNGKey(0), 60, (0.0, 0.0), 0.01, 0.8e-3, 1.2e-3, gap=0.0)
+    walls = dj.box_walls((0.0, 0.0), (0.01, 0.02))
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)
+    dt = dj.stable_timestep(parts, params)
+    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.021), rebuild_every=10, skin=0.4e-3, walls=walls)
+    res = dj.run(parts, params, cfg, 6000, walls=walls)
+    p = res.state.particles
+    state = res.state.replace(particles=p.replace(vel=0 * p.vel, omega=0 * p.omega))
+    return state, res.config
+
+
+def to_params(theta, like):
+    mu, eps, kn, kt, mu_w, eps_w, _ = theta
+    full = lambda v: jnp.full((1, 1), v)
+    return like.replace(mu=full(mu), eps=full(eps), kn=kn, kt=kt, mu_wall=full(mu_w), eps_wall=full(eps_w))
+
+
+def shear_force(theta, n_steps=800):
+    """Mean shear force [N] on the left wall while the floor slides at theta[6] m/s."""
+    state, cfg = settled_bed()
+    params = to_params(theta, dj.make_params(kn=1e4))
+    floor = 0  # box_walls: segment 0 is the floor
+    walls = state.walls.replace(vel=state.walls.vel.at[floor, 0].set(theta[6]))
+    s0 = state.replace(walls=walls)
+    _, rec = dj.rollout(s0, params, cfg, n_steps, observe=lambda s, p: s.wall_force[3, 1], record_every=10)
+    return jnp.mean(rec)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _bed_built_outside_any_trace():
+    settled_bed()  # cached; building it under jit would trace its random draws
+
+
+@pytest.fixture(scope="module")
+def ad_grad():
+    return np.asarray(jax.jit(jax.grad(shear_force))(jnp.asarray(THETA0)))
+
+
+@pytest.mark.parametrize("i", range(len(NAMES)), ids=NAMES)
+def test_grad_matches_central_differences(ad_grad, i):
+    f = jax.jit(shear_force)
+    e = np.zeros(len(THETA0))
+    e[i] = H[i]
+    fd = float((f(jnp.asarray(THETA0 + e)) - f(jnp.asarray(THETA0 - e))) / (2 * H[i]))
+    assert abs(fd) > 0
+    assert ad_grad[i] == pytest.approx(fd, rel=1e-4)
+
+
+def test_run_has_sticking_and_sliding_contacts():
+    state, cfg = settled_bed()
+    theta = jnp.asarray(THETA0)
+    params = to_params(theta, dj.make_params(kn=1e4))
+    walls = state.walls.replace(vel=state.walls.vel.at[0, 0].set(THETA0[6]))
+    s, _ = jax.jit(lambda s, p: dj.rollout(s, p, cfg, 800))(state.replace(walls=walls), params)
+    spring = np.abs(np.asarray(s.contacts.nbr_xi)) * THETA0[3]
+    cap = THETA0[0] * THETA0[2] * np.asarray(dj.measure.pair_overlaps(s, cfg))  # mu k_n overlap
+    touching = cap > 0
+    sliding = touching & (spring > 0.98 * cap)
+    sticking = touching & (spring < 0.9 * cap)
+    assert sliding.sum() >= 4 and sticking.sum() >= 40
+
+
+def test_forward_and_reverse_mode_agree(ad_grad):
+    jac = np.asarray(jax.jit(jax.jacfwd(shear_force))(jnp.asarray(THETA0)))
+    np.testing.assert_allclose(jac, ad_grad, rtol=1e-8)
+
+
+def test_vmap_of_gradients_equals_a_loop():
+    thetas = jnp.asarray(THETA0) * jnp.linspace(0.9, 1.1, 4)[:, None]
+    g = jax.jit(jax.grad(functools.partial(shear_force, n_steps=200)))
+    batched = jax.jit(jax.vmap(jax.grad(functools.partial(shear_force, n_steps=200))))(thetas)
+    looped = jnp.stack([g(t) for t in thetas])
+    np.testing.assert_allclose(batched, looped, rtol=1e-9)
+
+
+def test_checkpointed_reverse_mode_equals_plain():
+    state, cfg = settled_bed()
+
+    def f(theta, checkpoint):
+        params = to_params(theta, dj.make_params(kn=1e4))
+        s, rec = dj.rollout(state, params, cfg, 200, observe=lambda s, p: s.wall_force[0, 1], record_every=10, checkpoint=checkpoint)
+        return jnp.mean(rec)
+
+    plain = jax.grad(lambda t: f(t, False))(jnp.asarray(THETA0))
+    ckpt = jax.grad(lambda t: f(t, True))(jnp.asarray(THETA0))
+    np.testing.assert_allclose(ckpt, plain, rtol=1e-12)
