@@ -40,7 +40,7 @@ def setup(n, dtype, rebuild_every):
     dt = dj.stable_timestep(parts, params)
     lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
     walls = dj.box_walls((0.0, 0.0), (width, height + 1e-3), dtype=dtype)
-    cfg = dj.make_config(parts, dt, lo, hi, rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, walls=walls)
+    cfg = dj.make_config(parts, dt, lo, hi, rebuild="fixed", rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, walls=walls)
     # Size the cell capacity to the packing (the rebuild cost grows with it): measured
     # occupancy + 2. An overflow would be flagged, and the benchmark refuses flagged runs.
     cfg = cfg.replace(cell_capacity=max_cell_occupancy(packing["pos"], cfg) + 2)

@@ -41,6 +41,7 @@ class Diagnostics:
     max_cell_occupancy: the largest number of particles in one grid cell.
     max_wall_contacts: the largest number of particle-wall pairs within reach.
     max_displacement: float [m], the largest displacement since the last rebuild.
+    n_rebuilds: neighbour rebuilds done.
     """
 
     flags: jnp.ndarray
@@ -48,11 +49,12 @@ class Diagnostics:
     max_cell_occupancy: jnp.ndarray
     max_wall_contacts: jnp.ndarray
     max_displacement: jnp.ndarray
+    n_rebuilds: jnp.ndarray
 
     @staticmethod
     def zeros(dtype=jnp.float32) -> "Diagnostics":
         z = jnp.zeros((), jnp.int32)
-        return Diagnostics(z, z, z, z, jnp.zeros((), dtype))
+        return Diagnostics(z, z, z, z, jnp.zeros((), dtype), z)
 
     def merge(self, other: "Diagnostics") -> "Diagnostics":
         return Diagnostics(
@@ -61,6 +63,7 @@ class Diagnostics:
             jnp.maximum(self.max_cell_occupancy, other.max_cell_occupancy),
             jnp.maximum(self.max_wall_contacts, other.max_wall_contacts),
             jnp.maximum(self.max_displacement, other.max_displacement),
+            self.n_rebuilds + other.n_rebuilds,
         )
 
 

@@ -187,6 +187,7 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
         max_cell_occupancy=occupancy.astype(jnp.int32),
         max_wall_contacts=need_kw.astype(jnp.int32),
         max_displacement=jnp.zeros((), particles.pos.dtype),
+        n_rebuilds=jnp.ones((), jnp.int32),
     )
     return new, diag
 

@@ -1,10 +1,11 @@
 """Runs: a pure scan-based ``rollout`` and a chunked host driver ``run``.
 
-``rollout`` is jittable and differentiable (grad / jvp / vmap) end to end. Its schedule is
-fixed: a neighbour rebuild at every step number divisible by ``rebuild_every``, then that
-many steps (a nested scan, so ``vmap`` never turns a ``cond`` into a rebuild every step).
-Because the schedule depends only on the absolute step number, a run split into chunks at
-multiples of ``rebuild_every`` is the same run.
+``rollout`` is jittable and differentiable (grad / jvp / vmap) end to end. Two rebuild
+policies (``SimConfig.rebuild``): "adaptive" checks before every step whether the next step
+could carry a particle past skin/2 and rebuilds under a ``lax.cond`` only then; "fixed"
+rebuilds at every step number divisible by ``rebuild_every`` (a nested scan without cond, for
+``vmap``). Both decide from the state alone, so a run split into chunks (at multiples of
+``rebuild_every`` for "fixed") is the same run.
 
 ``run`` is the host driver: it validates the inputs, runs jitted chunks, checks the error
 flags once per chunk, raises :class:`~dem_jax.errors.SimulationError` (or, with ``grow=True``,
@@ -27,7 +28,7 @@ import numpy as np
 from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
 from .integrate import compute_forces
 from .integrate import step as verlet_step
-from .neighbors import rebuild
+from .neighbors import minimum_image_dx, rebuild
 from .params import ContactParams
 from .state import Particles, SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
@@ -59,9 +60,29 @@ def rebuild_state(state: SimState, config: SimConfig) -> SimState:
     return state.replace(contacts=contacts, diag=merged)
 
 
+def needs_rebuild(state: SimState, config: SimConfig):
+    """True when the next step could carry a particle past skin/2 from its last-build position.
+
+    The margin is two steps of travel at the current fastest speed.
+    """
+    p, ref = state.particles, state.contacts.ref_pos
+    dx = minimum_image_dx(p.pos[:, 0] - ref[:, 0], config)
+    dy = p.pos[:, 1] - ref[:, 1]
+    disp2 = jnp.max(jnp.where(p.active, dx * dx + dy * dy, 0.0))
+    speed2 = jnp.max(jnp.where(p.active, jnp.sum(p.vel**2, axis=1), 0.0))
+    return jnp.sqrt(disp2) + 2.0 * config.dt * jnp.sqrt(speed2) > 0.5 * config.skin
+
+
+def _adaptive_step(state, params, config):
+    state = jax.lax.cond(needs_rebuild(state, config), lambda s: rebuild_state(s, config), lambda s: s, state)
+    return verlet_step(state, params, config)
+
+
 def _steps(state, params, config, n):
+    step = _adaptive_step if config.rebuild == "adaptive" else verlet_step
+
     def body(s, _):
-        return verlet_step(s, params, config), None
+        return step(s, params, config), None
 
     return jax.lax.scan(body, state, None, length=n)[0]
 
@@ -77,19 +98,38 @@ def rollout(
 ):
     """Advance ``n_steps`` (a multiple of ``config.rebuild_every``). Pure and jittable.
 
+    With rebuild="adaptive" n_steps may be any multiple of record_every.
+
     Args:
       observe: ``observe(state, params) -> pytree`` recorded every ``record_every`` steps
-        (which must divide, or be a multiple of, ``rebuild_every``, and divide n_steps).
+        (which must divide n_steps and, with rebuild="fixed", divide or be a multiple of
+        ``rebuild_every``).
       checkpoint: wrap each rebuild block in ``jax.checkpoint`` (reverse-mode memory).
     Returns:
       (final state, records) with records stacked along a leading axis of
       n_steps // record_every (None without ``observe``).
     """
+    maybe_ckpt = jax.checkpoint if checkpoint else (lambda f: f)
+    if config.rebuild == "adaptive":
+        m = int(record_every or 1) if observe is not None else max(1, _divisor_near_sqrt(n_steps))
+        if n_steps % m:
+            raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
+
+        @maybe_ckpt
+        def segment(s):
+            return _steps(s, params, config, m)
+
+        def record(s, _):
+            s = segment(s)
+            return s, (observe(s, params) if observe is not None else None)
+
+        state, rec = jax.lax.scan(record, state, None, length=n_steps // m)
+        return state, rec
+
     ns = config.rebuild_every
     if n_steps % ns:
         raise ValueError(f"n_steps={n_steps} must be a multiple of SimConfig.rebuild_every={ns}")
     n_blocks = n_steps // ns
-    maybe_ckpt = jax.checkpoint if checkpoint else (lambda f: f)
 
     @maybe_ckpt
     def block(s):
@@ -123,6 +163,15 @@ def rollout(
     raise ValueError(
         f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}"
     )
+
+
+def _divisor_near_sqrt(n: int) -> int:
+    """The divisor of n closest to sqrt(n) (checkpoint segments of ~sqrt(T) steps)."""
+    best = 1
+    for d in range(1, int(math.isqrt(n)) + 1):
+        if n % d == 0:
+            best = d
+    return best
 
 
 @functools.lru_cache(maxsize=64)
@@ -230,10 +279,10 @@ def run(
         state = _compiled_init(config)(particles_or_state, walls, params)
         state, config = _check_init(state, params, config, grow, walls)
 
-    unit = math.lcm(config.rebuild_every, int(record_every or config.rebuild_every))
+    unit = math.lcm(config.step_unit, int(record_every or config.step_unit))
     if n_steps % unit:
         raise ValueError(f"n_steps={n_steps} must be a multiple of {unit} (rebuild_every and record_every)")
-    if int(state.step) % config.rebuild_every:
+    if int(state.step) % config.step_unit:
         raise ValueError(f"the state is at step {int(state.step)}, not a multiple of rebuild_every={config.rebuild_every}")
     if chunk_steps is None:
         chunk_steps = unit * max(1, (n_steps // unit) // 20)
@@ -272,7 +321,7 @@ def run(
     out = None
     if records:
         out = jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=0), *records)
-    m = int(record_every or config.rebuild_every)
+    m = int(record_every or config.step_unit)
     t_end = int(state.step) * config.dt
     times = t_end - config.dt * m * np.arange(len(np.atleast_1d(jax.tree_util.tree_leaves(out)[0])) if out is not None else 0)[::-1]
     return RunResult(state=state, records=out, config=config, times=times, wall_time=time.perf_counter() - t0)

@@ -201,7 +201,12 @@ class SimConfig:
       outside it sets ESCAPED.
     cell_size: [m] grid spacing, >= 2 * max radius + skin.
     skin: [m] neighbour-list margin; a particle may move skin/2 between rebuilds.
-    rebuild_every: steps between neighbour rebuilds (fixed schedule, cheap under vmap).
+    rebuild: "adaptive" (default): before each step, rebuild when some particle has moved so
+      far since the last build that the next step could take it past skin/2 (a ``lax.cond``:
+      rebuilds only as often as motion needs). "fixed": rebuild every ``rebuild_every`` steps
+      (a nested scan with no cond: use it under ``vmap``, where a cond would turn into a
+      rebuild every step). Either way a particle past skin/2 sets SKIN_EXCEEDED.
+    rebuild_every: steps between neighbour rebuilds with rebuild="fixed".
     max_neighbors: K, neighbour slots per particle.
     cell_capacity: particles one grid cell can hold.
     max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
@@ -214,6 +219,7 @@ class SimConfig:
     cell_size: float
     skin: float
     rebuild_every: int = 20
+    rebuild: str = "adaptive"
     max_neighbors: int = 8
     cell_capacity: int = 8
     max_wall_contacts: int = 256
@@ -230,6 +236,11 @@ class SimConfig:
                 f"{x1 - x0} m < 3 * cell_size = {3 * self.cell_size} m"
             )
         return nx, ny
+
+    @property
+    def step_unit(self) -> int:
+        """Run lengths must be multiples of this (the fixed rebuild block, or 1)."""
+        return self.rebuild_every if self.rebuild == "fixed" else 1
 
     @property
     def period_x(self) -> float:

@@ -145,6 +145,8 @@ def validate_config(config) -> None:
     for name in ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts"):
         if int(getattr(config, name)) < 1:
             raise ValueError(f"SimConfig.{name} must be >= 1; got {getattr(config, name)}")
+    if config.rebuild not in ("adaptive", "fixed"):
+        raise ValueError(f"SimConfig.rebuild must be 'adaptive' or 'fixed'; got {config.rebuild!r}")
     lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
     if lo.shape != (2,) or hi.shape != (2,) or np.any(hi <= lo):
         raise ValueError(f"SimConfig.domain_lo < domain_hi must hold in x and y; got {config.domain_lo}, {config.domain_hi}")
@@ -164,10 +166,10 @@ def validate_timestep(particles, params, config, allow_large_dt: bool = False) -
             "use dem_jax.stable_timestep(...) or pass allow_large_dt=True"
         )
     speed = np.linalg.norm(np.asarray(particles.vel), axis=1)[np.asarray(particles.active)].max()
-    travel = speed * config.dt * config.rebuild_every
+    travel = speed * config.dt * config.step_unit
     if travel > 0.5 * config.skin:
         raise ValueError(
-            f"SimConfig.rebuild_every={config.rebuild_every}: the fastest particle ({speed:.3g} m/s) "
+            f"SimConfig.rebuild_every={config.step_unit}: the fastest particle ({speed:.3g} m/s) "
             f"moves {travel:.3g} m between rebuilds, more than skin/2 = {0.5 * config.skin:.3g} m; "
             "lower rebuild_every or dt, or raise skin"
         )

@@ -27,7 +27,7 @@ def settled_bed():
     walls = dj.box_walls((0.0, 0.0), (0.01, 0.02))
     params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)
     dt = dj.stable_timestep(parts, params)
-    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.021), rebuild_every=10, skin=0.4e-3, walls=walls)
+    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.021), rebuild="fixed", rebuild_every=10, skin=0.4e-3, walls=walls)
     res = dj.run(parts, params, cfg, 6000, walls=walls)
     p = res.state.particles
     state = res.state.replace(particles=p.replace(vel=0 * p.vel, omega=0 * p.omega))
@@ -96,6 +96,22 @@ def test_vmap_of_gradients_equals_a_loop():
     batched = jax.jit(jax.vmap(jax.grad(functools.partial(shear_force, n_steps=200))))(thetas)
     looped = jnp.stack([g(t) for t in thetas])
     np.testing.assert_allclose(batched, looped, rtol=1e-9)
+
+
+def test_adaptive_policy_is_differentiable():
+    """The adaptive rebuild (a lax.cond) differentiates like the fixed schedule."""
+    state, cfg = settled_bed()
+    acfg = cfg.replace(rebuild="adaptive")
+
+    def f(theta, config):
+        params = to_params(theta, dj.make_params(kn=1e4))
+        walls = state.walls.replace(vel=state.walls.vel.at[0, 0].set(theta[6]))
+        _, rec = dj.rollout(state.replace(walls=walls), params, config, 400, observe=lambda s, p: s.wall_force[3, 1], record_every=10)
+        return jnp.mean(rec)
+
+    ga = jax.jit(jax.grad(lambda t: f(t, acfg)))(jnp.asarray(THETA0))
+    gf = jax.jit(jax.grad(lambda t: f(t, cfg)))(jnp.asarray(THETA0))
+    np.testing.assert_allclose(ga, gf, rtol=1e-6)
 
 
 def test_checkpointed_reverse_mode_equals_plain():

@@ -108,7 +108,7 @@ def test_too_fast_particle_is_caught():
     # A disc falling freely under strong gravity soon moves more than skin/2 per rebuild.
     parts = dj.make_discs([[0.01, 0.018]], 0.5e-3)
     params = dj.make_params(kn=1e4, gravity=(0.0, -500.0))
-    cfg = dj.make_config(parts, 1e-4, (0.0, 0.0), (0.02, 0.02), rebuild_every=50, skin=0.2e-3)
+    cfg = dj.make_config(parts, 1e-4, (0.0, 0.0), (0.02, 0.02), rebuild="fixed", rebuild_every=50, skin=0.2e-3)
     with pytest.raises(dj.SimulationError, match="SKIN_EXCEEDED"):
         dj.run(parts, params, cfg, 1000, walls=dj.box_walls((0.0, 0.0), (0.02, 0.02)), allow_large_dt=True)
 
@@ -140,3 +140,23 @@ def pair_springs(state):
     idx, xi = np.asarray(state.contacts.nbr_idx), np.asarray(state.contacts.nbr_xi)
     n = idx.shape[0]
     return {(i, int(j)): float(x) for i in range(n) for j, x in zip(idx[i], xi[i]) if j < n}
+
+
+def test_adaptive_rebuild_follows_the_motion():
+    """A falling, compacting bed: the fixed schedule misses contacts (flagged), the adaptive
+    policy rebuilds when needed, and equals a rebuild every step to round-off."""
+    parts = dj.generate.lattice_discs(jax.random.PRNGKey(4), 100, (0.0, 0.0), 0.01, 0.8e-3, 1.2e-3, gap=0.3)
+    params = dj.make_params(kn=1e4, mu=0.4, eps=0.4)
+    dt = dj.stable_timestep(parts, params)
+    walls = dj.box_walls((0.0, 0.0), (0.01, 0.03))
+    base = dict(skin=0.2e-3, walls=walls)
+    fixed = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.031), rebuild="fixed", rebuild_every=40, **base)
+    with pytest.raises(dj.SimulationError, match="SKIN_EXCEEDED"):
+        dj.run(parts, params, fixed, 4000, walls=walls)
+    adaptive = fixed.replace(rebuild="adaptive")
+    every = fixed.replace(rebuild_every=1)
+    a = dj.run(parts, params, adaptive, 4000, walls=walls, observe=settle_obs, record_every=100)
+    b = dj.run(parts, params, every, 4000, walls=walls, observe=settle_obs, record_every=100)
+    np.testing.assert_allclose(a.records["pos"], b.records["pos"], rtol=0, atol=1e-9)
+    n_rebuilds = int(a.state.diag.n_rebuilds)
+    assert 10 < n_rebuilds < 4000 / 4  # it rebuilt, but far less often than every step

@@ -18,7 +18,7 @@ def small_bed():
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(0), 60, (0.0, 0.0), 0.01, 0.8e-3, 1.2e-3)
     params = dj.make_params(kn=1e4, mu=0.5, eps=0.5)
     dt = dj.stable_timestep(parts, params)
-    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.02), rebuild_every=5, skin=0.3e-3)
+    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (0.011, 0.02), rebuild="fixed", rebuild_every=5, skin=0.3e-3)
     return parts, dj.box_walls((0.0, 0.0), (0.01, 0.02)), params, cfg
 
 

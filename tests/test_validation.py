@@ -71,6 +71,8 @@ def test_timestep_above_the_rule():
 
 def test_bad_config_and_walls():
     parts, params, cfg = ok_inputs()
+    with pytest.raises(ValueError, match=r"SimConfig\.rebuild must be"):
+        run(cfg=cfg.replace(rebuild="sometimes"))
     with pytest.raises(ValueError, match=r"SimConfig\.max_neighbors"):
         run(cfg=cfg.replace(max_neighbors=0))
     with pytest.raises(ValueError, match=r"SimConfig\.cell_size"):
@@ -80,7 +82,7 @@ def test_bad_config_and_walls():
     with pytest.raises(ValueError, match=r"Particles\.material"):
         run(parts=dj.make_discs([[0.002, 0.002], [0.005, 0.002]], 1e-3, material=[0, 3]))
     with pytest.raises(ValueError, match=r"n_steps=25 must be a multiple"):
-        dj.run(parts, params, cfg.replace(rebuild_every=10), 25)
+        dj.run(parts, params, cfg.replace(rebuild="fixed", rebuild_every=10), 25)
 
 
 def test_too_fast_at_the_door():
