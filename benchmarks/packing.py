@@ -15,13 +15,27 @@ import numpy as np
 import dem_jax as dj
 
 D_MIN, D_MAX = 0.75e-3, 1.5e-3
-KN = 1e4
+KN = 1e5  # the benchmark stiffness [N/m]: overlaps of ~1 % at the bottom of the tallest bed
+KN_FILL = 1e4  # softer stiffness for the fall (fewer steps), relaxed to KN afterwards
 CACHE = pathlib.Path(os.environ.get("DEM_JAX_CACHE", pathlib.Path.home() / ".cache" / "dem-jax"))
 
 
 def box_for(n):
     width = np.sqrt(n) * 1.2 * D_MAX
     return width
+
+
+# Beds this large are tiled from four copies of a settled quarter, side by side in x (each copy
+# rests against its own wall line, so the seams have at most wall-scale overlaps): settling
+# them from scratch would take about an hour on a 2-core machine.
+TILED = {64000: 16000}
+
+
+def _tiled(n, seed, verbose):
+    quarter, width, height = settled_packing(TILED[n], seed, verbose)
+    pos = np.concatenate([quarter["pos"] + [k * width, 0.0] for k in range(n // TILED[n])])
+    radius = np.tile(quarter["radius"], n // TILED[n])
+    return dict(pos=pos, radius=radius), width * (n // TILED[n]), height
 
 
 def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int = 200):
@@ -35,26 +49,31 @@ def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int
     if path.exists():
         d = np.load(path)
         return dict(pos=d["pos"], radius=d["radius"]), float(d["width"]), float(d["height"])
+    if n in TILED:
+        return _tiled(n, seed, verbose)
     width = box_for(n)
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(seed), n, (0.0, 0.0), width, D_MIN, D_MAX, gap=0.02)
     top = float(np.max(parts.pos[:, 1])) + D_MAX
-    params = dj.make_params(kn=KN, mu=0.3, eps=0.3)
-    dt = dj.stable_timestep(parts, params)
     walls = dj.box_walls((0.0, 0.0), (width, top))
-    cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (width + 1e-3, top + 1e-3), rebuild_every=5, skin=0.5e-3, walls=walls)
-    state = dj.run(parts, params, cfg, 5, walls=walls, grow=True)
-    cfg = state.config
-    state = state.state
-    for cycle in range(max_cycles):
-        res = dj.run(state, params, cfg, 400, grow=True)
-        cfg = res.config
-        p = res.state.particles
-        vmax = float(np.max(np.linalg.norm(np.asarray(p.vel), axis=1)))
-        if verbose and cycle % 10 == 0:
-            print(f"  N={n} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
-        state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
-        if vmax < 2e-3:
-            break
+    state, cfg = None, None
+    for kn in (KN_FILL, KN):  # fall soft, then stiffen: the overlaps relax elastically
+        params = dj.make_params(kn=kn, mu=0.3, eps=0.3)
+        dt = dj.stable_timestep(parts, params)
+        cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (width + 1e-3, top + 1e-3), skin=0.5e-3, walls=walls)
+        if state is None:
+            state = dj.run(parts, params, cfg, 5, walls=walls, grow=True).state
+        cycle_steps = int(round(0.012 / dt))
+        for cycle in range(max_cycles):
+            res = dj.run(state, params, cfg, cycle_steps, grow=True, max_overlap=1.0)
+            cfg = res.config
+            p = res.state.particles
+            vmax = float(np.max(np.linalg.norm(np.asarray(p.vel), axis=1)))
+            if verbose and cycle % 10 == 0:
+                print(f"  N={n} kn={kn:g} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
+            state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
+            if vmax < 2e-3:
+                break
+        parts = state.particles
     p = state.particles
     pos, radius = np.asarray(p.pos, np.float64), np.asarray(p.radius, np.float64)
     height = float(np.max(pos[:, 1] + radius))

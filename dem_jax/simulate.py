@@ -188,30 +188,19 @@ def _compiled_init(config: SimConfig):
 
 
 def resize(state: SimState, config: SimConfig) -> SimState:
-    """Re-allocate the contact slots of ``state`` for a config with other capacities.
+    """Re-allocate the contact slots of ``state`` to the capacities of ``config``.
 
-    The tangential history of every persisting pair is kept: the slots are widened with
-    empty entries, then a rebuild re-matches partners by id.
+    A rebuild into slot arrays of the new sizes; the tangential history of every persisting
+    pair is matched by partner id (history matching works across widths). If the new
+    capacities are too small, the returned state carries the overflow flags.
     """
-    old = state.contacts
-    n, s = state.particles.n, state.walls.n
-    k = max(config.max_neighbors, old.nbr_idx.shape[1])
-    mw = max(config.max_wall_contacts, old.wall_xi.shape[0])
+    contacts, diag = jax.jit(lambda p, w, c: rebuild(p, w, c, config))(state.particles, state.walls, state.contacts)
+    return state.replace(contacts=contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))
 
-    def widen(a, width, fill):
-        pad = [(0, 0)] * a.ndim
-        pad[-1] = (0, width - a.shape[-1])
-        return jnp.pad(a, pad, constant_values=fill)
 
-    contacts = old.replace(
-        nbr_idx=widen(old.nbr_idx, k, n),
-        nbr_xi=widen(old.nbr_xi, k, 0),
-        wall_pid=widen(old.wall_pid, mw, n),
-        wall_sid=widen(old.wall_sid, mw, s),
-        wall_xi=widen(old.wall_xi, mw, 0),
-    )
-    new_contacts, diag = jax.jit(lambda p, w, c: rebuild(p, w, c, config))(state.particles, state.walls, contacts)
-    return state.replace(contacts=new_contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))
+def _shapes_match(state: SimState, config: SimConfig) -> bool:
+    c = state.contacts
+    return c.nbr_idx.shape[1] == config.max_neighbors and c.wall_xi.shape[0] == config.max_wall_contacts
 
 
 @dataclasses.dataclass
@@ -271,6 +260,9 @@ def run(
     if isinstance(particles_or_state, SimState):
         state = particles_or_state
         validate_all(state.particles, state.walls, params, config, allow_large_dt, max_overlap=float("inf"))
+        if not _shapes_match(state, config):  # e.g. a state from a run that grew
+            state = resize(state, config)
+            state, config = _check_init(state, params, config, grow, state.walls)
     else:
         from .state import no_walls
 
@@ -337,4 +329,4 @@ def _check_init(state, params, config, grow, walls):
         if not grow:
             raise SimulationError(message, flags, needed)
         config = _grown(config, needed)
-        state = _compiled_init(config)(state.particles, walls, params)
+        state = resize(state, config)

@@ -160,3 +160,19 @@ def test_adaptive_rebuild_follows_the_motion():
     np.testing.assert_allclose(a.records["pos"], b.records["pos"], rtol=0, atol=1e-9)
     n_rebuilds = int(a.state.diag.n_rebuilds)
     assert 10 < n_rebuilds < 4000 / 4  # it rebuilt, but far less often than every step
+
+
+def test_continuing_a_grown_state_under_another_config():
+    parts = dj.generate.lattice_discs(jax.random.PRNGKey(6), 64, (0.0, 0.0), 0.01, 1.2e-3, 1.2e-3, gap=0.0)
+    params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)
+    walls = dj.box_walls((0.0, 0.0), (0.01, 0.02))
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.021), max_neighbors=2, walls=walls)
+    grown = dj.run(parts, params, cfg, 100, walls=walls, grow=True)
+    assert grown.config.max_neighbors > 2
+    # continue with the original (too small) config: refused with the value needed ...
+    with pytest.raises(dj.SimulationError, match="max_neighbors=2 but"):
+        dj.run(grown.state, params, cfg, 100)
+    # ... or re-allocated to a config that fits, springs kept
+    wide = cfg.replace(max_neighbors=grown.config.max_neighbors + 4)
+    res = dj.run(grown.state, params, wide, 100)
+    assert res.state.contacts.nbr_idx.shape[1] == wide.max_neighbors
