@@ -87,6 +87,28 @@ def _steps(state, params, config, n):
     return jax.lax.scan(body, state, None, length=n)[0]
 
 
+def _scan_units(unit, state, n_units: int, checkpoint: bool):
+    """Apply ``unit(s) -> (s, y)`` n_units times; stack the y.
+
+    With ``checkpoint``, two levels of ``jax.checkpoint``: ~sqrt(n_units) groups, each saving
+    only its input state, of checkpointed units. Reverse mode then holds about
+    (groups + units per group) states plus the residuals of one unit: memory grows like
+    sqrt(T) instead of T, for one extra forward pass.
+    """
+    if not checkpoint:
+        return jax.lax.scan(lambda s, _: unit(s), state, None, length=n_units)
+    groups = _divisor_near_sqrt(n_units)
+    per_group = n_units // groups
+    unit_ck = jax.checkpoint(unit)
+
+    @jax.checkpoint
+    def group(s):
+        return jax.lax.scan(lambda c, _: unit_ck(c), s, None, length=per_group)
+
+    state, ys = jax.lax.scan(lambda s, _: group(s), state, None, length=groups)
+    return state, jax.tree_util.tree_map(lambda a: a.reshape((n_units,) + a.shape[2:]), ys)
+
+
 def rollout(
     state: SimState,
     params: ContactParams,
@@ -96,73 +118,61 @@ def rollout(
     record_every: Optional[int] = None,
     checkpoint: bool = False,
 ):
-    """Advance ``n_steps`` (a multiple of ``config.rebuild_every``). Pure and jittable.
+    """Advance ``n_steps``. Pure and jittable.
 
-    With rebuild="adaptive" n_steps may be any multiple of record_every.
+    With rebuild="fixed" n_steps must be a multiple of ``config.rebuild_every``.
 
     Args:
       observe: ``observe(state, params) -> pytree`` recorded every ``record_every`` steps
         (which must divide n_steps and, with rebuild="fixed", divide or be a multiple of
-        ``rebuild_every``).
-      checkpoint: wrap each rebuild block in ``jax.checkpoint`` (reverse-mode memory).
+        ``rebuild_every``). Default record_every: 1 (adaptive) or rebuild_every (fixed).
+      checkpoint: nested ``jax.checkpoint`` so that reverse-mode memory grows like sqrt(T)
+        (see :func:`_scan_units`); forward results are identical.
     Returns:
       (final state, records) with records stacked along a leading axis of
       n_steps // record_every (None without ``observe``).
     """
-    maybe_ckpt = jax.checkpoint if checkpoint else (lambda f: f)
+    obs = observe if observe is not None else (lambda s, p: None)
     if config.rebuild == "adaptive":
-        m = int(record_every or 1) if observe is not None else max(1, _divisor_near_sqrt(n_steps))
+        m = int(record_every or 1) if observe is not None else _divisor_near_sqrt(n_steps)
         if n_steps % m:
             raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
 
-        @maybe_ckpt
-        def segment(s):
-            return _steps(s, params, config, m)
+        def unit(s):
+            s = _steps(s, params, config, m)
+            return s, obs(s, params)
 
-        def record(s, _):
-            s = segment(s)
-            return s, (observe(s, params) if observe is not None else None)
-
-        state, rec = jax.lax.scan(record, state, None, length=n_steps // m)
-        return state, rec
+        return _scan_units(unit, state, n_steps // m, checkpoint)
 
     ns = config.rebuild_every
     if n_steps % ns:
         raise ValueError(f"n_steps={n_steps} must be a multiple of SimConfig.rebuild_every={ns}")
-    n_blocks = n_steps // ns
+    m = int(record_every or ns) if observe is not None else ns
+    if n_steps % m:
+        raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
 
-    @maybe_ckpt
     def block(s):
         return _steps(rebuild_state(s, config), params, config, ns)
 
-    if observe is None:
-        return jax.lax.scan(lambda s, _: (block(s), None), state, None, length=n_blocks)[0], None
-
-    m = int(record_every or ns)
-    if n_steps % m:
-        raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
-    if m % ns == 0:
-        def record(s, _):
+    if m % ns == 0:  # a record every few rebuild blocks
+        def unit(s):
             s = jax.lax.scan(lambda c, _: (block(c), None), s, None, length=m // ns)[0]
-            return s, observe(s, params)
+            return s, obs(s, params)
 
-        return jax.lax.scan(record, state, None, length=n_steps // m)
-    if ns % m == 0:
-        @maybe_ckpt
-        def block_rec(s):
+        return _scan_units(unit, state, n_steps // m, checkpoint)
+    if ns % m == 0:  # several records inside each rebuild block
+        def unit(s):
             s = rebuild_state(s, config)
 
             def sub(c, _):
                 c = _steps(c, params, config, m)
-                return c, observe(c, params)
+                return c, obs(c, params)
 
             return jax.lax.scan(sub, s, None, length=ns // m)
 
-        state, rec = jax.lax.scan(lambda s, _: block_rec(s), state, None, length=n_blocks)
+        state, rec = _scan_units(unit, state, n_steps // ns, checkpoint)
         return state, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), rec)
-    raise ValueError(
-        f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}"
-    )
+    raise ValueError(f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}")
 
 
 def _divisor_near_sqrt(n: int) -> int:

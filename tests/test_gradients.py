@@ -124,4 +124,4 @@ def test_checkpointed_reverse_mode_equals_plain():
 
     plain = jax.grad(lambda t: f(t, False))(jnp.asarray(THETA0))
     ckpt = jax.grad(lambda t: f(t, True))(jnp.asarray(THETA0))
-    np.testing.assert_allclose(ckpt, plain, rtol=1e-12)
+    np.testing.assert_allclose(ckpt, plain, rtol=1e-9)  # recomputation fuses differently: round-off only
