@@ -125,3 +125,10 @@ def test_checkpointed_reverse_mode_equals_plain():
     plain = jax.grad(lambda t: f(t, False))(jnp.asarray(THETA0))
     ckpt = jax.grad(lambda t: f(t, True))(jnp.asarray(THETA0))
     np.testing.assert_allclose(ckpt, plain, rtol=1e-9)  # recomputation fuses differently: round-off only
+
+
+def test_gradient_is_finite_after_1e5_steps():
+    """Forward mode (O(1) memory) through 10^5 steps of the sheared bed."""
+    f = functools.partial(shear_force, n_steps=100_000)
+    jac = np.asarray(jax.jit(jax.jacfwd(lambda mu_eps: f(jnp.asarray(THETA0).at[:2].set(mu_eps))))(jnp.asarray(THETA0[:2])))
+    assert np.all(np.isfinite(jac)) and np.all(jac != 0)
