@@ -132,3 +132,26 @@ def test_gradient_is_finite_after_1e5_steps():
     f = functools.partial(shear_force, n_steps=100_000)
     jac = np.asarray(jax.jit(jax.jacfwd(lambda mu_eps: f(jnp.asarray(THETA0).at[:2].set(mu_eps))))(jnp.asarray(THETA0[:2])))
     assert np.all(np.isfinite(jac)) and np.all(jac != 0)
+
+
+def test_gradient_hygiene_at_degenerate_points():
+    """No NaN/inf at eps -> 1, at exactly touching contacts, at zero relative velocity,
+    and with padding rows present."""
+    r = 1e-3
+    pos = [[0.004, r], [0.004 + 2 * r, r], [0.008, 0.005], [0.0, 0.0]]  # pair 0-1 exactly touching
+    parts = dj.make_discs(pos, r, active=[True, True, True, False])  # row 3 is padding
+    walls = dj.box_walls((-0.001, 0.0), (0.012, 0.01))
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.5)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-0.002, -0.001), (0.013, 0.011), walls=walls)
+    state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
+
+    def f(theta):
+        mu, eps = theta
+        p = params.replace(mu=jnp.full((1, 1), mu), eps=jnp.full((1, 1), eps), mu_wall=jnp.full((1, 1), mu), eps_wall=jnp.full((1, 1), eps))
+        s, rec = dj.rollout(state, p, cfg, 50, observe=lambda s, q: s.wall_force[0, 1], record_every=10)
+        return jnp.mean(rec) + jnp.sum(s.particles.pos)
+
+    grad = jax.jit(jax.grad(f))
+    for theta in ([0.5, 1.0], [0.0, 0.5], [0.5, 1.0 - 1e-12]):
+        g = np.asarray(grad(jnp.asarray(theta)))
+        assert np.all(np.isfinite(g)), theta
