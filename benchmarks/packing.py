@@ -33,9 +33,16 @@ TILED = {64000: 16000}
 
 def _tiled(n, seed, verbose):
     quarter, width, height = settled_packing(TILED[n], seed, verbose)
-    pos = np.concatenate([quarter["pos"] + [k * width, 0.0] for k in range(n // TILED[n])])
-    radius = np.tile(quarter["radius"], n // TILED[n])
-    return dict(pos=pos, radius=radius), width * (n // TILED[n]), height
+    k = n // TILED[n]
+    pos = np.concatenate([quarter["pos"] + [i * width, 0.0] for i in range(k)])
+    parts = dj.make_discs(pos, np.tile(quarter["radius"], k))
+    walls = dj.box_walls((0.0, 0.0), (k * width, height + D_MAX))
+    params = dj.make_params(kn=KN, mu=0.3, eps=0.3)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (k * width + 1e-3, height + D_MAX + 1e-3),
+                         skin=0.5e-3, walls=walls)
+    state = dj.run(parts, params, cfg, 5, walls=walls, grow=True, max_overlap=1.0)
+    state = _quench(state.state, params, state.config, n, verbose)  # the seams relax
+    return _save(n, seed, state.particles, k * width)
 
 
 def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int = 200):
@@ -55,26 +62,36 @@ def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(seed), n, (0.0, 0.0), width, D_MIN, D_MAX, gap=0.02)
     top = float(np.max(parts.pos[:, 1])) + D_MAX
     walls = dj.box_walls((0.0, 0.0), (width, top))
-    state, cfg = None, None
+    state = None
     for kn in (KN_FILL, KN):  # fall soft, then stiffen: the overlaps relax elastically
         params = dj.make_params(kn=kn, mu=0.3, eps=0.3)
-        dt = dj.stable_timestep(parts, params)
-        cfg = dj.make_config(parts, dt, (-1e-3, -1e-3), (width + 1e-3, top + 1e-3), skin=0.5e-3, walls=walls)
+        cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (width + 1e-3, top + 1e-3),
+                             skin=0.5e-3, walls=walls)
         if state is None:
             state = dj.run(parts, params, cfg, 5, walls=walls, grow=True).state
-        cycle_steps = int(round(0.012 / dt))
-        for cycle in range(max_cycles):
-            res = dj.run(state, params, cfg, cycle_steps, grow=True, max_overlap=1.0)
-            cfg = res.config
-            p = res.state.particles
-            vmax = float(np.max(np.linalg.norm(np.asarray(p.vel), axis=1)))
-            if verbose and cycle % 10 == 0:
-                print(f"  N={n} kn={kn:g} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
-            state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
-            if vmax < 2e-3:
-                break
+        state = _quench(state, params, cfg, n, verbose, max_cycles)
         parts = state.particles
-    p = state.particles
+    return _save(n, seed, state.particles, width)
+
+
+def _quench(state, params, cfg, n, verbose, max_cycles=200):
+    """Cycles of ~12 ms of motion, each followed by zeroing every velocity, until still."""
+    cycle_steps = int(round(0.012 / cfg.dt))
+    for cycle in range(max_cycles):
+        res = dj.run(state, params, cfg, cycle_steps, grow=True, max_overlap=1.0)
+        cfg = res.config
+        p = res.state.particles
+        vmax = float(np.max(np.linalg.norm(np.asarray(p.vel), axis=1)))
+        if verbose and cycle % 10 == 0:
+            print(f"  N={n} kn={float(params.kn):g} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
+        state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
+        if vmax < 2e-3:
+            break
+    return state
+
+
+def _save(n, seed, p, width):
+    path = CACHE / f"packing_{n}_{seed}.npz"
     pos, radius = np.asarray(p.pos, np.float64), np.asarray(p.radius, np.float64)
     height = float(np.max(pos[:, 1] + radius))
     CACHE.mkdir(parents=True, exist_ok=True)

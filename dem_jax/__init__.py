@@ -20,6 +20,7 @@ from .timestep import collision_time, shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
+    "generate", "measure",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",

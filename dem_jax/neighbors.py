@@ -19,7 +19,6 @@ old slot (matched by partner id); new pairs start at zero.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from .errors import Diagnostics, ErrorCode

@@ -197,6 +197,11 @@ def _compiled_init(config: SimConfig):
     return jax.jit(lambda p, w, prm: init_state(p, w, prm, config))
 
 
+@functools.lru_cache(maxsize=64)
+def _compiled_rebuild(config: SimConfig):
+    return jax.jit(lambda p, w, c: rebuild(p, w, c, config))
+
+
 def resize(state: SimState, config: SimConfig) -> SimState:
     """Re-allocate the contact slots of ``state`` to the capacities of ``config``.
 
@@ -204,7 +209,7 @@ def resize(state: SimState, config: SimConfig) -> SimState:
     pair is matched by partner id (history matching works across widths). If the new
     capacities are too small, the returned state carries the overflow flags.
     """
-    contacts, diag = jax.jit(lambda p, w, c: rebuild(p, w, c, config))(state.particles, state.walls, state.contacts)
+    contacts, diag = _compiled_rebuild(config)(state.particles, state.walls, state.contacts)
     return state.replace(contacts=contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))
 
 
@@ -272,14 +277,14 @@ def run(
         validate_all(state.particles, state.walls, params, config, allow_large_dt, max_overlap=float("inf"))
         if not _shapes_match(state, config):  # e.g. a state from a run that grew
             state = resize(state, config)
-            state, config = _check_init(state, params, config, grow, state.walls)
+            state, config = _check_init(state, config, grow)
     else:
         from .state import no_walls
 
         walls = no_walls(particles_or_state.pos.dtype) if walls is None else walls
         validate_all(particles_or_state, walls, params, config, allow_large_dt, max_overlap)
         state = _compiled_init(config)(particles_or_state, walls, params)
-        state, config = _check_init(state, params, config, grow, walls)
+        state, config = _check_init(state, config, grow)
 
     unit = math.lcm(config.step_unit, int(record_every or config.step_unit))
     if n_steps % unit:
@@ -320,16 +325,16 @@ def run(
     finally:
         if bar is not None:
             bar.close()
-    out = None
+    out, times = None, np.zeros(0)
     if records:
         out = jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=0), *records)
-    m = int(record_every or config.step_unit)
-    t_end = int(state.step) * config.dt
-    times = t_end - config.dt * m * np.arange(len(np.atleast_1d(jax.tree_util.tree_leaves(out)[0])) if out is not None else 0)[::-1]
+        n_rec = jax.tree_util.tree_leaves(out)[0].shape[0]
+        m = int(record_every or config.step_unit)
+        times = config.dt * (int(state.step) - m * np.arange(n_rec)[::-1])
     return RunResult(state=state, records=out, config=config, times=times, wall_time=time.perf_counter() - t0)
 
 
-def _check_init(state, params, config, grow, walls):
+def _check_init(state, config, grow):
     """Capacity flags from the very first build: grow or raise before any step."""
     while True:
         flags = ErrorCode(int(state.diag.flags))

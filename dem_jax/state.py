@@ -92,11 +92,16 @@ def make_discs(
 
 @pytree_dataclass
 class Walls:
-    """Straight wall segments from a to b, with rigid velocity.
+    """Straight wall segments from a to b.
+
+    ``vel`` and ``omega`` are the *surface* velocity the contact law sees (a conveyor belt, a
+    floor sliding along itself, a spinning drum shell); the geometry itself does not move
+    during a run. Moving objects (poses updated by prescribed or force-controlled motion)
+    come with the boundary-objects issue.
 
     a, b: (S, 2) [m] end points in the world frame.
-    vel: (S, 2) [m/s] translational velocity of the segment.
-    omega: (S,) [rad/s] angular velocity of the segment about ``center``.
+    vel: (S, 2) [m/s] translational surface velocity of the segment.
+    omega: (S,) [rad/s] angular surface velocity of the segment about ``center``.
     center: (S, 2) [m] centre of rotation; the wall velocity at a point q is
       ``vel + omega x (q - center)``.
     material: (S,) int32 wall-material index into ContactParams.mu_wall / eps_wall.
