@@ -1,13 +1,204 @@
-"""Particle generation. So far: sizes on a lattice inside a rectangle, for tests and
-benchmarks. Size distributions, groups and polygon fills come with issue 4.
+"""Particle generation: size distributions, polygon fills, lattice fills (seed, section 2:
+"groups ... made from multiple independent subgroups, whose diameters, densities ... and
+material properties can be independently specified according to selected probability
+distributions ... constant, uniformly distributed or normally distributed, ... Ross and
+Rambler [Rosin-Rammler]. Packed particle microstructures are built by filling user-specified
+polygons with these particles.")
+
+Randomness only through explicit ``jax.random`` keys; the same key gives the same particles.
+Fills run on the host (numpy) before a simulation; they are not traced.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from typing import Optional, Sequence
+
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .state import Particles, make_discs
+
+
+@dataclasses.dataclass(frozen=True)
+class SizeDistribution:
+    """A diameter distribution [m].
+
+    kind: "constant" (a), "uniform" (a = d_min, b = d_max), "normal" (a = mean, b = std,
+    clipped to [lo, hi] by truncation), "rosin_rammler" (a = d63, the diameter below which
+    63.2 % of the particles lie by number, b = spread exponent n; F(d) = 1 - exp(-(d/a)^b),
+    truncated to [lo, hi]).
+    """
+
+    kind: str
+    a: float
+    b: float = 0.0
+    lo: float = 0.0
+    hi: float = math.inf
+
+    def __post_init__(self):
+        kinds = ("constant", "uniform", "normal", "rosin_rammler")
+        if self.kind not in kinds:
+            raise ValueError(f"SizeDistribution.kind must be one of {kinds}; got {self.kind!r}")
+        if not self.a > 0:
+            raise ValueError(f"SizeDistribution.a must be > 0 [m]; got {self.a}")
+        if self.kind == "uniform" and not self.b > self.a:
+            raise ValueError(f"SizeDistribution uniform: d_max (b={self.b}) must exceed d_min (a={self.a})")
+        if self.kind in ("normal", "rosin_rammler") and not self.b > 0:
+            raise ValueError(f"SizeDistribution {self.kind}: b must be > 0; got {self.b}")
+        if self.kind == "normal" and not self.lo > 0 and math.isinf(self.hi):
+            object.__setattr__(self, "lo", max(1e-12, self.a - 3 * self.b))
+        if not self.hi > self.lo:
+            raise ValueError(f"SizeDistribution: hi={self.hi} must exceed lo={self.lo}")
+
+    @property
+    def d_max(self) -> float:
+        if self.kind == "constant":
+            return self.a
+        if self.kind == "uniform":
+            return self.b
+        return self.hi if math.isfinite(self.hi) else (self.a + 6 * self.b if self.kind == "normal" else self.a * 10)
+
+    def sample(self, key, n: int) -> np.ndarray:
+        """n diameters [m] (numpy float64)."""
+        if self.kind == "constant":
+            return np.full(n, self.a)
+        if self.kind == "uniform":
+            return np.asarray(jax.random.uniform(key, (n,), jnp.float32, self.a, self.b), np.float64)
+        if self.kind == "normal":
+            z = jax.random.truncated_normal(key, (self.lo - self.a) / self.b, (self.hi - self.a) / self.b, (n,))
+            return self.a + self.b * np.asarray(z, np.float64)
+        # Rosin-Rammler: F(d) = 1 - exp(-(d / d63)^n), sampled by inversion within [lo, hi]
+        cdf = lambda d: 1.0 - math.exp(-((d / self.a) ** self.b)) if math.isfinite(d) else 1.0
+        u = np.asarray(jax.random.uniform(key, (n,), minval=cdf(self.lo), maxval=cdf(self.hi)), np.float64)
+        return self.a * (-np.log1p(-u)) ** (1.0 / self.b)
+
+
+def constant(d):
+    return SizeDistribution("constant", d)
+
+
+def uniform(d_min, d_max):
+    return SizeDistribution("uniform", d_min, d_max)
+
+
+def normal(mean, std, lo=0.0, hi=math.inf):
+    return SizeDistribution("normal", mean, std, lo, hi)
+
+
+def rosin_rammler(d63, spread, lo=0.0, hi=math.inf):
+    return SizeDistribution("rosin_rammler", d63, spread, lo, hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class Subgroup:
+    """Part of a particle group: ``fraction`` of the group's particles (by number)."""
+
+    sizes: SizeDistribution
+    fraction: float = 1.0
+    density: float = 2500.0  # [kg/m^3]
+    material: int = 0
+
+
+def _inside_polygon(p, poly):
+    """Even-odd rule; p (M, 2), poly (P, 2) -> (M,) bool."""
+    x, y = p[:, 0:1], p[:, 1:2]
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    crosses = ((y0 <= y) != (y1 <= y)) & (x < x0 + (y - y0) * (x1 - x0) / np.where(y1 != y0, y1 - y0, 1e-300))
+    return np.sum(crosses, axis=1) % 2 == 1
+
+
+def _edge_distance(p, poly):
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    e = b - a
+    t = np.clip(np.einsum("mpk,pk->mp", p[:, None, :] - a[None], e) / np.sum(e * e, 1), 0, 1)
+    q = a[None] + t[..., None] * e[None]
+    return np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)
+
+
+def fill_polygon(
+    key,
+    polygon,
+    groups: Sequence[Subgroup],
+    count: Optional[int] = None,
+    area_fraction: Optional[float] = None,
+    max_tries: int = 200,
+    dtype=None,
+) -> Particles:
+    """Fill a polygon with discs drawn from ``groups``, with no overlaps (random sequential
+    addition, largest first, against the other discs and the polygon's edges).
+
+    Args:
+      key: jax.random key. polygon: (P, 2) [m] vertices in order.
+      groups: subgroups whose ``fraction`` (by number) sum to 1.
+      count: number of discs; or area_fraction: the target solid fraction of the polygon.
+      max_tries: random positions tried per disc before the fill is declared full.
+    Raises:
+      ValueError naming the argument when the target cannot be met (random sequential
+      addition jams near an area fraction of 0.55; denser beds are made by settling).
+    """
+    poly = np.asarray(polygon, np.float64)
+    if poly.ndim != 2 or poly.shape[0] < 3 or poly.shape[1] != 2:
+        raise ValueError(f"fill_polygon: polygon must be (P >= 3, 2); got shape {poly.shape}")
+    area = 0.5 * abs(np.dot(poly[:, 0], np.roll(poly[:, 1], -1)) - np.dot(poly[:, 1], np.roll(poly[:, 0], -1)))
+    fractions = np.array([g.fraction for g in groups], np.float64)
+    if np.any(fractions < 0) or not np.isclose(fractions.sum(), 1.0):
+        raise ValueError(f"fill_polygon: Subgroup fractions must be >= 0 and sum to 1; got {fractions.tolist()}")
+    if (count is None) == (area_fraction is None):
+        raise ValueError("fill_polygon: give exactly one of count and area_fraction")
+    if area_fraction is not None and not 0 < area_fraction < 1:
+        raise ValueError(f"fill_polygon: area_fraction must lie in (0, 1); got {area_fraction}")
+
+    k_sizes, k_pos = jax.random.split(key)
+    keys = jax.random.split(k_sizes, len(groups))
+    if count is None:  # estimate from the mean disc area, then trim to the target fraction
+        mean_area = sum(f * np.mean(np.pi / 4 * g.sizes.sample(k, 4096) ** 2) for f, g, k in zip(fractions, groups, keys))
+        count = int(math.ceil(1.2 * area_fraction * area / mean_area)) + 8
+    counts = np.floor(fractions * count).astype(int)
+    counts[np.argmax(fractions)] += count - counts.sum()
+    d = np.concatenate([g.sizes.sample(k, c) for g, k, c in zip(groups, keys, counts)])
+    dens = np.concatenate([np.full(c, g.density) for g, c in zip(groups, counts)])
+    mat = np.concatenate([np.full(c, g.material) for g, c in zip(groups, counts)])
+    if area_fraction is not None:  # keep the first discs (in a random order) up to the target area
+        perm = np.asarray(jax.random.permutation(k_pos, len(d)))
+        d, dens, mat = d[perm], dens[perm], mat[perm]
+        keep = np.searchsorted(np.cumsum(np.pi / 4 * d**2), area_fraction * area) + 1
+        d, dens, mat = d[:keep], dens[:keep], mat[:keep]
+    order = np.argsort(-d, kind="stable")
+    d, dens, mat = d[order], dens[order], mat[order]
+
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(k_pos) if hasattr(jax.random, "key_data") else k_pos).ravel())
+    lo, hi = poly.min(0), poly.max(0)
+    cell = d.max()
+    grid: dict = {}
+    placed = np.zeros((len(d), 2))
+    for i, di in enumerate(d):
+        r = di / 2
+        for _ in range(max(1, max_tries // 20)):
+            cand = rng.uniform(lo + r, hi - r, (20, 2))
+            ok = _inside_polygon(cand, poly) & (_edge_distance(cand, poly) >= r)
+            for c in cand[ok]:
+                gx, gy = int((c[0] - lo[0]) // cell), int((c[1] - lo[1]) // cell)
+                near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in grid.get((gx + dx, gy + dy), ())]
+                if not near or np.all(np.linalg.norm(placed[near] - c, axis=1) >= r + d[near] / 2):
+                    placed[i] = c
+                    grid.setdefault((gx, gy), []).append(i)
+                    break
+            else:
+                continue
+            break
+        else:
+            what = f"count={count}" if area_fraction is None else f"area_fraction={area_fraction}"
+            raise ValueError(
+                f"fill_polygon: the polygon is full after {i} of {len(d)} discs ({what}); random sequential "
+                "addition jams near an area fraction of 0.55: ask for fewer discs, a larger polygon, or fill "
+                "loosely and settle under gravity"
+            )
+    return make_discs(placed, d / 2, density=dens, material=mat, dtype=dtype)
 
 
 def lattice_discs(

@@ -1,0 +1,70 @@
+"""Size distributions match their moments; polygon fills are overlap-free and hit the target."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+from scipy import stats
+
+import dem_jax as dj
+from dem_jax import generate as gen
+
+KEY = jax.random.PRNGKey(7)
+N = 10_000
+
+
+def moments(dist):
+    """Exact mean and standard deviation of each distribution (scipy)."""
+    if dist.kind == "constant":
+        return dist.a, 0.0
+    if dist.kind == "uniform":
+        u = stats.uniform(dist.a, dist.b - dist.a)
+        return u.mean(), u.std()
+    if dist.kind == "normal":
+        t = stats.truncnorm((dist.lo - dist.a) / dist.b, (dist.hi - dist.a) / dist.b, loc=dist.a, scale=dist.b)
+        return t.mean(), t.std()
+    w = stats.weibull_min(dist.b, scale=dist.a)  # Rosin-Rammler is a Weibull distribution
+    t = stats.truncweibull_min(dist.b, dist.lo / dist.a, dist.hi / dist.a if math.isfinite(dist.hi) else np.inf, scale=dist.a)
+    return (t.mean(), t.std()) if dist.lo > 0 or math.isfinite(dist.hi) else (w.mean(), w.std())
+
+
+@pytest.mark.parametrize("dist", [
+    gen.constant(1e-3),
+    gen.uniform(0.75e-3, 1.5e-3),
+    gen.normal(1.8e-3, 0.024 * 1.8e-3),
+    gen.normal(1e-3, 0.3e-3, lo=0.5e-3, hi=1.5e-3),
+    gen.rosin_rammler(1e-3, 3.0),
+    gen.rosin_rammler(1e-3, 2.0, lo=0.5e-3, hi=2e-3),
+], ids=["constant", "uniform", "normal", "normal-clipped", "rosin-rammler", "rosin-rammler-clipped"])
+def test_size_distribution_moments(dist):
+    d = dist.sample(KEY, N)
+    mean, std = moments(dist)
+    assert np.mean(d) == pytest.approx(mean, rel=0.02)
+    assert np.std(d) == pytest.approx(std, rel=0.02, abs=1e-12)
+    assert d.min() >= dist.lo and d.max() <= (dist.hi if math.isfinite(dist.hi) else np.inf)
+    np.testing.assert_array_equal(d, dist.sample(KEY, N))  # the key decides
+
+
+def test_polygon_fill_hits_count_without_overlap():
+    poly = np.array([[0.0, 0.0], [0.04, 0.0], [0.04, 0.02], [0.02, 0.035], [0.0, 0.02]])
+    groups = [gen.Subgroup(gen.uniform(0.75e-3, 1.5e-3), 0.7, material=0),
+              gen.Subgroup(gen.constant(1e-3), 0.3, density=7800.0, material=1)]
+    parts = gen.fill_polygon(KEY, poly, groups, count=400)
+    assert parts.n == 400
+    assert dj.validate.max_initial_overlap(parts) <= 0.0
+    pos, r = np.asarray(parts.pos), np.asarray(parts.radius)
+    assert np.all(gen._inside_polygon(pos, poly)) and np.all(gen._edge_distance(pos, poly) >= r - 1e-12)
+    assert np.sum(np.asarray(parts.material) == 1) == 120
+
+
+def test_polygon_fill_to_area_fraction_and_its_limit():
+    square = np.array([[0.0, 0.0], [0.02, 0.0], [0.02, 0.02], [0.0, 0.02]])
+    groups = [gen.Subgroup(gen.uniform(0.8e-3, 1.2e-3))]
+    parts = gen.fill_polygon(KEY, square, groups, area_fraction=0.4)
+    phi = float(np.sum(np.pi * np.asarray(parts.radius) ** 2)) / 0.02**2
+    assert phi == pytest.approx(0.4, abs=0.01)
+    with pytest.raises(ValueError, match="polygon is full"):
+        gen.fill_polygon(KEY, square, groups, area_fraction=0.8)
+    with pytest.raises(ValueError, match="fractions must be"):
+        gen.fill_polygon(KEY, square, [gen.Subgroup(gen.constant(1e-3), 0.5)], count=10)
