@@ -91,7 +91,7 @@ def test_forward_and_reverse_mode_agree(ad_grad):
 
 
 def test_vmap_of_gradients_equals_a_loop():
-    thetas = jnp.asarray(THETA0) * jnp.linspace(0.9, 1.1, 4)[:, None]
+    thetas = jnp.asarray(THETA0) * jnp.linspace(0.9, 1.1, 8)[:, None]
     g = jax.jit(jax.grad(functools.partial(shear_force, n_steps=200)))
     batched = jax.jit(jax.vmap(jax.grad(functools.partial(shear_force, n_steps=200))))(thetas)
     looped = jnp.stack([g(t) for t in thetas])
