@@ -6,10 +6,14 @@ XLA:CPU than a half list, DESIGN.md). Wall forces are scattered onto segments wi
 ``segment_sum`` over the global particle-wall pair list, to give the force and moment on
 each wall segment.
 
-Integration (seed eqs. 4-5; velocity Verlet, second order):
+Integration (seed eqs. 4-5; velocity Verlet with a velocity predictor, second order; the seed
+uses a second-order predictor-corrector):
   v_half = v + dt/2 a(t);  x(t+dt) = x + dt v_half;  (same for omega, angle)
-  a(t+dt) = F(x(t+dt), v_half) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt).
-Damping and the tangential spring increment use the half-step velocities.
+  v_pred = v + dt a(t)                                  (predictor)
+  a(t+dt) = F(x(t+dt), v_pred) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt)   (corrector).
+The dashpots and the tangential spring increment use the predicted full-step velocities:
+with the half-step velocities instead, the damping lags by dt/2 and the recovered
+restitution is off by up to 26 % at 25 steps per collision (eps = 0.1, measured).
 """
 
 from __future__ import annotations
@@ -151,7 +155,7 @@ def wrap_positions(pos, config: SimConfig):
 
 
 def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
-    """One velocity-Verlet step (eqs. 4-5). Pure; the neighbour slots are not rebuilt here."""
+    """One predictor-corrector velocity-Verlet step (eqs. 4-5). Pure; no neighbour rebuild."""
     p = state.particles
     dt = config.dt
     act = p.active
