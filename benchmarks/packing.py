@@ -41,16 +41,18 @@ def _tiled(n, seed, verbose):
     cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (k * width + 1e-3, height + D_MAX + 1e-3),
                          skin=0.5e-3, walls=walls)
     state = dj.run(parts, params, cfg, 5, walls=walls, grow=True, max_overlap=1.0)
-    state = _quench(state.state, params, state.config, n, verbose)  # the seams relax
+    # The seams relax; stop at 1 cm/s, which moves a disc ~10 um per 100 steps (skin/2 = 100 um).
+    state = _quench(state.state, params, state.config, n, verbose, still=1e-2)
     return _save(n, seed, state.particles, k * width)
 
 
 def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int = 200):
     """Returns ({"pos", "radius"} float64 numpy, width, height) of a settled bed of n discs.
 
-    The lattice fill falls under gravity and is relaxed by quenching: cycles of 400 steps
-    after each of which every velocity is set to zero, until the fastest particle moves
-    slower than 2 mm/s at the end of a cycle. Cached under ~/.cache/dem-jax (DEM_JAX_CACHE).
+    The lattice fill falls under gravity at kn = KN_FILL and is relaxed by quenching (cycles
+    of 12 ms of motion, after each of which every velocity is set to zero) until the fastest
+    particle moves slower than 2 mm/s at the end of a cycle; then the same at kn = KN, where
+    the overlaps relax elastically. Cached under ~/.cache/dem-jax (DEM_JAX_CACHE).
     """
     path = CACHE / f"packing_{n}_{seed}.npz"
     if path.exists():
@@ -74,7 +76,7 @@ def settled_packing(n: int, seed: int = 0, verbose: bool = True, max_cycles: int
     return _save(n, seed, state.particles, width)
 
 
-def _quench(state, params, cfg, n, verbose, max_cycles=200):
+def _quench(state, params, cfg, n, verbose, max_cycles=200, still=2e-3):
     """Cycles of ~12 ms of motion, each followed by zeroing every velocity, until still."""
     cycle_steps = int(round(0.012 / cfg.dt))
     for cycle in range(max_cycles):
@@ -85,7 +87,7 @@ def _quench(state, params, cfg, n, verbose, max_cycles=200):
         if verbose and cycle % 10 == 0:
             print(f"  N={n} kn={float(params.kn):g} quench cycle {cycle}: max speed {vmax:.2e} m/s", flush=True)
         state = res.state.replace(particles=p.replace(vel=p.vel * 0, omega=p.omega * 0))
-        if vmax < 2e-3:
+        if vmax < still:
             break
     return state
 
