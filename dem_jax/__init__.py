@@ -1,6 +1,7 @@
 """dem-jax: a differentiable 2-D discrete element simulator of granular flow in JAX."""
 
-from . import generate, measure
+from . import bodies, generate, measure
+from .bodies import Bodies, make_bodies, no_bodies
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .params import ContactParams, damping_ratio, make_params
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
@@ -11,6 +12,7 @@ from .state import (
     SimState,
     Walls,
     box_walls,
+    join_walls,
     make_config,
     make_discs,
     make_walls,
@@ -20,7 +22,7 @@ from .timestep import collision_time, shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
-    "generate", "measure",
+    "bodies", "generate", "measure", "Bodies", "make_bodies", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",

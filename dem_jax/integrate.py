@@ -21,6 +21,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from . import bodies as bodies_mod
 from .contact import pair_forces
 from .errors import ErrorCode
 from .neighbors import minimum_image_dx, segment_closest_point
@@ -154,11 +155,38 @@ def wrap_positions(pos, config: SimConfig):
     return pos.at[:, 0].set(x0 + jnp.mod(pos[:, 0] - x0, config.period_x))
 
 
+def update_bodies(b, walls, wall_force, wall_moment, params, t, s_dot_pred, dt):
+    """Loads on each body, and the corrector of its force-controlled DOF (m s'' = F . u + ...).
+
+    ``b`` holds the predicted s and, in s_dot/s_acc, the values of the previous step.
+    """
+    force, torque = bodies_mod.body_loads(walls, b, wall_force, wall_moment)
+    free = jnp.any(b.axis != 0, axis=1)
+    f_axis = (
+        jnp.sum(force * b.axis, axis=1)
+        + bodies_mod.applied_load(b, t)
+        + b.mass * (b.axis @ params.gravity)
+        - b.servo_k * (b.s - b.servo_target)
+        - b.servo_c * s_dot_pred
+    )
+    s_acc = jnp.where(free, f_axis / jnp.where(free, b.mass, 1.0), 0.0)
+    s_dot = b.s_dot + 0.5 * dt * (b.s_acc + s_acc)
+    v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis
+    power = -(jnp.sum(force * v_ref, axis=1) + torque * b.omega)  # delivered to the particles
+    return b.replace(s_dot=s_dot, s_acc=s_acc, v_ref=v_ref, force=force, torque=torque, power=power)
+
+
 def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
     """One predictor-corrector velocity-Verlet step (eqs. 4-5). Pure; no neighbour rebuild."""
     p = state.particles
     dt = config.dt
     act = p.active
+    b, walls = state.bodies, state.walls
+    t_new = (state.step + 1).astype(p.pos.dtype) * dt
+    if b.n:  # move the bodies: the free DOF by Verlet, its velocity predicted
+        s_dot_pred = b.s_dot + dt * b.s_acc
+        b = b.replace(s=b.s + dt * b.s_dot + 0.5 * dt * dt * b.s_acc)
+        walls, b = bodies_mod.place(walls, b, t_new, s_dot=s_dot_pred)
     acc, alpha = _accelerations(state.force, state.torque, p, params.gravity)
     vel_half = p.vel + 0.5 * dt * acc
     omega_half = p.omega + 0.5 * dt * alpha
@@ -168,8 +196,10 @@ def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
     vel_pred = p.vel + dt * acc
     omega_pred = p.omega + dt * alpha
     force, torque, contacts, wall_force, wall_moment = compute_forces(
-        pos, vel_pred, omega_pred, p, state.walls, state.contacts, params, config, dt
+        pos, vel_pred, omega_pred, p, walls, state.contacts, params, config, dt
     )
+    if b.n:
+        b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, s_dot_pred, dt)
     acc, alpha = _accelerations(force, torque, p, params.gravity)
     vel = vel_half + 0.5 * dt * acc
     omega = omega_half + 0.5 * dt * alpha
@@ -177,6 +207,7 @@ def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
     # In-run checks: flags only, the host driver raises.
     disp = minimum_image_dx(pos[:, 0] - contacts.ref_pos[:, 0], config), pos[:, 1] - contacts.ref_pos[:, 1]
     max_disp = jnp.sqrt(jnp.max(jnp.where(act, disp[0] ** 2 + disp[1] ** 2, 0.0)))
+    max_disp = jnp.maximum(max_disp, bodies_mod.wall_displacement_bound(walls, b, contacts.body_ref, contacts.body_angle))
     finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel)) & jnp.all(jnp.isfinite(omega))
     lo = jnp.asarray(config.domain_lo, pos.dtype)
     hi = jnp.asarray(config.domain_hi, pos.dtype)
@@ -193,6 +224,8 @@ def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
     return state.replace(
         particles=p.replace(pos=pos, vel=vel, angle=angle, omega=omega),
         contacts=contacts,
+        walls=walls,
+        bodies=b,
         force=force,
         torque=torque,
         wall_force=wall_force,

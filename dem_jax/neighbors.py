@@ -159,8 +159,9 @@ def carry_history(new_idx, old_idx, old_xi, fill: int):
     return jnp.sum(jnp.where(match, old_xi[:, None, :], 0.0), axis=2)
 
 
-def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimConfig):
-    """New contact slots for the current positions, history carried over.
+def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimConfig, bodies=None):
+    """New contact slots for the current positions, history carried over; the body poses of
+    the build are recorded for the skin check of moving walls.
 
     Returns (Contacts, Diagnostics of this build).
     """
@@ -179,6 +180,8 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
         wall_sid=sid,
         wall_xi=carry_wall_history(pid, sid, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, s),
         ref_pos=particles.pos,
+        body_ref=contacts.body_ref if bodies is None else bodies.ref,
+        body_angle=contacts.body_angle if bodies is None else bodies.angle,
     )
     diag = Diagnostics(
         flags=flags,

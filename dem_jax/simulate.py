@@ -26,7 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
-from .integrate import compute_forces
+from .bodies import Bodies, no_bodies, place, wall_displacement_bound
+from .integrate import compute_forces, update_bodies
 from .integrate import step as verlet_step
 from .neighbors import minimum_image_dx, rebuild
 from .params import ContactParams
@@ -34,17 +35,23 @@ from .state import Particles, SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
 
-def init_state(particles: Particles, walls: Walls, params: ContactParams, config: SimConfig) -> SimState:
+def init_state(particles: Particles, walls: Walls, params: ContactParams, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
     """Build the contact slots and the initial forces (springs start at zero). Jittable."""
-    contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos)
-    contacts, diag = rebuild(particles, walls, contacts, config)
+    bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
+    t0 = jnp.zeros((), particles.pos.dtype)
+    walls, bodies = place(walls, bodies, t0)
+    contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n)
+    contacts, diag = rebuild(particles, walls, contacts, config, bodies)
     force, torque, _, wall_force, wall_moment = compute_forces(
         particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0
     )
+    if bodies.n:
+        bodies = update_bodies(bodies, walls, wall_force, wall_moment, params, t0, bodies.s_dot, 0.0)
     return SimState(
         particles=particles,
         contacts=contacts,
         walls=walls,
+        bodies=bodies,
         force=force,
         torque=torque,
         wall_force=wall_force,
@@ -55,7 +62,7 @@ def init_state(particles: Particles, walls: Walls, params: ContactParams, config
 
 
 def rebuild_state(state: SimState, config: SimConfig) -> SimState:
-    contacts, diag = rebuild(state.particles, state.walls, state.contacts, config)
+    contacts, diag = rebuild(state.particles, state.walls, state.contacts, config, state.bodies)
     merged = state.diag.merge(diag).replace(max_displacement=state.diag.max_displacement)
     return state.replace(contacts=contacts, diag=merged)
 
@@ -70,7 +77,14 @@ def needs_rebuild(state: SimState, config: SimConfig):
     dy = p.pos[:, 1] - ref[:, 1]
     disp2 = jnp.max(jnp.where(p.active, dx * dx + dy * dy, 0.0))
     speed2 = jnp.max(jnp.where(p.active, jnp.sum(p.vel**2, axis=1), 0.0))
-    return jnp.sqrt(disp2) + 2.0 * config.dt * jnp.sqrt(speed2) > 0.5 * config.skin
+    particles_far = jnp.sqrt(disp2) + 2.0 * config.dt * jnp.sqrt(speed2) > 0.5 * config.skin
+    b, w = state.bodies, state.walls
+    if b.n == 0 or w.n == 0:
+        return particles_far
+    c = state.contacts
+    moved = wall_displacement_bound(w, b, c.body_ref, c.body_angle)
+    ahead = wall_displacement_bound(w, b, b.ref - 2.0 * config.dt * b.v_ref, b.angle - 2.0 * config.dt * b.omega)
+    return particles_far | (moved + ahead > 0.5 * config.skin)
 
 
 def _adaptive_step(state, params, config):
@@ -194,12 +208,12 @@ def _compiled_chunk(config: SimConfig, n_steps: int, observe, record_every):
 
 @functools.lru_cache(maxsize=64)
 def _compiled_init(config: SimConfig):
-    return jax.jit(lambda p, w, prm: init_state(p, w, prm, config))
+    return jax.jit(lambda p, w, prm, b: init_state(p, w, prm, config, b))
 
 
 @functools.lru_cache(maxsize=64)
 def _compiled_rebuild(config: SimConfig):
-    return jax.jit(lambda p, w, c: rebuild(p, w, c, config))
+    return jax.jit(lambda p, w, c, b: rebuild(p, w, c, config, b))
 
 
 def resize(state: SimState, config: SimConfig) -> SimState:
@@ -209,7 +223,7 @@ def resize(state: SimState, config: SimConfig) -> SimState:
     pair is matched by partner id (history matching works across widths). If the new
     capacities are too small, the returned state carries the overflow flags.
     """
-    contacts, diag = _compiled_rebuild(config)(state.particles, state.walls, state.contacts)
+    contacts, diag = _compiled_rebuild(config)(state.particles, state.walls, state.contacts, state.bodies)
     return state.replace(contacts=contacts, diag=state.diag.merge(diag).replace(flags=diag.flags))
 
 
@@ -248,6 +262,7 @@ def run(
     config: SimConfig,
     n_steps: int,
     walls: Optional[Walls] = None,
+    bodies: Optional[Bodies] = None,
     observe: Optional[Callable] = None,
     record_every: Optional[int] = None,
     chunk_steps: Optional[int] = None,
@@ -259,7 +274,8 @@ def run(
     """Run a simulation from Particles (+ Walls) or from a SimState, on the host.
 
     Args:
-      particles_or_state: Particles (then ``walls`` may be given) or a SimState to continue.
+      particles_or_state: Particles (then ``walls`` and ``bodies`` may be given) or a SimState
+        to continue.
       n_steps: steps to run; a multiple of rebuild_every (and of record_every).
       observe, record_every: see :func:`rollout`. Pass a module-level function, not a fresh
         lambda, so that repeated calls reuse the compiled program.
@@ -282,8 +298,9 @@ def run(
         from .state import no_walls
 
         walls = no_walls(particles_or_state.pos.dtype) if walls is None else walls
-        validate_all(particles_or_state, walls, params, config, allow_large_dt, max_overlap)
-        state = _compiled_init(config)(particles_or_state, walls, params)
+        bodies = no_bodies(particles_or_state.pos.dtype) if bodies is None else bodies
+        validate_all(particles_or_state, walls, params, config, allow_large_dt, max_overlap, bodies)
+        state = _compiled_init(config)(particles_or_state, walls, params, bodies)
         state, config = _check_init(state, config, grow)
 
     unit = math.lcm(config.step_unit, int(record_every or config.step_unit))

@@ -17,6 +17,7 @@ from typing import Optional
 import jax.numpy as jnp
 import numpy as np
 
+from .bodies import Bodies
 from .errors import Diagnostics
 from .struct import pytree_dataclass
 
@@ -94,12 +95,15 @@ def make_discs(
 class Walls:
     """Straight wall segments from a to b.
 
-    ``vel`` and ``omega`` are the *surface* velocity the contact law sees (a conveyor belt, a
-    floor sliding along itself, a spinning drum shell); the geometry itself does not move
-    during a run. Moving objects (poses updated by prescribed or force-controlled motion)
-    come with the boundary-objects issue.
+    A segment with ``body >= 0`` moves rigidly with that body (dem_jax.bodies): every step its
+    geometry is placed from ``a0, b0`` (the end points at t = 0) by the body's pose, and its
+    velocity field becomes the body's. A segment with ``body == -1`` is fixed; its ``vel`` and
+    ``omega`` are then the *surface* velocity the contact law sees (a conveyor belt, a floor
+    sliding along itself, a spinning drum shell).
 
-    a, b: (S, 2) [m] end points in the world frame.
+    a, b: (S, 2) [m] end points in the world frame, now.
+    a0, b0: (S, 2) [m] end points at t = 0.
+    body: (S,) int32 body index, -1 for a fixed segment.
     vel: (S, 2) [m/s] translational surface velocity of the segment.
     omega: (S,) [rad/s] angular surface velocity of the segment about ``center``.
     center: (S, 2) [m] centre of rotation; the wall velocity at a point q is
@@ -113,14 +117,18 @@ class Walls:
     omega: jnp.ndarray
     center: jnp.ndarray
     material: jnp.ndarray
+    a0: jnp.ndarray
+    b0: jnp.ndarray
+    body: jnp.ndarray
 
     @property
     def n(self) -> int:
         return self.a.shape[0]
 
 
-def make_walls(a, b, material=None, vel=None, omega=None, center=None, dtype=None) -> Walls:
-    """Build :class:`Walls` from end points a, b: (S, 2) [m]."""
+def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None, dtype=None) -> Walls:
+    """Build :class:`Walls` from end points a, b: (S, 2) [m] at t = 0; ``body`` (S,) int
+    attaches segments to moving bodies (default -1: fixed)."""
     dtype = dtype or jnp.zeros(()).dtype
     a = np.asarray(a, np.float64).reshape(-1, 2)
     b = np.asarray(b, np.float64).reshape(-1, 2)
@@ -132,10 +140,18 @@ def make_walls(a, b, material=None, vel=None, omega=None, center=None, dtype=Non
         omega=jnp.asarray(np.zeros(s) if omega is None else omega, dtype),
         center=jnp.asarray(0.5 * (a + b) if center is None else center, dtype),
         material=jnp.asarray(np.zeros(s) if material is None else material, jnp.int32),
+        a0=jnp.asarray(a, dtype),
+        b0=jnp.asarray(b, dtype),
+        body=jnp.asarray(np.full(s, -1) if body is None else np.broadcast_to(body, (s,)), jnp.int32),
     )
 
 
-def box_walls(lo, hi, material=0, open_top=False, dtype=None) -> Walls:
+def join_walls(*groups: Walls) -> Walls:
+    """Concatenate wall groups into one Walls."""
+    return Walls(*[jnp.concatenate([getattr(g, f.name) for g in groups]) for f in dataclasses.fields(Walls)])
+
+
+def box_walls(lo, hi, material=0, open_top=False, body=-1, dtype=None) -> Walls:
     """Four (or three, with ``open_top``) segments bounding the rectangle lo..hi [m]."""
     (x0, y0), (x1, y1) = lo, hi
     corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
@@ -143,7 +159,7 @@ def box_walls(lo, hi, material=0, open_top=False, dtype=None) -> Walls:
     b = [corners[(i + 1) % 4] for i in range(4)]
     if open_top:
         del a[2], b[2]
-    return make_walls(a, b, material=np.full(len(a), material), dtype=dtype)
+    return make_walls(a, b, material=np.full(len(a), material), body=body, dtype=dtype)
 
 
 def no_walls(dtype=None) -> Walls:
@@ -162,6 +178,8 @@ class Contacts:
     wall_sid: (Mw,) int32 segment of each pair slot, S for an empty slot.
     wall_xi: (Mw,) [m] tangential spring of each pair slot.
     ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
+    body_ref: (B, 2) [m] and body_angle: (B,) [rad] body poses at the last rebuild (moving
+      walls count toward the skin check too).
     """
 
     nbr_idx: jnp.ndarray
@@ -170,6 +188,8 @@ class Contacts:
     wall_sid: jnp.ndarray
     wall_xi: jnp.ndarray
     ref_pos: jnp.ndarray
+    body_ref: jnp.ndarray
+    body_angle: jnp.ndarray
 
 
 @pytree_dataclass
@@ -182,11 +202,13 @@ class SimState:
     wall_moment: (S,) [N m] moment of that force about each segment's ``center``.
     step: () int32 number of steps taken. time = step * dt.
     diag: running :class:`Diagnostics`.
+    bodies: the moving boundary objects (dem_jax.bodies.Bodies; B may be 0).
     """
 
     particles: Particles
     contacts: Contacts
     walls: Walls
+    bodies: "Bodies"
     force: jnp.ndarray
     torque: jnp.ndarray
     wall_force: jnp.ndarray
@@ -300,7 +322,7 @@ def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
 
 
-def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos) -> Contacts:
+def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0) -> Contacts:
     dtype = pos.dtype
     return Contacts(
         nbr_idx=jnp.full((n, k), n, jnp.int32),
@@ -309,4 +331,6 @@ def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos) -> Contacts:
         wall_sid=jnp.full((mw,), n_walls, jnp.int32),
         wall_xi=jnp.zeros((mw,), dtype),
         ref_pos=pos,
+        body_ref=jnp.zeros((n_bodies, 2), dtype),
+        body_angle=jnp.zeros((n_bodies,), dtype),
     )

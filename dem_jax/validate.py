@@ -175,9 +175,20 @@ def validate_timestep(particles, params, config, allow_large_dt: bool = False) -
         )
 
 
-def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05) -> None:
+def validate_bodies(bodies, walls) -> None:
+    if bodies is None:
+        return
+    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "load_values", "servo_k", "servo_c"):
+        _finite(f"Bodies.{name}", getattr(bodies, name))
+    body = np.asarray(walls.body)
+    if body.size and (body.min() < -1 or body.max() >= bodies.n):
+        raise ValueError(f"Walls.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); got {body.min()}..{body.max()}")
+
+
+def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05, bodies=None) -> None:
     validate_config(config)
     validate_params(params)
     validate_walls(walls, params)
+    validate_bodies(bodies, walls)
     validate_particles(particles, config, params, max_overlap=max_overlap)
     validate_timestep(particles, params, config, allow_large_dt=allow_large_dt)
