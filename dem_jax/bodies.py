@@ -96,9 +96,10 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     norm = np.linalg.norm(ax, axis=1)
     if np.any((norm > 0) & ~np.isclose(norm, 1.0)):
         raise ValueError(f"Bodies.axis must be unit vectors or zero; got norms {norm.tolist()}")
-    m = arr(mass, z1)
-    if np.any((norm > 0) & (np.asarray(m) <= 0)):
+    mass_np = z1 if mass is None else np.broadcast_to(np.asarray(mass, np.float64), (b,))
+    if np.any((norm > 0) & (mass_np <= 0)):
         raise ValueError("Bodies.mass must be > 0 for a body with a force-controlled axis")
+    m = jnp.asarray(mass_np, dtype)
     return Bodies(
         ref0=jnp.asarray(ref0, dtype), angle0=arr(angle0, z1), vel=arr(vel, z2), omega=arr(omega, z1),
         vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), axis=jnp.asarray(ax, dtype), mass=m,
