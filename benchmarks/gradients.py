@@ -73,7 +73,7 @@ def bench(n, steps):
         compiled = jax.jit(fn).lower(theta).compile()
         row[f"{name}_compile_s"] = round(time.perf_counter() - t0, 2)
         row[f"{name}_peak_bytes"] = peak(compiled)
-        row[f"{name}_s"] = timed(compiled, theta)
+        row[f"{name}_s"] = timed(compiled, theta, repeat=1 if n * steps >= 1e8 else 2)
     row["jacfwd_over_forward"] = row["jacfwd_s"] / row["forward_s"]
     row["grad_over_forward"] = row["grad_s"] / row["forward_s"]
     return row

@@ -276,7 +276,7 @@ def run(
     Args:
       particles_or_state: Particles (then ``walls`` and ``bodies`` may be given) or a SimState
         to continue.
-      n_steps: steps to run; a multiple of rebuild_every (and of record_every).
+      n_steps: steps to run; a multiple of record_every (and, with rebuild="fixed", of rebuild_every).
       observe, record_every: see :func:`rollout`. Pass a module-level function, not a fresh
         lambda, so that repeated calls reuse the compiled program.
       chunk_steps: steps per jitted chunk between host checks (default: about 20 chunks,

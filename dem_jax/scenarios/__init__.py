@@ -1,0 +1,1 @@
+"""Ready-made set-ups of the seed's test cases and applications."""
