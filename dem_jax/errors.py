@@ -40,7 +40,8 @@ class Diagnostics:
     max_neighbors: the largest neighbour count any particle needed at any rebuild.
     max_cell_occupancy: the largest number of particles in one grid cell.
     max_wall_contacts: the largest number of particle-wall pairs within reach.
-    max_displacement: float [m], the largest displacement since the last rebuild.
+    max_displacement: float [m], the largest distance a particle (or moving wall) travelled
+      between two rebuilds, over the run so far.
     n_rebuilds: neighbour rebuilds done.
     """
 
