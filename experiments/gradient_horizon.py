@@ -6,7 +6,8 @@ particle friction mu. For each T the study compares
 
   (a) AD: d/dmu of one member's outcome (jax.grad, checkpointed reverse mode);
   (b) FD: central finite differences of that same member (two step sizes);
-  (c) FD of the ensemble mean over M members (vmap), step h_ens: the reference;
+  (c) FD of the ensemble mean over M members (vmap), step h_ens: the reference, with its
+      standard error from the members' paired differences;
   (d) the ensemble mean of the members' AD derivatives;
   (e) windowed AD: the run split into windows of W steps, each window differentiated with its
       start state held fixed (stop_gradient), averaged over windows and members.
@@ -113,26 +114,28 @@ def main(argv=None):
     rows = []
     print(f"N={args.n}, M={args.members}, window={args.window} steps, dt={cfg.dt:.3g} s")
     print(f"{'T':>6} {'AD one':>11} " + " ".join(f"{'FD one h=' + format(h, 'g'):>14}" for h in args.h)
-          + f" {'FD ens (ref)':>12} {'mean AD':>11} {'windowed':>11} {'s':>6}")
+          + f" {'FD ens (ref)':>12} {'+-SEM':>8} {'mean AD':>11} {'+-SEM':>8} {'windowed':>11} {'+-SEM':>8} {'s':>6}")
     for steps in args.steps:
         t0 = time.perf_counter()
         f = make_outcome(params, cfg, steps)
         f_one = jax.jit(f)
-        f_ens = jax.jit(lambda m: jnp.mean(jax.vmap(f, in_axes=(None, 0))(m, ens)))
+        f_each = jax.jit(lambda m: jax.vmap(f, in_axes=(None, 0))(m, ens))
         ad_one = float(jax.jit(jax.grad(f))(mu, one))
         fd_one = [float((f_one(mu + h, one) - f_one(mu - h, one)) / (2 * h)) for h in args.h]
         he = args.h_ensemble
-        fd_ens = float((f_ens(mu + he) - f_ens(mu - he)) / (2 * he))
+        fd_each = np.asarray((f_each(mu + he) - f_each(mu - he)) / (2 * he))  # paired: same members at mu +- h
+        fd_ens, fd_ens_sem = float(fd_each.mean()), float(fd_each.std(ddof=1) / np.sqrt(len(fd_each)))
         ad_each = np.asarray(jax.jit(jax.vmap(jax.grad(f), in_axes=(None, 0)))(mu, ens))
         win = windowed(params, cfg, steps, min(args.window, steps))
         win_each = np.asarray(jax.jit(jax.vmap(win, in_axes=(None, 0)))(mu, ens))
         row = {"steps": steps, "time_s": steps * cfg.dt, "ad_one": ad_one, "fd_one": dict(zip(map(str, args.h), fd_one)),
-               "fd_ensemble": fd_ens, "ad_mean": float(ad_each.mean()), "ad_sem": float(ad_each.std(ddof=1) / np.sqrt(len(ad_each))),
+               "fd_ensemble": fd_ens, "fd_ensemble_sem": fd_ens_sem, "ad_mean": float(ad_each.mean()), "ad_sem": float(ad_each.std(ddof=1) / np.sqrt(len(ad_each))),
                "windowed_mean": float(win_each.mean()), "windowed_sem": float(win_each.std(ddof=1) / np.sqrt(len(win_each))),
                "wall_s": time.perf_counter() - t0}
         rows.append(row)
         print(f"{steps:>6} {ad_one:>11.4g} " + " ".join(f"{v:>14.4g}" for v in fd_one)
-              + f" {fd_ens:>12.4g} {row['ad_mean']:>11.4g} {row['windowed_mean']:>11.4g} {row['wall_s']:>6.0f}", flush=True)
+              + f" {fd_ens:>12.4g} {fd_ens_sem:>8.2g} {row['ad_mean']:>11.4g} {row['ad_sem']:>8.2g} {row['windowed_mean']:>11.4g}"
+              f" {row['windowed_sem']:>8.2g} {row['wall_s']:>6.0f}", flush=True)
 
     meta = {"n": args.n, "members": args.members, "window": args.window, "mu": args.mu, "dt": cfg.dt,
             "h": args.h, "h_ensemble": args.h_ensemble, "outcome": "mean shear force on the left wall [N/m]"}
@@ -156,7 +159,8 @@ def plot(rows, path):
         ax.plot(t, [abs(r["fd_one"][h]) for r in rows], "x--", label=f"|FD| one trajectory, h={h}")
     ax.errorbar(t, [abs(r["ad_mean"]) for r in rows], yerr=[r["ad_sem"] for r in rows], fmt="s-", label="|mean AD| over members")
     ax.errorbar(t, [abs(r["windowed_mean"]) for r in rows], yerr=[r["windowed_sem"] for r in rows], fmt="d-", label="|windowed AD|")
-    ax.plot(t, [abs(r["fd_ensemble"]) for r in rows], "k^-", lw=2, label="|FD of ensemble mean| (reference)")
+    ax.errorbar(t, [abs(r["fd_ensemble"]) for r in rows], yerr=[r["fd_ensemble_sem"] for r in rows], fmt="k^-", lw=2,
+                label="|FD of ensemble mean| (reference)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("horizon T [steps]")
