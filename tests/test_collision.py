@@ -1,9 +1,10 @@
 """Head-on binary collisions recover the restitution they were set with (seed, section 2).
 
-Known limit (measured, see the issue note): at 25 steps per collision the unclamped model's
-attractive end force makes a few collision phases lose or gain one step of that force; at
-eps = 0.1 one phase in eight is off by up to 16 %, at eps >= 0.4 all phases stay within 1 %.
-At 50 steps per collision (the top of the seed's 20-50 range) every phase is within 0.2 %.
+Known limit (measured with experiments/restitution_phase.py): the unclamped model's attractive
+end force makes a few collision phases gain or lose one step of that force. At 25 steps per
+collision eps = 0.1 is 16 % off at one phase in eight (eps >= 0.3 within 1 % at every phase);
+at 50 steps eps = 0.1 is within 0.2 % at every phase but eps = 0.5 is 2.9 % off at one phase.
+The phase tests below cover what holds.
 """
 
 import pytest
