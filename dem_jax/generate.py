@@ -171,7 +171,7 @@ def fill_polygon(
     order = np.argsort(-d, kind="stable")
     d, dens, mat = d[order], dens[order], mat[order]
 
-    rng = np.random.default_rng(np.asarray(jax.random.key_data(k_pos) if hasattr(jax.random, "key_data") else k_pos).ravel())
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(k_pos)).ravel())
     lo, hi = poly.min(0), poly.max(0)
     cell = d.max()
     grid: dict = {}

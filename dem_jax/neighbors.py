@@ -20,6 +20,7 @@ old slot (matched by partner id); new pairs start at zero.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from .errors import Diagnostics, ErrorCode
 from .state import Contacts, Particles, SimConfig, Walls
@@ -196,8 +197,6 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
 
 def brute_force_pairs(pos, radius, active, skin, period_x=None):
     """All pairs i != j with |x_j - x_i| < r_i + r_j + skin, O(N^2); for tests. numpy in/out."""
-    import numpy as np
-
     pos, radius, active = np.asarray(pos), np.asarray(radius), np.asarray(active)
     dx = pos[None, :, 0] - pos[:, None, 0]
     if period_x:

@@ -82,7 +82,6 @@ def make_params(
         except ValueError:
             raise ValueError(f"ContactParams.{name}: shape {v.shape} does not fit {shape}") from None
 
-    kn = float(kn) if np.ndim(kn) == 0 else kn
     return ContactParams(
         kn=jnp.asarray(kn, dtype),
         kt=jnp.asarray(2.0 / 7.0 * np.asarray(kn) if kt is None else kt, dtype),

@@ -84,7 +84,7 @@ def test_body_power_is_minus_force_dot_velocity_plus_torque_omega():
     corners = c + half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
     paddle = dj.make_walls(corners, np.roll(corners, -1, axis=0), body=0)
     walls = dj.join_walls(dj.box_walls((0.0, 0.0), (W, H), open_top=True), paddle)
-    bodies = dj.make_bodies([c], omega=[2.0], vel=[[0.0, 0.0]])
+    bodies = dj.make_bodies([c], omega=[2.0])
     parts = parts.replace(active=jnp.asarray(np.max(np.abs(np.asarray(parts.pos) - c), axis=1) > half + 1.3e-3))
     cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (W + 1e-3, H + 1e-3), walls=walls)
 
