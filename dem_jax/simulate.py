@@ -101,6 +101,31 @@ def _steps(state, params, config, n):
     return jax.lax.scan(body, state, None, length=n)[0]
 
 
+def forget(state, keep):
+    """The same state (its value is ``s``) whose derivative with respect to everything before this
+    point is scaled by ``keep``: ``stop_gradient(s) + keep * (s - stop_gradient(s))``.
+
+    Applied every few steps it gives derivatives a finite memory: the sensitivity of an
+    outcome to a parameter then collects the parameter's effect over the last ~memory
+    steps only, which bounds the exponential growth of tangents in a chaotic run (a
+    truncated, bias-for-variance estimator; see :func:`rollout`'s ``gradient_memory``).
+    """
+    def one(x):
+        if not jnp.issubdtype(x.dtype, jnp.inexact):
+            return x
+        x0 = jax.lax.stop_gradient(x)
+        return x0 + keep * (x - x0)
+
+    return jax.tree_util.tree_map(one, state)
+
+
+def _with_memory(unit, steps_per_unit: int, memory):
+    if memory is None:
+        return unit
+    keep = math.exp(-steps_per_unit / float(memory))
+    return lambda s: unit(forget(s, keep))
+
+
 def _scan_units(unit, state, n_units: int, checkpoint: bool):
     """Apply ``unit(s) -> (s, y)`` n_units times; stack the y.
 
@@ -131,6 +156,7 @@ def rollout(
     observe: Optional[Callable] = None,
     record_every: Optional[int] = None,
     checkpoint: bool = False,
+    gradient_memory: Optional[float] = None,
 ):
     """Advance ``n_steps``. Pure and jittable.
 
@@ -142,6 +168,12 @@ def rollout(
         ``rebuild_every``). Default record_every: 1 (adaptive) or rebuild_every (fixed).
       checkpoint: nested ``jax.checkpoint`` so that reverse-mode memory grows like sqrt(T)
         (see :func:`_scan_units`); forward results are identical.
+      gradient_memory: [steps] None (default): exact derivatives of the whole run. A number
+        tau: derivatives (jvp, grad) forget the state's dependence on the parameters with an
+        e-folding time of tau steps (applied once per record unit, see :func:`forget`);
+        forward values are unchanged (to round-off, as for any other compiled variant). For chaotic runs, where exact tangents grow
+        exponentially with the horizon; it is biased: check it against finite differences
+        of an ensemble average (experiments/shear_gradient.py does).
     Returns:
       (final state, records) with records stacked along a leading axis of
       n_steps // record_every (None without ``observe``).
@@ -156,7 +188,7 @@ def rollout(
             s = _steps(s, params, config, m)
             return s, obs(s, params)
 
-        return _scan_units(unit, state, n_steps // m, checkpoint)
+        return _scan_units(_with_memory(unit, m, gradient_memory), state, n_steps // m, checkpoint)
 
     ns = config.rebuild_every
     if n_steps % ns:
@@ -173,7 +205,7 @@ def rollout(
             s = jax.lax.scan(lambda c, _: (block(c), None), s, None, length=m // ns)[0]
             return s, obs(s, params)
 
-        return _scan_units(unit, state, n_steps // m, checkpoint)
+        return _scan_units(_with_memory(unit, m, gradient_memory), state, n_steps // m, checkpoint)
     if ns % m == 0:  # several records inside each rebuild block
         def unit(s):
             s = rebuild_state(s, config)
@@ -184,7 +216,7 @@ def rollout(
 
             return jax.lax.scan(sub, s, None, length=ns // m)
 
-        state, rec = _scan_units(unit, state, n_steps // ns, checkpoint)
+        state, rec = _scan_units(_with_memory(unit, ns, gradient_memory), state, n_steps // ns, checkpoint)
         return state, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), rec)
     raise ValueError(f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}")
 
@@ -248,7 +280,8 @@ class RunResult:
     wall_time: float
 
 
-def _grown(config: SimConfig, needed: dict) -> SimConfig:
+def grown_config(config: SimConfig, needed: dict) -> SimConfig:
+    """``config`` with each capacity in ``needed`` ({field: value needed}) raised to 1.25 x the need."""
     changes = {}
     for field, value in needed.items():
         current = getattr(config, field)
@@ -329,7 +362,7 @@ def run(
                 # A capacity overflow drops contacts, which can set other flags as a
                 # consequence (skin, NaN): grow and replay; a flag that persists then raises.
                 if grow and flags & ErrorCode(sum(CAPACITY_FIELDS)):
-                    config = _grown(config, needed)
+                    config = grown_config(config, needed)
                     state = resize(state, config)
                     continue
                 raise SimulationError(message, flags, needed)
@@ -360,5 +393,5 @@ def _check_init(state, config, grow):
         message, needed = describe(state.diag, config, (0, 0))
         if not grow:
             raise SimulationError(message, flags, needed)
-        config = _grown(config, needed)
+        config = grown_config(config, needed)
         state = resize(state, config)

@@ -139,10 +139,10 @@ def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None
         vel=jnp.asarray(np.zeros((s, 2)) if vel is None else vel, dtype),
         omega=jnp.asarray(np.zeros(s) if omega is None else omega, dtype),
         center=jnp.asarray(0.5 * (a + b) if center is None else center, dtype),
-        material=jnp.asarray(np.zeros(s) if material is None else material, jnp.int32),
+        material=jnp.asarray(np.broadcast_to(0 if material is None else material, (s,)), jnp.int32),
         a0=jnp.asarray(a, dtype),
         b0=jnp.asarray(b, dtype),
-        body=jnp.asarray(np.full(s, -1) if body is None else np.broadcast_to(body, (s,)), jnp.int32),
+        body=jnp.asarray(np.broadcast_to(-1 if body is None else body, (s,)), jnp.int32),
     )
 
 
