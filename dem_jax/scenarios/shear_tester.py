@@ -1,0 +1,317 @@
+"""A numerical Jenike-Johansen style wall-friction shear tester (seed, section 12, Fig. 25).
+
+Geometry (2-D, x along the shear, y up; lengths in m):
+
+    lid (body 1: moves with the chamber in x, force-controlled in -y, load schedule N_k)
+   |=================|
+   |  o O o  O o o O |   chamber side walls (body 0), x = 0 and x = width,
+   | O o O o  o O o  |   moved at the constant shear speed along +x,
+   |_o__O__o__O_o__O_|   reaching down to the plate (``gap`` 0)
+  ===================== plate (fixed, wall material 1)
+
+The chamber and lid slide along the fixed plate at ``shear_speed``; the normal force on
+the lid starts at ``loads[0]`` and steps down (seed: 400, 300, 200, 100 N). The shear force
+is what it takes to keep the chamber and lid moving: minus the x-force the particles exert
+on them. The effective wall-particle friction of load state k is
+
+    nu_k = < F_shear >_k / N_k                                  (seed, section 12)
+
+averaged over the settled part of the state (the last ``settle_fraction`` of it).
+
+Units and scalings (say them with every result):
+- 2-D discs are cylinders of length ``depth`` (default 40 mm, a square 40 x 40 mm cell):
+  masses in kg, forces in N, kn in N/m for the whole cylinder contact, so the loads are the
+  seed's 400 ... 100 N and the normal stress is N / (width * depth).
+- Shear speed: the seed shears at 0.1 mm/s; we shear at ``shear_speed`` (default 0.2 m/s),
+  which is still quasi-static: the inertial number I = (V / H) d_mean sqrt(rho / sigma)
+  stays below 1e-2 (see :func:`inertial_numbers`); in a quasi-static test nu does not
+  depend on the rate, and the run is 2000 times shorter.
+- Stiffness: kn = 1e6 N/m gives overlaps of about 1 % of d at 400 N (an overlap
+  check is in :func:`describe`); steps per collision 20 (the design's lower bound).
+- Each load state shears the sample by ``stage_shear`` (default 0.8 mm, under one mean
+  diameter): at 400 N the shear force reaches its plateau after about 0.6 mm.
+- Neighbour lists are rebuilt every 20 steps (fixed schedule): unloading releases elastic
+  energy that sends light discs off at up to 3 m/s (more at mu = 1), and the skin
+  (0.3 d_min = 0.225 mm) allows 7 m/s.
+- Preparation (not differentiated, like the choice of the particle set): discs are
+  poured into a tall chamber by random sequential addition and compressed by the lid under
+  loads[0] with the chamber at rest at ``prep_mu`` friction; "no consolidation is done
+  before the measurements are taken" (seed).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import generate
+from ..bodies import make_bodies
+from ..params import ContactParams, make_params
+from ..simulate import resize, rollout, run
+from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from ..timestep import collision_time
+
+PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1
+
+
+@dataclasses.dataclass(frozen=True)
+class ShearTester:
+    """The tester's geometry and protocol (static: changing it recompiles).
+
+    width [m] chamber width; d_min, d_max [m] disc diameters (uniform); n_particles;
+    depth [m] out-of-plane length of the discs; density [kg/m^3];
+    loads [N] the normal force of each load state, in order; shear_speed [m/s];
+    stage_shear [m] chamber travel per load state; settle_fraction: the last part of each
+    state averaged for nu; kn [N/m]; eps restitution used in preparation;
+    steps_per_collision; rebuild_every [steps] (fixed schedule, vmap-friendly);
+    record_every [steps] sampling of the force trace; prep_mu: friction during preparation;
+    prep_time [s] compression time; lid_mass [kg]; gap [m] between the side walls and the
+    plate (default 0: with a 0.2 mm gap, a disc pressed into the plate at mu = 1.03 was wedged
+    under the end of the moving wall and shot out at 56 m/s);
+    skin: neighbour skin as a fraction of d_min.
+    """
+
+    width: float = 0.040
+    d_min: float = 0.75e-3
+    d_max: float = 1.5e-3
+    n_particles: int = 280
+    depth: float = 0.040
+    density: float = 2500.0
+    loads: tuple = (400.0, 300.0, 200.0, 100.0)
+    shear_speed: float = 0.2
+    stage_shear: float = 0.8e-3
+    settle_fraction: float = 0.5
+    kn: float = 1e6
+    eps: float = 0.5
+    steps_per_collision: int = 20
+    rebuild_every: int = 20
+    record_every: int = 10
+    prep_mu: float = 0.3
+    prep_time: float = 0.02
+    lid_mass: float = 0.01
+    gap: float = 0.0
+    skin: float = 0.3
+
+    def __post_init__(self):
+        checks = {
+            "width": self.width > 0, "d_min": 0 < self.d_min <= self.d_max, "n_particles": self.n_particles >= 10,
+            "depth": self.depth > 0, "density": self.density > 0, "shear_speed": self.shear_speed > 0,
+            "stage_shear": self.stage_shear > 0, "settle_fraction": 0 < self.settle_fraction <= 1,
+            "kn": self.kn > 0, "eps": 0 < self.eps <= 1, "steps_per_collision": self.steps_per_collision >= 10,
+            "rebuild_every": self.rebuild_every >= 1, "record_every": self.record_every >= 1,
+            "prep_mu": self.prep_mu >= 0, "prep_time": self.prep_time > 0, "lid_mass": self.lid_mass > 0,
+            "gap": 0 <= self.gap < self.d_min / 2, "skin": 0 < self.skin <= 1,
+            "loads": len(self.loads) >= 1 and all(v > 0 for v in self.loads),
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"ShearTester: invalid {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
+        if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
+            raise ValueError("ShearTester: record_every must divide rebuild_every or be a multiple of it")
+
+    @property
+    def fill_height(self) -> float:
+        """[m] height of the poured (loose, area fraction 0.4) sample."""
+        mean_area = np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
+        return self.n_particles * mean_area / (0.4 * self.width)
+
+    @property
+    def dt(self) -> float:
+        m_min = self.density * np.pi * (self.d_min / 2) ** 2 * self.depth
+        return float(collision_time(self.kn, m_min / 2, self.eps)) / self.steps_per_collision
+
+    @property
+    def steps_per_stage(self) -> int:
+        """Steps per load state, rounded up to whole rebuild blocks and records."""
+        unit = math.lcm(self.rebuild_every, self.record_every)
+        return unit * max(1, math.ceil(self.stage_shear / self.shear_speed / self.dt / unit))
+
+    @property
+    def n_steps(self) -> int:
+        return self.steps_per_stage * len(self.loads)
+
+
+def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, dtype=None) -> ContactParams:
+    """ContactParams for the tester: one particle material, wall materials (chamber, plate).
+
+    mu: particle-particle friction; mu_wall: particle-plate and particle-chamber friction
+    (default: mu, the seed's single "dynamic surface friction coefficient"); eps, eps_wall
+    restitution (default tester.eps); kn [N/m] (default tester.kn). Values may be traced.
+    """
+    dtype = dtype or jnp.zeros(()).dtype
+    kn = tester.kn if kn is None else kn
+    eps = tester.eps if eps is None else eps
+    mu_wall = mu if mu_wall is None else mu_wall
+    eps_wall = eps if eps_wall is None else eps_wall
+    base = make_params(kn=tester.kn, mu=0.5, eps=0.5, n_wall_materials=2, dtype=dtype)
+    kn = jnp.asarray(kn, dtype)
+    return base.replace(
+        kn=kn, kt=2.0 / 7.0 * kn,
+        mu=jnp.full((1, 1), mu, dtype), eps=jnp.full((1, 1), eps, dtype),
+        mu_wall=jnp.full((1, 2), mu_wall, dtype), eps_wall=jnp.full((1, 2), eps_wall, dtype),
+        gravity=jnp.asarray([0.0, -9.81], dtype),
+    )
+
+
+def _geometry(tester: ShearTester):
+    """(walls, bodies, domain_lo, domain_hi) with the chamber and lid at rest."""
+    w, h, g = tester.width, tester.fill_height, tester.gap
+    travel = tester.shear_speed * tester.dt * tester.n_steps
+    plate = make_walls([[-0.25 * w, 0.0]], [[1.25 * w + travel, 0.0]], material=PLATE)
+    top = 1.2 * h + 2 * tester.d_max
+    chamber = make_walls([[0.0, top], [w, g]], [[0.0, g], [w, top]], material=CHAMBER, body=0)
+    lid = make_walls([[w, h + 0.5 * tester.d_max]], [[0.0, h + 0.5 * tester.d_max]], material=CHAMBER, body=1)
+    walls = join_walls(plate, chamber, lid)
+    # Lid: critically damped on the bed (stiffness ~ kn * discs across / layers).
+    layers = max(1.0, h / 2 / tester.d_max)
+    k_bed = tester.kn * (w / tester.d_max) / layers
+    servo_c = 2.0 * math.sqrt(k_bed * tester.lid_mass)
+    bodies = make_bodies(
+        [[w / 2, top / 2], [w / 2, h + 0.5 * tester.d_max]],
+        axis=[[0.0, 0.0], [0.0, -1.0]], mass=[1.0, tester.lid_mass],
+        load_times=[[0.0], [0.0]], load_values=[[0.0], [tester.loads[0]]],
+        servo_c=[0.0, servo_c],
+    )
+    lo = (-0.3 * w, -2 * tester.d_max)
+    hi = (1.3 * w + travel, top + 2 * tester.d_max)
+    return walls, bodies, lo, hi
+
+
+def _config(tester: ShearTester, particles, walls, lo, hi, rebuild: str) -> SimConfig:
+    """Capacities and grid from the tester alone (not from one sample), so that every
+    sample of an ensemble shares one config and one compiled program."""
+    skin = tester.skin * tester.d_min
+    # discs within reach of the plate, lid and side walls (twice a close-packed row each)
+    wall_pairs = int(2 * (2 * tester.width + 2 * tester.fill_height) / tester.d_min) + 64
+    config = make_config(
+        particles, tester.dt, lo, hi, skin=skin, rebuild=rebuild, rebuild_every=tester.rebuild_every,
+        max_neighbors=8, cell_capacity=8, max_wall_contacts=wall_pairs,
+    )
+    return config.replace(cell_size=tester.d_max + skin)
+
+
+def prepare(tester: ShearTester, key, progress: bool = False) -> tuple[SimState, SimConfig]:
+    """Pour and compress one sample under loads[0] (chamber at rest). Host-side, not traced.
+
+    Returns the compressed state (step reset to 0) and the config for the shear run
+    (rebuild="fixed", vmap-friendly). The particle set is decided by ``key``.
+    """
+    walls, bodies, lo, hi = _geometry(tester)
+    h = tester.fill_height
+    poly = np.array([[0.0, 0.0], [tester.width, 0.0], [tester.width, h], [0.0, h]])
+    groups = [generate.Subgroup(generate.uniform(tester.d_min, tester.d_max), density=tester.density)]
+    particles = generate.fill_polygon(key, poly, groups, count=tester.n_particles)
+    particles = particles.replace(mass=particles.mass * tester.depth, inertia=particles.inertia * tester.depth)
+    params = tester_params(tester, mu=tester.prep_mu)
+    config = _config(tester, particles, walls, lo, hi, "adaptive")
+    n_prep = int(math.ceil(tester.prep_time / tester.dt / 100)) * 100
+    res = run(particles, params, config, n_prep, walls=walls, bodies=bodies, grow=True, progress=progress)
+    lid_speed = abs(float(res.state.bodies.s_dot[1]))
+    if lid_speed > 0.05 * tester.shear_speed:
+        raise ValueError(
+            f"ShearTester: the sample has not settled after prep_time={tester.prep_time} s (lid still moving at "
+            f"{lid_speed:.3g} m/s); increase prep_time or lid damping"
+        )
+    shear_config = res.config.replace(rebuild="fixed")
+    return start_shear(tester, res.state), shear_config
+
+
+def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple[SimState, SimConfig]:
+    """:func:`prepare` one sample per key and stack them along a leading member axis, with
+    one config whose capacities fit them all (so one compiled program vmaps over them)."""
+    keys = list(keys)
+    if not keys:
+        raise ValueError("prepare_ensemble: give at least one key")
+    preps = [prepare(tester, k) for k in (tqdm_keys(keys, "prepare samples") if progress else keys)]
+    config = preps[0][1]
+    config = config.replace(
+        max_neighbors=max(c.max_neighbors for _, c in preps),
+        cell_capacity=max(c.cell_capacity for _, c in preps),
+        max_wall_contacts=max(c.max_wall_contacts for _, c in preps),
+    )
+    states = [resize(s, config) for s, _ in preps]
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states), config
+
+
+def tqdm_keys(keys, desc):
+    from tqdm.auto import tqdm
+
+    return tqdm(keys, desc=desc, leave=False)
+
+
+def start_shear(tester: ShearTester, state: SimState) -> SimState:
+    """Reset the clock to 0 and set the chamber and lid moving, with the load schedule."""
+    t_stage = tester.steps_per_stage * tester.dt
+    n_loads = len(tester.loads)
+    b = state.bodies
+    times = jnp.asarray(np.arange(n_loads) * t_stage, b.load_times.dtype)
+    load_times = jnp.stack([times, times])
+    load_values = jnp.stack([jnp.zeros(n_loads), jnp.asarray(tester.loads)]).astype(b.load_values.dtype)
+    v = jnp.asarray([[tester.shear_speed, 0.0]] * 2, b.vel.dtype)
+    # The prescribed pose restarts at t = 0 from where preparation left the bodies.
+    bodies = b.replace(vel=v, v_ref=v + b.s_dot[:, None] * b.axis, load_times=load_times, load_values=load_values)
+    return state.replace(bodies=bodies, step=jnp.zeros_like(state.step))
+
+
+def shear_observe(state: SimState, params) -> dict:
+    """Per-record observables: ``shear`` [N], the force it takes to keep the chamber and lid
+    moving (minus the x-force the particles exert on them); ``normal`` [N], the normal force
+    the sample carries (the particles' push on the lid: the applied load less the lid's
+    damping and inertia); ``lid_y`` [m] the lid height; ``plate`` (2,) [N] the force the
+    particles exert on the plate."""
+    b = state.bodies
+    return {"shear": -(b.force[0, 0] + b.force[1, 0]), "normal": b.force[1, 1], "lid_y": b.ref[1, 1],
+            "plate": state.wall_force[0]}
+
+
+def shear_run(tester: ShearTester, state: SimState, params: ContactParams, config: SimConfig,
+              checkpoint: bool = False, gradient_memory=None):
+    """The shear phase from a prepared state: (final state, records of :func:`shear_observe`
+    every ``record_every`` steps). Pure and jittable; vmap it over prepared states.
+    gradient_memory [steps]: see :func:`dem_jax.simulate.rollout`."""
+    return rollout(state, params, config, tester.n_steps, observe=shear_observe, record_every=tester.record_every,
+                   checkpoint=checkpoint, gradient_memory=gradient_memory)
+
+
+def stage_weights(tester: ShearTester, smooth: float = 0.0, dtype=None):
+    """(n_loads, records per stage) averaging weights over the settled part of each state.
+
+    smooth = 0: the plain form, a hard window over the last ``settle_fraction`` of the state.
+    smooth > 0: a logistic taper of width ``smooth`` (as a fraction of the state) at the
+    window's start; it converges to the plain form as smooth -> 0. Rows sum to 1.
+    """
+    per = tester.steps_per_stage // tester.record_every
+    u = (np.arange(per) + 0.5) / per  # middle of each record interval, in stage units
+    start = 1.0 - tester.settle_fraction
+    if smooth > 0:
+        w = 0.5 * (1.0 + np.tanh(0.5 * (u - start) / smooth))  # logistic
+    else:
+        w = (u > start).astype(np.float64)
+    w = w / w.sum()
+    return jnp.asarray(np.tile(w, (len(tester.loads), 1)), dtype or jnp.zeros(()).dtype)
+
+
+def effective_friction(tester: ShearTester, shear, normal, smooth: float = 0.0):
+    """nu_k = <F_shear>_k / <N>_k (seed, section 12) for each load state, from the records
+    (..., n_records) of :func:`shear_run`: ``shear`` and ``normal`` (the normal force the
+    sample carries; it equals the applied load when the lid is at rest, and the lid's
+    damping does not bias it while the sample dilates). Returns (..., n_loads)."""
+    n_loads = len(tester.loads)
+    per = tester.steps_per_stage // tester.record_every
+
+    def window_mean(x):
+        return jnp.sum(x.reshape(x.shape[:-1] + (n_loads, per)) * stage_weights(tester, smooth, x.dtype), axis=-1)
+
+    return window_mean(shear) / window_mean(normal)
+
+
+def inertial_numbers(tester: ShearTester, height: float) -> np.ndarray:
+    """I = (V / H) d_mean sqrt(rho / sigma) per load state, sigma = N / (width depth);
+    quasi-static below ~1e-3 .. 1e-2."""
+    sigma = np.asarray(tester.loads) / (tester.width * tester.depth)
+    d_mean = 0.5 * (tester.d_min + tester.d_max)
+    return tester.shear_speed / height * d_mean * np.sqrt(tester.density / sigma)
