@@ -1,0 +1,86 @@
+"""Figures (matplotlib, Agg): every experiment and the CLI draw through these functions.
+
+Each ``plot_*`` takes plain numpy data and returns a Figure; :func:`save` writes it
+atomically (temporary name, then rename).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, path, dpi: int = 120) -> None:
+    from .io import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
+    _plt().close(fig)
+
+
+def plot_fit(loads, nu_ref, sigma_ref, curves: dict, title: str = ""):
+    """Effective friction nu vs normal force: the reference with error bars and model
+    curves {label: (nu (L,), sem (L,) or None)}."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.errorbar(loads, nu_ref, yerr=sigma_ref, fmt="ko", capsize=4, label="reference")
+    for label, (nu, sem) in curves.items():
+        ax.errorbar(np.asarray(loads) * 1.0, nu, yerr=sem, fmt="s--", capsize=3, label=label, alpha=0.85)
+    ax.set_xlabel("normal force N [N]")
+    ax.set_ylabel("effective friction  nu = shear / normal")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_convergence(histories: list, names):
+    """Loss and each parameter against iteration, one line per start.
+    histories: [{"loss": (I,), "params": (I, P), "label": str}]."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 1 + len(names), figsize=(4.2 * (1 + len(names)), 3.6))
+    for h in histories:
+        it = np.arange(len(h["loss"]))
+        axes[0].semilogy(it, h["loss"], "o-", label=h["label"])
+        for j, name in enumerate(names):
+            axes[1 + j].plot(it, np.asarray(h["params"])[:, j], "o-", label=h["label"])
+    axes[0].set_xlabel("iteration")
+    axes[0].set_ylabel("loss (chi^2 / 2)")
+    for j, name in enumerate(names):
+        axes[1 + j].set_xlabel("iteration")
+        axes[1 + j].set_ylabel(name)
+    axes[0].legend()
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_shear_trace(displacement, shear, normal, stage_edges=None, load=None, title: str = ""):
+    """Seed Figure 25: shear force and normal force [N] against chamber displacement [mm]
+    (raw, thin, and smoothed); ``load``: the applied normal force, dashed."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(displacement, shear, lw=0.4, color="tab:red", alpha=0.4)
+    k = max(1, len(shear) // 200)
+    smooth = np.convolve(shear, np.ones(k) / k, mode="same")
+    ax.plot(displacement, smooth, color="tab:red", label="shear force")
+    ax.plot(displacement, np.convolve(normal, np.ones(k) / k, mode="same"), color="tab:blue", label="normal force")
+    if load is not None:
+        ax.plot(displacement, load, "--", color="tab:blue", lw=0.8, label="applied load")
+    for e in stage_edges if stage_edges is not None else ():
+        ax.axvline(e, color="0.7", lw=0.6)
+    ax.set_xlabel("chamber displacement [mm]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
