@@ -1,0 +1,179 @@
+"""Fitting loops: Adam (optax) in the unconstrained space, stopping rules, multi-start,
+an HDF5 history, uncertainty from the Gauss-Newton covariance, and a sensitivity report.
+
+Loss (chi-square with per-point uncertainties):
+  L(u) = 1/2 sum_k ((nu_k(u) - nu_ref_k) / s_k)^2,  s_k^2 = sigma_ref_k^2 + sem_k^2
+where sem_k is the ensemble's standard error of nu_k at the start point (held fixed during
+a fit so that the loss does not move under the optimiser).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+import optax
+
+from dem_jax.io import atomic_path
+
+from .reference import ReferenceData
+from .shear import Evaluation, members_mean
+
+
+@dataclasses.dataclass(frozen=True)
+class FitSettings:
+    """max_iterations per start; learning_rate [u units] of Adam, times ``decay`` per
+    iteration; stop when every |du| < tol_u for ``patience`` iterations in a row."""
+
+    max_iterations: int = 12
+    learning_rate: float = 0.15
+    decay: float = 0.9
+    tol_u: float = 0.01
+    patience: int = 2
+
+    def __post_init__(self):
+        if self.max_iterations < 1 or self.learning_rate <= 0 or not 0 < self.decay <= 1 or self.tol_u <= 0 or self.patience < 1:
+            raise ValueError(f"FitSettings: invalid {self}")
+
+
+def chi2(mean, ref: ReferenceData, scale):
+    r = (np.asarray(mean) - ref.nu) / scale
+    return 0.5 * float(np.sum(r * r)), r
+
+
+def loss_gradient(ev: Evaluation, ref: ReferenceData, scale):
+    """(loss, dL/du (P,)) with the ensemble-mean Jacobian."""
+    loss, r = chi2(ev.mean, ref, scale)
+    return loss, np.einsum("k,kp->p", r / scale, ev.jac_mean)
+
+
+@dataclasses.dataclass
+class StartRecord:
+    """One start's history (arrays over iterations)."""
+
+    start: dict
+    u: list = dataclasses.field(default_factory=list)
+    loss: list = dataclasses.field(default_factory=list)
+    grad: list = dataclasses.field(default_factory=list)
+    nu: list = dataclasses.field(default_factory=list)
+    sem: list = dataclasses.field(default_factory=list)
+    lr: list = dataclasses.field(default_factory=list)
+    wall: list = dataclasses.field(default_factory=list)
+    stop_reason: str = ""
+
+    @property
+    def best(self) -> int:
+        return int(np.argmin(self.loss))
+
+
+def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings, on_iteration: Optional[Callable] = None,
+            t0: Optional[float] = None) -> StartRecord:
+    """Adam from ``start`` (physical values of the fitted parameters)."""
+    t0 = time.perf_counter() if t0 is None else t0
+    u = model.space.to_unconstrained(start)
+    schedule = optax.exponential_decay(settings.learning_rate, transition_steps=1, decay_rate=settings.decay)
+    opt = optax.adam(schedule)
+    opt_state = opt.init(u)
+    rec = StartRecord(dict(start))
+    calm = 0
+    for it in range(settings.max_iterations):
+        ev = model.evaluate(u)
+        loss, g = loss_gradient(ev, ref, scale)
+        rec.u.append(u.copy())
+        rec.loss.append(loss)
+        rec.grad.append(g)
+        rec.nu.append(ev.mean)
+        rec.sem.append(ev.sem)
+        rec.lr.append(float(schedule(it)))
+        rec.wall.append(time.perf_counter() - t0)
+        if on_iteration is not None:
+            on_iteration(rec)
+        if not np.all(np.isfinite(g)):
+            rec.stop_reason = f"non-finite gradient at iteration {it}"
+            break
+        updates, opt_state = opt.update(g, opt_state, u)
+        du = np.asarray(updates)
+        u = u + du
+        calm = calm + 1 if np.max(np.abs(du)) < settings.tol_u else 0
+        if calm >= settings.patience:
+            rec.stop_reason = f"converged: |du| < {settings.tol_u} for {settings.patience} iterations"
+            break
+    else:
+        rec.stop_reason = f"max_iterations={settings.max_iterations} reached"
+    return rec
+
+
+def fd_jacobian(model, u, step: float = 0.15) -> np.ndarray:
+    """(L, P) central differences of the ensemble-mean nu in u (2 P evaluations of the
+    ensemble): the secant slope over +-step (0.15 in u is about +-0.1 in mu), which is what the
+    covariance needs; the truncated-memory AD Jacobian is biased low (see calibration.shear)."""
+    cols = []
+    for p in range(len(u)):
+        e = np.zeros(len(u))
+        e[p] = step
+        cols.append((model.predict(u + e).mean - model.predict(u - e).mean) / (2 * step))
+    return np.stack(cols, axis=1)
+
+
+def covariance(jac, scale) -> np.ndarray:
+    """Gauss-Newton covariance (J^T W J)^-1, W = diag(1 / scale^2); pinv when singular."""
+    a = jac / scale[:, None]
+    return np.linalg.pinv(a.T @ a)
+
+
+def sensitivity_report(jac_phys, names, values, scale) -> list:
+    """Per parameter: d nu_k / d p, the elasticity (p / nu) d nu / d p, and sigma_alone,
+    the 1-sigma the test alone would give the parameter with the others known."""
+    rows = []
+    for j, name in enumerate(names):
+        col = jac_phys[:, j]
+        info = float(np.sum((col / scale) ** 2))
+        sigma_alone = 1.0 / math.sqrt(info) if info > 0 else math.inf
+        rel = sigma_alone / abs(values[name]) if values[name] else math.inf
+        rows.append({
+            "parameter": name, "value": float(values[name]), "dnu_dp": col.tolist(),
+            "sigma_alone": sigma_alone, "relative_sigma_alone": rel, "identifiable": bool(rel < 0.1),
+        })
+    return rows
+
+
+def write_history(path, records: Sequence[StartRecord], names, ref: ReferenceData, meta: dict) -> None:
+    """HDF5: one group per start (iteration arrays, units in attributes), atomically."""
+    import h5py
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            for k, v in meta.items():
+                f.attrs[k] = v if isinstance(v, (int, float, str)) else str(v)
+            f.attrs["parameters"] = ",".join(names)
+            f.create_dataset("reference/normal_force", data=np.asarray(ref.loads)).attrs["units"] = "N"
+            f.create_dataset("reference/nu", data=ref.nu).attrs["units"] = "-"
+            f.create_dataset("reference/nu_sigma", data=ref.sigma).attrs["units"] = "-"
+            for i, rec in enumerate(records):
+                g = f.create_group(f"start_{i}")
+                g.attrs["stop_reason"] = rec.stop_reason
+                for k, v in rec.start.items():
+                    g.attrs[f"start_{k}"] = float(v)
+                if not rec.loss:
+                    continue
+                g.create_dataset("u", data=np.asarray(rec.u)).attrs["units"] = "unconstrained"
+                g.create_dataset("loss", data=np.asarray(rec.loss)).attrs["units"] = "-"
+                g.create_dataset("grad", data=np.asarray(rec.grad)).attrs["units"] = "1/u"
+                g.create_dataset("nu", data=np.asarray(rec.nu)).attrs["units"] = "-"
+                g.create_dataset("nu_sem", data=np.asarray(rec.sem)).attrs["units"] = "-"
+                g.create_dataset("learning_rate", data=np.asarray(rec.lr))
+                g.create_dataset("wall_time", data=np.asarray(rec.wall)).attrs["units"] = "s"
+
+
+def start_scale(model, ref: ReferenceData, u) -> np.ndarray:
+    """s_k = sqrt(sigma_ref^2 + sem_k^2) from one forward evaluation at u."""
+    ev = model.predict(u)
+    sem = np.nan_to_num(ev.sem, nan=0.0)
+    return np.sqrt(ref.sigma**2 + sem**2), ev
+
+
+__all__ = ["FitSettings", "StartRecord", "fit_one", "fd_jacobian", "covariance", "sensitivity_report",
+           "write_history", "start_scale", "chi2", "loss_gradient", "members_mean"]

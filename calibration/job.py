@@ -1,0 +1,227 @@
+"""The main job: calibrate friction against shear-tester data (``dem-jax calibrate shear-tester``).
+
+Steps: read the reference; prepare an ensemble of samples (particle sets from keys 0..M-1);
+fit with Adam from each start (multi-start), keep the lowest loss; at the best point check
+the AD Jacobian against central differences of the ensemble mean, take the Gauss-Newton
+covariance from the finite-difference Jacobian (unbiased; the AD one has a finite memory),
+and write a sensitivity report over every tester parameter. Outputs in ``out``:
+result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
+temporary name and renamed, result.json last, so an interrupted run leaves no result file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from dem_jax import plot
+from dem_jax.io import write_json
+from dem_jax.scenarios import shear_tester as st
+
+from . import fit as fitting
+from .reference import SEED_REFERENCE, ReferenceData, load_reference
+from .shear import ShearModel
+from .transforms import ParameterSpace
+
+SENSITIVITY_PARAMS = ("mu", "mu_wall", "eps", "eps_wall", "kn")
+
+
+@dataclasses.dataclass(frozen=True)
+class JobSettings:
+    """What the job runs. ``quick``: the reduced smoke version (smaller sample, 2 members,
+    one start, few iterations): it checks the pipeline, its numbers are not a calibration."""
+
+    fit: tuple = ("mu",)
+    starts: tuple = ({"mu": 0.4}, {"mu": 1.0})
+    members: int = 6
+    fit_settings: fitting.FitSettings = fitting.FitSettings()
+    tester: st.ShearTester = st.ShearTester()
+    seed: int = 0
+    sensitivity: bool = True
+
+    @classmethod
+    def quick(cls, fit=("mu",), starts=None) -> "JobSettings":
+        return cls(
+            fit=tuple(fit), starts=tuple(starts or ({n: _default_start(n)[0] for n in fit},)), members=2,
+            fit_settings=fitting.FitSettings(max_iterations=8, learning_rate=0.3),
+            tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015),
+            sensitivity=False,
+        )
+
+    @classmethod
+    def full(cls, fit=("mu",), starts=None, members=6, iterations=12) -> "JobSettings":
+        if starts is None:
+            starts = tuple({n: _default_start(n)[i] for n in fit} for i in range(2))
+        return cls(fit=tuple(fit), starts=tuple(starts), members=members,
+                   fit_settings=fitting.FitSettings(max_iterations=iterations))
+
+
+def _default_start(name):
+    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8), "kn": (5e5, 2e6)}[name]
+
+
+def _stage_loads(tester: st.ShearTester, ref: ReferenceData) -> st.ShearTester:
+    return dataclasses.replace(tester, loads=tuple(float(v) for v in ref.loads))
+
+
+def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress: bool = True, log=print) -> dict:
+    """Run the calibration and write its files into ``out``; returns the result dict."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    ref = load_reference(reference or SEED_REFERENCE)
+    space = ParameterSpace.of(settings.fit)
+    if "mu" not in space.names:
+        raise ValueError(f"fit={list(settings.fit)}: the particle friction mu must be among the fitted parameters "
+                         "(mu_wall, eps, eps_wall, kn can be fitted alongside it)")
+    for s in settings.starts:
+        space.to_unconstrained(s)  # names and ranges checked before any simulation
+    if settings.members < 2:
+        raise ValueError(f"members={settings.members}: need at least 2 samples for an uncertainty")
+    tester = _stage_loads(settings.tester, ref)
+    log(f"reference {ref.path}: {len(ref.loads)} load states {list(ref.loads)} N")
+    log(f"preparing {settings.members} samples of {tester.n_particles} discs "
+        f"({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)")
+    keys = [jax.random.key(settings.seed + i) for i in range(settings.members)]
+    fixed = {"eps": tester.eps} if "eps" not in space.names else {}
+    model = ShearModel(tester, keys, space, fixed=fixed, progress=progress)
+
+    bar = None
+    total = settings.fit_settings.max_iterations * len(settings.starts)
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, desc="calibrate", unit="it")
+    records = []
+    scale, _ = fitting.start_scale(model, ref, space.to_unconstrained(settings.starts[0]))
+    history_path = out / "history.h5"
+    meta = {"reference": ref.path, "members": settings.members, "created": _now()}
+
+    def on_iteration(rec):
+        if bar is not None:
+            vals = model.space.to_physical(rec.u[-1])
+            bar.set_postfix({**{k: f"{float(v):.3f}" for k, v in vals.items()}, "loss": f"{rec.loss[-1]:.3g}"})
+            bar.update(1)
+        fitting.write_history(history_path, records + [rec], space.names, ref, meta)
+
+    try:
+        for start in settings.starts:
+            rec = fitting.fit_one(model, ref, start, scale, settings.fit_settings, on_iteration, t0)
+            records.append(rec)
+            fitting.write_history(history_path, records, space.names, ref, meta)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    best_rec = min(records, key=lambda r: min(r.loss))
+    u_best = best_rec.u[best_rec.best]
+    ev = model.evaluate(u_best)
+    jac_fd = fitting.fd_jacobian(model, u_best)
+    scale_best = np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem) ** 2)
+    cov_u = fitting.covariance(jac_fd, scale_best)
+    dpdu = space.jacobian_diag(u_best)
+    cov_p = cov_u * np.outer(dpdu, dpdu)
+    values = {k: float(v) for k, v in space.to_physical(u_best).items()}
+    sigmas = {n: float(math.sqrt(max(cov_p[i, i], 0.0))) for i, n in enumerate(space.names)}
+    loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
+
+    sensitivity = None
+    if settings.sensitivity:
+        log("sensitivity: Jacobian of nu with respect to every tester parameter at the fitted point")
+        sensitivity = _sensitivity(model, values, scale_best)
+
+    trace = model.trace(u_best)
+    wall = time.perf_counter() - t0
+    result = {
+        "job": "calibrate shear-tester",
+        "created": _now(),
+        "reference": {"path": ref.path, "normal_force_N": list(ref.loads), "nu": ref.nu.tolist(),
+                      "nu_sigma": ref.sigma.tolist(), "meta": ref.meta},
+        "fitted": {n: {"value": values[n], "sigma": sigmas[n]} for n in space.names},
+        "fixed": {k: float(v) for k, v in model.fixed.items()},
+        "tied": {"mu_wall": "mu"} if "mu_wall" not in space.names and "mu_wall" not in model.fixed else {},
+        "model_nu": ev.mean.tolist(), "model_nu_sem": ev.sem.tolist(),
+        "loss": loss_best, "loss_definition": "1/2 sum ((nu - nu_ref) / s)^2, s^2 = sigma_ref^2 + sem^2",
+        "jacobian_ad": ev.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
+        "iterations": int(sum(len(r.loss) for r in records)),
+        "starts": [{"start": r.start, "best_loss": float(min(r.loss)), "iterations": len(r.loss),
+                    "best": {k: float(v) for k, v in space.to_physical(r.u[r.best]).items()},
+                    "stop_reason": r.stop_reason} for r in records],
+        "simulator_calls": model.n_calls,
+        "adaptations": list(model.adaptations),
+        "wall_time_s": wall,
+        "members": settings.members,
+        "gradient": {"mode": "forward (jacfwd)", "gradient_memory_steps": model.gradient_memory},
+        "tester": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(tester).items()},
+        "units": "forces in N on discs of length tester.depth; nu dimensionless",
+        "sensitivity": sensitivity,
+    }
+    _figures(out, ref, records, space, model, u_best, ev, trace, tester)
+    result["wall_time_s"] = time.perf_counter() - t0
+    write_json(out / "result.json", result)
+    return result
+
+
+def _sensitivity(model: ShearModel, values: dict, scale) -> list:
+    """AD Jacobian over all tester parameters at the fitted values (tied mu_wall = mu)."""
+    v = {"mu": values.get("mu", model.fixed.get("mu")), "eps": model.tester.eps, "kn": model.tester.kn}
+    v.update(model.fixed)
+    v.update(values)
+    v.setdefault("mu_wall", v["mu"])
+    v.setdefault("eps_wall", v["eps"])
+    space = ParameterSpace.of(SENSITIVITY_PARAMS)
+    full = model.with_space(space)
+    u = space.to_unconstrained(v)
+    ev = full.evaluate(u)
+    jac_phys = ev.jac_mean / space.jacobian_diag(u)[None, :]
+    model.n_calls += full.n_calls
+    return fitting.sensitivity_report(jac_phys, space.names, v, scale)
+
+
+def _figures(out, ref, records, space, model, u_best, ev, trace, tester):
+    start_ev = [np.asarray(r.nu[0]) for r in records]
+    curves = {f"start {i} ({_fmt(r.start)})": (start_ev[i], None) for i, r in enumerate(records)}
+    curves[f"fitted ({_fmt(space.to_physical(u_best))})"] = (ev.mean, ev.sem)
+    plot.save(plot.plot_fit(np.asarray(ref.loads), ref.nu, ref.sigma, curves, title="shear tester calibration"),
+              out / "fit.png")
+    hist = [{"loss": r.loss, "params": [[float(v) for v in space.to_physical(u).values()] for u in r.u],
+             "label": f"start {i}"} for i, r in enumerate(records)]
+    plot.save(plot.plot_convergence(hist, space.names), out / "convergence.png")
+    disp = trace["time"] * tester.shear_speed * 1e3
+    edges = np.arange(1, len(tester.loads)) * tester.stage_shear * 1e3
+    plot.save(plot.plot_shear_trace(disp, trace["shear"], trace["normal"], edges, load=trace["load"],
+                                    title=f"sample 0 at {_fmt(space.to_physical(u_best))}"), out / "shear_trace.png")
+
+
+def _fmt(values) -> str:
+    return ", ".join(f"{k}={float(v):.3f}" for k, v in values.items())
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def summary(result: dict) -> str:
+    """The lines the CLI prints at the end."""
+    lines = ["fitted:"]
+    for n, fv in result["fitted"].items():
+        lines.append(f"  {n} = {fv['value']:.3f} +- {fv['sigma']:.3f}")
+    ref = result["reference"]
+    lines.append("normal force [N]   nu reference      nu model")
+    for i, load in enumerate(ref["normal_force_N"]):
+        lines.append(f"{load:16.0f}   {ref['nu'][i]:.3f} +- {ref['nu_sigma'][i]:.3f}   "
+                     f"{result['model_nu'][i]:.3f} +- {result['model_nu_sem'][i]:.3f}")
+    lines.append(f"loss {result['loss']:.3g}; {result['iterations']} iterations, {result['simulator_calls']} simulator "
+                 f"runs, {result['wall_time_s']:.0f} s")
+    if result.get("sensitivity"):
+        lines.append("sensitivity (sigma a parameter would get from this test alone, others known):")
+        for row in result["sensitivity"]:
+            lines.append(f"  {row['parameter']:8s} = {row['value']:.4g}: sigma_alone {row['sigma_alone']:.3g} "
+                         f"({100 * row['relative_sigma_alone']:.0f} %) -> "
+                         f"{'identifiable' if row['identifiable'] else 'NOT identifiable by this test'}")
+    return "\n".join(lines)

@@ -1,0 +1,201 @@
+"""The shear tester as a calibration model: an ensemble of prepared samples, the effective
+friction nu per load state as a function of the fitted parameters, and its Jacobian.
+
+Gradients, measured with ``experiments/shear_gradient.py`` (6 samples, d nu / d mu per load
+state 400, 300, 200, 100 N; FD = central differences of the ensemble mean, h = 0.1):
+
+  mu = 0.6  FD                      0.22 +- 0.03  -0.02 +- 0.10  -0.25 +- 0.20  -0.32 +- 0.29
+            AD, memory 100 steps    0.09 +- 0.02   0.09 +- 0.04   0.11 +- 0.04   0.11 +- 0.03
+  mu = 1.0  FD                      0.46 +- 0.19   1.16 +- 0.47   2.8  +- 1.3    7.2  +- 3.8
+            AD, memory 100 steps    0.04 +- 0.01   0.08 +- 0.04   0.15 +- 0.08   0.23 +- 0.18
+
+Exact derivatives of a whole 21 200-step run reached 1e2 .. 1e22 (chaos). With a finite
+gradient memory (:func:`dem_jax.simulate.rollout`) the forward-mode derivative is finite and
+positive wherever FD is clearly positive, but 2.5 to 30 times smaller: it misses the slow
+rearrangement of the force network. So it serves the fit as a descent direction (Adam
+normalises the step size), and uncertainties use the finite-difference Jacobian of the
+ensemble mean (:func:`calibration.fit.fd_jacobian`). Forward mode (``jax.jacfwd``) costs O(1)
+memory for the few fitted parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping, Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dem_jax.errors import CAPACITY_FIELDS, ErrorCode, SimulationError, describe
+from dem_jax.scenarios import shear_tester as st
+from dem_jax.simulate import grown_config, resize
+
+from .transforms import ParameterSpace
+
+GRADIENT_MEMORY = 100.0  # [steps], see the module docstring
+
+
+def members_mean(x) -> tuple:
+    """(mean, standard error of the mean) over the leading (member) axis, host numpy."""
+    x = np.asarray(x, float)
+    n = x.shape[0]
+    sem = x.std(0, ddof=1) / math.sqrt(n) if n > 1 else np.full(x.shape[1:], np.nan)
+    return x.mean(0), sem
+
+
+@dataclasses.dataclass
+class Evaluation:
+    """One model evaluation at u: nu (M, L) per member; jac (M, L, P) d nu / d u or None."""
+
+    u: np.ndarray
+    nu: np.ndarray
+    jac: Optional[np.ndarray] = None
+
+    @property
+    def mean(self) -> np.ndarray:
+        return members_mean(self.nu)[0]
+
+    @property
+    def sem(self) -> np.ndarray:
+        return members_mean(self.nu)[1]
+
+    @property
+    def jac_mean(self) -> np.ndarray:
+        return self.jac.mean(0)
+
+
+def _value_and_aux(out):
+    nu, flags = out
+    return nu, (nu, flags)
+
+
+class ShearModel:
+    """nu_k(theta) of the shear tester, averaged over an ensemble of particle sets.
+
+    tester: the protocol (its ``loads`` are the reference's). keys: one jax.random key per
+    sample (the particle sets). space: the fitted parameters. fixed: physical values of
+    the tester parameters that are not fitted (``mu_wall`` defaults to ``mu``: the seed's
+    single surface friction; ``eps`` to tester.eps). smooth: the soft averaging window
+    (see :func:`~dem_jax.scenarios.shear_tester.stage_weights`).
+    """
+
+    def __init__(self, tester: st.ShearTester, keys: Sequence, space: ParameterSpace,
+                 fixed: Optional[Mapping[str, float]] = None, smooth: float = 0.02,
+                 gradient_memory: float = GRADIENT_MEMORY, progress: bool = False):
+        self.tester, self.space, self.smooth = tester, space, float(smooth)
+        self.fixed = dict(fixed or {})
+        clash = set(self.fixed) & set(space.names)
+        if clash:
+            raise ValueError(f"ShearModel: {sorted(clash)} both fitted and fixed")
+        self.gradient_memory = gradient_memory
+        self.states, self.config = st.prepare_ensemble(tester, keys, progress=progress)
+        self.n_members = len(keys)
+        self._setup()
+
+    def _setup(self):
+        self.n_calls = 0  # simulator runs (one per member per evaluation)
+        self.adaptations = getattr(self, "adaptations", [])  # config changes made after failed runs
+        self._predict = jax.jit(self._members)
+        self._jacobian = jax.jit(jax.jacfwd(lambda u: _value_and_aux(self._members(u)), has_aux=True))
+
+    def with_space(self, space: ParameterSpace, fixed: Optional[Mapping[str, float]] = None) -> "ShearModel":
+        """The same samples (no new preparation) with other fitted parameters."""
+        other = object.__new__(ShearModel)
+        other.__dict__.update({k: v for k, v in self.__dict__.items() if not k.startswith("_")})
+        other.space, other.fixed = space, dict(fixed or {})
+        other._setup()
+        return other
+
+    def trace(self, u, member: int = 0) -> dict:
+        """The force trace of one sample at u (host arrays): time [s], shear [N], normal [N]
+        (carried by the sample), load [N] (applied), lid_y [m], plate (R, 2) [N]."""
+        params = self.contact_params(jnp.asarray(u))
+        state = jax.tree_util.tree_map(lambda a: a[member], self.states)
+        final, rec = jax.jit(lambda s, p: st.shear_run(self.tester, s, p, self.config))(state, params)
+        self.n_calls += 1
+        if int(final.diag.flags):
+            message, needed = describe(final.diag, self.config, (0, self.tester.n_steps))
+            raise SimulationError(f"shear tester trace: {message}", final.diag.flags, needed)
+        rec = {k: np.asarray(v) for k, v in rec.items()}
+        t = (np.arange(rec["shear"].shape[0]) + 1) * self.tester.record_every * self.tester.dt
+        stage = np.minimum((t / (self.tester.steps_per_stage * self.tester.dt)).astype(int), len(self.tester.loads) - 1)
+        return {"time": t, "load": np.asarray(self.tester.loads)[stage], **rec}
+
+    def physical(self, u) -> dict:
+        """All tester parameters at u: fitted ones from u, the rest fixed or defaults."""
+        values = dict(self.fixed)
+        values.update(self.space.to_physical(u))
+        return values
+
+    def contact_params(self, u):
+        v = self.physical(u)
+        return st.tester_params(self.tester, mu=v["mu"], mu_wall=v.get("mu_wall"), eps=v.get("eps"),
+                                eps_wall=v.get("eps_wall"), kn=v.get("kn"))
+
+    def _members(self, u):
+        params = self.contact_params(u)
+
+        def one(state):
+            final, rec = st.shear_run(self.tester, state, params, self.config, gradient_memory=self.gradient_memory)
+            return st.effective_friction(self.tester, rec["shear"], rec["normal"], self.smooth), final.diag
+
+        return jax.vmap(one)(self.states)
+
+    def _safer(self, diag) -> bool:
+        """After a failed run: adapt the config so that the same run can succeed (a capacity
+        that overflowed grows, a skin that was exceeded gets rebuilds twice as often) and
+        return True; False when nothing can be adapted (NaN, escape without a skin breach)."""
+        flags, (_, needed) = self._diagnose(diag)
+        config = self.config
+        if flags & ErrorCode(sum(CAPACITY_FIELDS)):
+            config = grown_config(config, {k: v for k, v in needed.items() if k in CAPACITY_FIELDS.values()})
+        elif flags & ErrorCode.SKIN_EXCEEDED and config.rebuild_every % 2 == 0 and config.rebuild_every > 2:
+            config = config.replace(rebuild_every=config.rebuild_every // 2)
+        else:
+            return False
+        fields = ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts")
+        changed = ", ".join(f"{k}={getattr(config, k)}" for k in fields if getattr(config, k) != getattr(self.config, k))
+        self.adaptations.append(f"{flags!r} -> {changed}")
+        self.config = config
+        self.states = _resize_all(self.states, config)  # the protocol (tester) is unchanged
+        n_calls = self.n_calls
+        self._setup()
+        self.n_calls = n_calls
+        return True
+
+    def _diagnose(self, diag):
+        """(flags over all members, (message, needed) of the worst member values)."""
+        flags = ErrorCode(int(np.bitwise_or.reduce(np.asarray(diag.flags).ravel())))
+        worst = jax.tree_util.tree_map(lambda a: np.max(np.asarray(a)), diag).replace(flags=np.int32(flags))
+        return flags, describe(worst, self.config, (0, self.tester.n_steps))
+
+    def _call(self, which: str, u):
+        """Run ``_predict`` or ``_jacobian`` at u; on a failed run adapt and retry (up to 3 times)."""
+        for _ in range(4):
+            out = getattr(self, which)(jnp.asarray(u))
+            diag = out[1] if which == "_predict" else out[1][1]
+            self.n_calls += self.n_members
+            if not int(np.bitwise_or.reduce(np.asarray(diag.flags).ravel())):
+                return out
+            if not self._safer(diag):
+                break
+        flags, (message, needed) = self._diagnose(diag)
+        raise SimulationError(f"shear tester at {self.physical(np.asarray(u))}: {message}", flags, needed)
+
+    def predict(self, u) -> Evaluation:
+        nu, _ = self._call("_predict", u)
+        return Evaluation(np.asarray(u, float), np.asarray(nu, float))
+
+    def evaluate(self, u) -> Evaluation:
+        """nu and its Jacobian d nu / d u (forward mode, finite gradient memory)."""
+        jac, (nu, _) = self._call("_jacobian", u)
+        return Evaluation(np.asarray(u, float), np.asarray(nu, float), np.asarray(jac, float))
+
+
+def _resize_all(states, config):
+    """Resize each member's contact slots to ``config`` (host loop over members)."""
+    n = states.step.shape[0]
+    members = [resize(jax.tree_util.tree_map(lambda a: a[i], states), config) for i in range(n)]
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *members)

@@ -1,0 +1,91 @@
+"""Reference data files: the shipped ones load; bad ones fail with errors that name the fix."""
+
+import numpy as np
+import pytest
+
+from calibration.reference import (
+    SEED_REFERENCE,
+    SYNTHETIC_REFERENCE,
+    ReferenceData,
+    ReferenceError,
+    load_reference,
+    save_reference,
+)
+
+GOOD = "normal_force [N],nu [-],nu_sigma [-]\n400,0.5,0.02\n300,0.6,0.02\n"
+
+
+def write(tmp_path, text, name="ref.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_shipped_references_load():
+    seed = load_reference(SEED_REFERENCE)
+    assert seed.loads == (400.0, 300.0, 200.0, 100.0)
+    np.testing.assert_allclose(seed.nu, [0.51, 0.54, 0.73, 0.78])
+    synth = load_reference(SYNTHETIC_REFERENCE)
+    assert "true_mu" in synth.meta and len(synth.loads) == 4
+    assert np.all(synth.sigma > 0)
+
+
+def test_units_are_converted_and_metadata_read(tmp_path):
+    ref = load_reference(write(tmp_path, "# source: lab 3\nnu [-],normal_force [kN],nu_sigma [1]\n0.5,0.4,0.01\n0.6,0.2,0.01\n"))
+    assert ref.loads == (400.0, 200.0)
+    assert ref.meta["source"] == "lab 3"
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("normal_force [N],nu [-]\n400,0.5\n", "missing column(s) ['nu_sigma']"),
+        ("normal_force [lbf],nu [-],nu_sigma [-]\n400,0.5,0.1\n", "allowed: ['N', 'kN']"),
+        ("normal_force,nu [-],nu_sigma [-]\n400,0.5,0.1\n", "has no unit"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n400,nan,0.1\n", "nu is NaN or infinite in data row(s) [1]"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n300,0.5,0.1\n400,0.5,0.1\n", "strictly decreasing"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n400,0.5,0.1\n400,0.5,0.1\n", "strictly decreasing"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n400,0.5,0\n", "nu_sigma must be > 0"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n400,abc,0.1\n", "not a number"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n", "no data rows"),
+        ("# only comments\n", "no header line"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n-5,0.5,0.1\n", "must be > 0"),
+    ],
+)
+def test_bad_files_are_refused_with_the_reason(tmp_path, text, needle):
+    with pytest.raises(ReferenceError) as e:
+        load_reference(write(tmp_path, text))
+    assert needle in str(e.value)
+    assert "ref.csv" in str(e.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ReferenceError, match="no such file"):
+        load_reference(tmp_path / "nope.csv")
+
+
+def test_csv_round_trip(tmp_path):
+    ref = load_reference(write(tmp_path, GOOD))
+    ref2 = ReferenceData(ref.loads, ref.nu, ref.sigma, {"true_mu": "0.7"})
+    save_reference(tmp_path / "out.csv", ref2)
+    back = load_reference(tmp_path / "out.csv")
+    assert back.loads == ref.loads and back.meta == {"true_mu": "0.7"}
+    np.testing.assert_allclose(back.nu, ref.nu)
+    np.testing.assert_allclose(back.sigma, ref.sigma)
+
+
+def test_hdf5_reference(tmp_path):
+    import h5py
+
+    p = tmp_path / "ref.h5"
+    with h5py.File(p, "w") as f:
+        f.create_dataset("normal_force", data=[0.4, 0.3]).attrs["units"] = "kN"
+        f.create_dataset("nu", data=[0.5, 0.6]).attrs["units"] = "-"
+        f.create_dataset("nu_sigma", data=[0.01, 0.01]).attrs["units"] = "-"
+        f.attrs["source"] = "test"
+    ref = load_reference(p)
+    assert ref.loads == (400.0, 300.0) and ref.meta["source"] == "test"
+    with h5py.File(p, "a") as f:
+        f["nu"].attrs["units"] = "%"
+    with pytest.raises(ReferenceError, match="dataset 'nu' has units '%'"):
+        load_reference(p)
