@@ -1,0 +1,98 @@
+"""The ``dem-jax`` command.
+
+  dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
+                                 [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--iterations N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parse_start(text: str) -> dict:
+    out = {}
+    for item in text.split(","):
+        if "=" not in item:
+            raise argparse.ArgumentTypeError(f"--start {text!r}: write name=value pairs, e.g. mu=0.4,mu_wall=0.5")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--start {text!r}: {v!r} is not a number") from None
+    return out
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be >= 1")
+    return v
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="dem-jax", description="dem-jax: differentiable DEM of granular flow")
+    sub = p.add_subparsers(dest="command", required=True)
+    cal = sub.add_parser("calibrate", help="fit contact parameters to reference data")
+    cal.add_argument("scenario", choices=["shear-tester"], help="the calibration experiment")
+    cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: the seed's table)")
+    cal.add_argument("--out", default="results/calibrate-shear-tester", help="output folder (default: %(default)s)")
+    cal.add_argument("--quick", action="store_true", help="reduced smoke version (< 3 min; not a calibration)")
+    cal.add_argument("--fit", default="mu", help="comma-separated parameters to fit: mu, mu_wall, eps, eps_wall, kn "
+                     "(default: mu, with the wall friction tied to it)")
+    cal.add_argument("--start", type=_parse_start, action="append",
+                     help="a start point, e.g. mu=0.4 (repeat for multi-start; default: two starts)")
+    cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2)")
+    cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
+    cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
+    cal.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    if args.command == "calibrate":
+        return _calibrate(args)
+    return 2
+
+
+def _calibrate(args) -> int:
+    import dataclasses
+
+    from calibration import job
+    from calibration.reference import ReferenceError
+    from calibration.transforms import ParameterSpace
+
+    fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
+    try:
+        ParameterSpace.of(fit)
+        for s in args.start or ():
+            if set(s) != set(fit):
+                raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
+        settings = job.JobSettings.quick(fit, args.start) if args.quick else job.JobSettings.full(fit, args.start)
+        changes = {"seed": args.seed}
+        if args.members is not None:
+            if args.members < 2:
+                raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")
+            changes["members"] = args.members
+        if args.iterations is not None:
+            changes["fit_settings"] = dataclasses.replace(settings.fit_settings, max_iterations=args.iterations)
+        settings = dataclasses.replace(settings, **changes)
+        result = job.run_job(args.out, args.reference, settings, progress=not args.no_progress)
+    except (ReferenceError, ValueError) as e:
+        print(f"dem-jax calibrate: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dem-jax calibrate: interrupted; no result.json was written (history.h5 holds the iterations done)",
+              file=sys.stderr)
+        return 130
+    print(job.summary(result))
+    print(f"wrote {args.out}/result.json, history.h5, fit.png, convergence.png, shear_trace.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

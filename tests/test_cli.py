@@ -1,0 +1,82 @@
+"""The main job's command line: --quick end to end, bad arguments, interruption."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from calibration import fit as fitting
+from dem_jax import cli
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick")
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--out", str(out), "--no-progress"])
+    return rc, out
+
+
+def test_quick_job_writes_every_file(quick_run, capsys):
+    rc, out = quick_run
+    assert rc == 0
+    result = json.loads((out / "result.json").read_text())
+    mu = result["fitted"]["mu"]
+    assert 0 < mu["value"] < 5 and mu["sigma"] > 0
+    assert result["iterations"] >= 1 and result["simulator_calls"] > result["iterations"]
+    assert result["wall_time_s"] > 0
+    assert len(result["model_nu"]) == len(result["reference"]["nu"]) == 4
+    with h5py.File(out / "history.h5", "r") as f:
+        loss = f["start_0/loss"][()]
+        assert len(loss) == result["starts"][0]["iterations"]
+        assert np.isclose(loss.min(), result["starts"][0]["best_loss"])
+        assert f["reference/normal_force"].attrs["units"] == "N"
+    for name in ("fit.png", "convergence.png", "shear_trace.png"):
+        assert (out / name).read_bytes()[:8] == PNG
+    assert not list(out.glob("*.part"))
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--fit", "friction"], "unknown parameter"),
+        (["--fit", "eps", "--start", "eps=0.5"], "mu must be among the fitted parameters"),
+        (["--reference", "missing.csv"], "no such file"),
+        (["--members", "1"], "--members must be >= 2"),
+        (["--start", "mu=-1"], "mu: value -1.0"),
+        (["--start", "mu_wall=0.5"], "give a value for each fitted parameter"),
+    ],
+)
+def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--out", str(tmp_path), "--no-progress", *args])
+    assert rc == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_argparse_refuses_nonsense(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["calibrate", "shear-tester", "--iterations", "0"])
+    assert "must be >= 1" in capsys.readouterr().err
+
+
+def test_interrupted_run_leaves_no_result(tmp_path, monkeypatch, capsys):
+    real = fitting.fit_one
+
+    def interrupted(*a, on_iteration=None, **kw):
+        def stop(rec):
+            on_iteration(rec)
+            raise KeyboardInterrupt
+
+        return real(*a, on_iteration=stop, **kw)
+
+    monkeypatch.setattr(fitting, "fit_one", lambda model, ref, start, scale, settings, on_iteration, t0:
+                        interrupted(model, ref, start, scale, settings, on_iteration=on_iteration, t0=t0))
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--out", str(tmp_path), "--no-progress"])
+    assert rc == 130
+    assert not (tmp_path / "result.json").exists()
+    assert not list(tmp_path.glob("*.part"))
+    with h5py.File(tmp_path / "history.h5", "r") as f:  # the finished iteration is on disk
+        assert len(f["start_0/loss"][()]) == 1
