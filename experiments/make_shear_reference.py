@@ -1,0 +1,65 @@
+"""Make the synthetic shear-tester reference: our own simulator at known parameters, with
+particle sets (keys 1000 ...) other than those the calibration simulates (keys 0 ...).
+
+    python experiments/make_shear_reference.py            # 24 samples, ~3 min on 2 cores
+    python experiments/make_shear_reference.py --mu 0.7 --members 24 --out calibration/data/shear_synthetic.csv
+
+nu_sigma is the standard error of the ensemble mean over the samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import subprocess
+import time
+
+import jax
+import numpy as np
+
+from calibration.reference import SYNTHETIC_REFERENCE, ReferenceData, save_reference
+from calibration.shear import ShearModel
+from calibration.transforms import ParameterSpace
+from dem_jax.scenarios import shear_tester as st
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--mu", type=float, default=0.7, help="true friction (particle and wall, tied)")
+    ap.add_argument("--members", type=int, default=24)
+    ap.add_argument("--first-key", type=int, default=1000)
+    ap.add_argument("--batch", type=int, default=8, help="samples per vmapped batch")
+    ap.add_argument("--out", default=str(SYNTHETIC_REFERENCE))
+    args = ap.parse_args()
+    tester = st.ShearTester()
+    space = ParameterSpace.of(["mu"])
+    u = space.to_unconstrained({"mu": args.mu})
+    t0 = time.perf_counter()
+    nus = []
+    for start in range(0, args.members, args.batch):
+        keys = [jax.random.key(args.first_key + i) for i in range(start, min(args.members, start + args.batch))]
+        model = ShearModel(tester, keys, space, fixed={"eps": tester.eps}, progress=True)
+        nus.append(model.predict(u).nu)
+        print(f"{start + len(keys)} / {args.members} samples, {time.perf_counter() - t0:.0f} s", flush=True)
+    nu = np.concatenate(nus)
+    mean, sem = nu.mean(0), nu.std(0, ddof=1) / np.sqrt(len(nu))
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    meta = {
+        "quantity": "effective wall friction nu = shear force / normal force, one value per load state",
+        "source": f"synthetic: dem-jax {commit}, experiments/make_shear_reference.py, "
+                  f"{datetime.date.today().isoformat()}",
+        "true_mu": f"{args.mu}", "true_mu_wall": f"{args.mu} (tied to mu)", "true_eps": f"{tester.eps}",
+        "particle_sets": f"jax.random.key({args.first_key}) .. key({args.first_key + args.members - 1})",
+        "tester": "dem_jax.scenarios.shear_tester.ShearTester() defaults",
+        "nu_sigma": f"standard error of the mean over {args.members} samples",
+        "members_std": " ".join(f"{v:.4f}" for v in nu.std(0, ddof=1)),
+    }
+    ref = ReferenceData(tester.loads, mean, sem, meta)
+    save_reference(args.out, ref)
+    print(f"wrote {args.out} in {time.perf_counter() - t0:.0f} s")
+    for load, m, s in zip(tester.loads, mean, sem):
+        print(f"  {load:5.0f} N   nu = {m:.4f} +- {s:.4f}")
+
+
+if __name__ == "__main__":
+    main()
