@@ -106,16 +106,21 @@ def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings
     return rec
 
 
-def fd_jacobian(model, u, step: float = 0.15) -> np.ndarray:
-    """(L, P) central differences of the ensemble-mean nu in u (2 P evaluations of the
-    ensemble): the secant slope over +-step (0.15 in u is about +-0.1 in mu), which is what the
-    covariance needs; the truncated-memory AD Jacobian is biased low (see calibration.shear)."""
-    cols = []
+def fd_jacobian(model, u, step: float = 0.15) -> tuple:
+    """(jac (L, P), se (L, P)): central differences of the ensemble-mean nu in u (2 P
+    evaluations of the ensemble) and their standard errors from the members' paired
+    differences. The secant over +-step (0.15 in u is about +-0.1 in mu) is what the
+    covariance needs; the truncated-memory AD Jacobian is biased low (calibration.shear).
+    A slope within 2 se of zero is indistinguishable from the chaotic scatter."""
+    cols, ses = [], []
     for p in range(len(u)):
         e = np.zeros(len(u))
         e[p] = step
-        cols.append((model.predict(u + e).mean - model.predict(u - e).mean) / (2 * step))
-    return np.stack(cols, axis=1)
+        d = (model.predict(u + e).nu - model.predict(u - e).nu) / (2 * step)  # (M, L), paired members
+        mean, se = members_mean(d)
+        cols.append(mean)
+        ses.append(se)
+    return np.stack(cols, axis=1), np.stack(ses, axis=1)
 
 
 def covariance(jac, scale) -> np.ndarray:
@@ -124,18 +129,22 @@ def covariance(jac, scale) -> np.ndarray:
     return np.linalg.pinv(a.T @ a)
 
 
-def sensitivity_report(jac_phys, names, values, scale) -> list:
-    """Per parameter: d nu_k / d p, the elasticity (p / nu) d nu / d p, and sigma_alone,
-    the 1-sigma the test alone would give the parameter with the others known."""
+def sensitivity_report(jac_phys, se_phys, names, values, scale) -> list:
+    """Per parameter: d nu_k / d p with its standard error, whether any load state's slope is
+    significant (> 2 se), and sigma_alone, the 1-sigma the test alone would give the
+    parameter with the others known, (sum_k (d nu_k / d p / s_k)^2)^-1/2. ``identifiable``:
+    a significant slope and sigma_alone under 20 % of the value."""
     rows = []
     for j, name in enumerate(names):
-        col = jac_phys[:, j]
+        col, se = jac_phys[:, j], se_phys[:, j]
+        significant = bool(np.any(np.abs(col) > 2 * se))
         info = float(np.sum((col / scale) ** 2))
         sigma_alone = 1.0 / math.sqrt(info) if info > 0 else math.inf
         rel = sigma_alone / abs(values[name]) if values[name] else math.inf
         rows.append({
-            "parameter": name, "value": float(values[name]), "dnu_dp": col.tolist(),
-            "sigma_alone": sigma_alone, "relative_sigma_alone": rel, "identifiable": bool(rel < 0.1),
+            "parameter": name, "value": float(values[name]), "dnu_dp": col.tolist(), "dnu_dp_se": se.tolist(),
+            "significant": significant, "sigma_alone": sigma_alone, "relative_sigma_alone": rel,
+            "identifiable": bool(significant and rel < 0.2),
         })
     return rows
 

@@ -121,22 +121,25 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     best_rec = min(records, key=lambda r: min(r.loss))
     u_best = best_rec.u[best_rec.best]
     ev = model.evaluate(u_best)
-    jac_fd = fitting.fd_jacobian(model, u_best)
+    jac_fd, jac_fd_se = fitting.fd_jacobian(model, u_best)
     scale_best = np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem) ** 2)
-    cov_u = fitting.covariance(jac_fd, scale_best)
+    loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
+    # Gauss-Newton covariance, inflated by the reduced chi-square when the model does not fit
+    # the data within their uncertainties (Birge ratio)
+    dof = max(1, len(ref.loads) - len(space))
+    chi2_red = 2 * loss_best / dof
+    cov_u = fitting.covariance(jac_fd, scale_best) * max(1.0, chi2_red)
     dpdu = space.jacobian_diag(u_best)
     cov_p = cov_u * np.outer(dpdu, dpdu)
     values = {k: float(v) for k, v in space.to_physical(u_best).items()}
     sigmas = {n: float(math.sqrt(max(cov_p[i, i], 0.0))) for i, n in enumerate(space.names)}
-    loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
 
     sensitivity = None
     if settings.sensitivity:
-        log("sensitivity: Jacobian of nu with respect to every tester parameter at the fitted point")
+        log("sensitivity: finite differences of nu over every tester parameter at the fitted point")
         sensitivity = _sensitivity(model, values, scale_best)
 
     trace = model.trace(u_best)
-    wall = time.perf_counter() - t0
     result = {
         "job": "calibrate shear-tester",
         "created": _now(),
@@ -147,14 +150,16 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         "tied": {"mu_wall": "mu"} if "mu_wall" not in space.names and "mu_wall" not in model.fixed else {},
         "model_nu": ev.mean.tolist(), "model_nu_sem": ev.sem.tolist(),
         "loss": loss_best, "loss_definition": "1/2 sum ((nu - nu_ref) / s)^2, s^2 = sigma_ref^2 + sem^2",
-        "jacobian_ad": ev.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
+        "reduced_chi2": chi2_red,
+        "sigma_note": "Gauss-Newton from the finite-difference Jacobian, times sqrt(reduced_chi2) when that exceeds 1",
+        "jacobian_ad": ev.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(), "jacobian_fd_se": jac_fd_se.tolist(),
         "iterations": int(sum(len(r.loss) for r in records)),
         "starts": [{"start": r.start, "best_loss": float(min(r.loss)), "iterations": len(r.loss),
                     "best": {k: float(v) for k, v in space.to_physical(r.u[r.best]).items()},
                     "stop_reason": r.stop_reason} for r in records],
         "simulator_calls": model.n_calls,
         "adaptations": list(model.adaptations),
-        "wall_time_s": wall,
+        "wall_time_s": None,  # set once the figures are written
         "members": settings.members,
         "gradient": {"mode": "forward (jacfwd)", "gradient_memory_steps": model.gradient_memory},
         "tester": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(tester).items()},
@@ -168,8 +173,10 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
 
 
 def _sensitivity(model: ShearModel, values: dict, scale) -> list:
-    """AD Jacobian over all tester parameters at the fitted values (tied mu_wall = mu)."""
-    v = {"mu": values.get("mu", model.fixed.get("mu")), "eps": model.tester.eps, "kn": model.tester.kn}
+    """Finite-difference Jacobian of the ensemble-mean nu over all tester parameters at the
+    fitted values (mu_wall and eps_wall at their tied values), 2 ensemble runs per parameter;
+    the truncated-memory AD Jacobian is biased low (calibration.shear), so it is not used here."""
+    v = {"eps": model.tester.eps, "kn": model.tester.kn}
     v.update(model.fixed)
     v.update(values)
     v.setdefault("mu_wall", v["mu"])
@@ -177,10 +184,10 @@ def _sensitivity(model: ShearModel, values: dict, scale) -> list:
     space = ParameterSpace.of(SENSITIVITY_PARAMS)
     full = model.with_space(space)
     u = space.to_unconstrained(v)
-    ev = full.evaluate(u)
-    jac_phys = ev.jac_mean / space.jacobian_diag(u)[None, :]
+    jac, se = fitting.fd_jacobian(full, u)
+    dpdu = space.jacobian_diag(u)[None, :]
     model.n_calls += full.n_calls
-    return fitting.sensitivity_report(jac_phys, space.names, v, scale)
+    return fitting.sensitivity_report(jac / dpdu, se / dpdu, space.names, v, scale)
 
 
 def _figures(out, ref, records, space, model, u_best, ev, trace, tester):
@@ -216,12 +223,13 @@ def summary(result: dict) -> str:
     for i, load in enumerate(ref["normal_force_N"]):
         lines.append(f"{load:16.0f}   {ref['nu'][i]:.3f} +- {ref['nu_sigma'][i]:.3f}   "
                      f"{result['model_nu'][i]:.3f} +- {result['model_nu_sem'][i]:.3f}")
-    lines.append(f"loss {result['loss']:.3g}; {result['iterations']} iterations, {result['simulator_calls']} simulator "
-                 f"runs, {result['wall_time_s']:.0f} s")
+    lines.append(f"loss {result['loss']:.3g} (reduced chi-square {result['reduced_chi2']:.2g}); {result['iterations']} "
+                 f"iterations, {result['simulator_calls']} simulator runs, {result['wall_time_s']:.0f} s")
     if result.get("sensitivity"):
         lines.append("sensitivity (sigma a parameter would get from this test alone, others known):")
         for row in result["sensitivity"]:
+            slope = "significant slope" if row["significant"] else "slope within the chaotic scatter"
             lines.append(f"  {row['parameter']:8s} = {row['value']:.4g}: sigma_alone {row['sigma_alone']:.3g} "
-                         f"({100 * row['relative_sigma_alone']:.0f} %) -> "
-                         f"{'identifiable' if row['identifiable'] else 'NOT identifiable by this test'}")
+                         f"({100 * row['relative_sigma_alone']:.0f} %), {slope} -> "
+                         f"{'identifiable' if row['identifiable'] else 'not identifiable'} by this test")
     return "\n".join(lines)
