@@ -226,7 +226,7 @@ def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple
     keys = list(keys)
     if not keys:
         raise ValueError("prepare_ensemble: give at least one key")
-    preps = [prepare(tester, k) for k in (tqdm_keys(keys, "prepare samples") if progress else keys)]
+    preps = [prepare(tester, k) for k in (_progress(keys, "prepare samples") if progress else keys)]
     config = preps[0][1]
     config = config.replace(
         max_neighbors=max(c.max_neighbors for _, c in preps),
@@ -237,7 +237,7 @@ def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple
     return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states), config
 
 
-def tqdm_keys(keys, desc):
+def _progress(keys, desc):
     from tqdm.auto import tqdm
 
     return tqdm(keys, desc=desc, leave=False)
