@@ -43,7 +43,7 @@ def main():
         print(f"{start + len(keys)} / {args.members} samples, {time.perf_counter() - t0:.0f} s", flush=True)
     nu = np.concatenate(nus)
     mean, sem = nu.mean(0), nu.std(0, ddof=1) / np.sqrt(len(nu))
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True).stdout.strip()
     meta = {
         "quantity": "effective wall friction nu = shear force / normal force, one value per load state",
         "source": f"synthetic: dem-jax {commit}, experiments/make_shear_reference.py, "
