@@ -9,7 +9,8 @@ state 400, 300, 200, 100 N; FD = central differences of the ensemble mean, h = 0
   mu = 1.0  FD                      0.46 +- 0.19   1.16 +- 0.47   2.8  +- 1.3    7.2  +- 3.8
             AD, memory 100 steps    0.04 +- 0.01   0.08 +- 0.04   0.15 +- 0.08   0.23 +- 0.18
 
-Exact derivatives of a whole 21 200-step run reached 1e2 .. 1e22 (chaos). With a finite
+Exact derivatives of a whole 21 200-step run reached 1e2 .. 1e22 (chaos; measured on the
+first version of the tester, with a 0.2 mm gap under the side walls). With a finite
 gradient memory (:func:`dem_jax.simulate.rollout`) the forward-mode derivative is finite and
 positive wherever FD is clearly positive, but 2.5 to 30 times smaller: it misses the slow
 rearrangement of the force network. So it serves the fit as a descent direction (Adam
