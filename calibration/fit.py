@@ -63,6 +63,7 @@ class StartRecord:
     lr: list = dataclasses.field(default_factory=list)
     wall: list = dataclasses.field(default_factory=list)
     stop_reason: str = ""
+    best_evaluation: Optional[Evaluation] = None  # the Evaluation (with Jacobian) at the lowest loss
 
     @property
     def best(self) -> int:
@@ -82,6 +83,8 @@ def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings
     for it in range(settings.max_iterations):
         ev = model.evaluate(u)
         loss, g = loss_gradient(ev, ref, scale)
+        if not rec.loss or loss < min(rec.loss):
+            rec.best_evaluation = ev
         rec.u.append(u.copy())
         rec.loss.append(loss)
         rec.grad.append(g)

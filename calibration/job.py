@@ -120,7 +120,7 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
 
     best_rec = min(records, key=lambda r: min(r.loss))
     u_best = best_rec.u[best_rec.best]
-    ev = model.evaluate(u_best)
+    ev = best_rec.best_evaluation  # computed by the loop; not run again
     jac_fd, jac_fd_se = fitting.fd_jacobian(model, u_best)
     scale_best = np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem) ** 2)
     loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
