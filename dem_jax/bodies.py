@@ -5,8 +5,12 @@ motions can also be specified. External forces, such as cables ..., can be attac
 
 Each body b has a reference point and an angle. Its pose at time t:
 
-  ref(t)   = ref0 + v t + A sin(2 pi f t) + s(t) u
-  angle(t) = angle0 + omega t
+  ref(t)   = ref0 + v tau(t) + A sin(2 pi f t) + s(t) u
+  angle(t) = angle0 + omega tau(t)
+
+where tau(t) = t, or with a start-up ramp of ``ramp_time`` T > 0 (velocity and spin rising
+linearly from 0 to v and omega over T, as a mill motor starting): tau = t^2 / (2 T) for
+t < T and t - T / 2 after;
 
 with a prescribed velocity v, spin omega (about the reference point), vibration amplitude A
 (a vector) and frequency f, all traced (gradients flow through them), and an optional
@@ -24,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import geometry
 from .struct import pytree_dataclass
 
 
@@ -34,17 +39,19 @@ class Bodies:
     ref0: (B, 2) [m] reference point at t = 0 (rotation centre, torque reference).
     angle0: (B,) [rad]. vel: (B, 2) [m/s] prescribed translation. omega: (B,) [rad/s].
     vib_amp: (B, 2) [m] and vib_freq: (B,) [Hz] sinusoidal vibration of the reference point.
+    ramp_time: (B,) [s] start-up time over which vel and omega rise linearly from 0 (0: none).
     axis: (B, 2) unit vector of the force-controlled DOF (zeros: none).
     mass: (B,) [kg] (per unit depth) of the force-controlled DOF.
     load_times: (B, L) [s] ascending switch times; load_values: (B, L) [N] applied force along
       the axis from each switch time on (before the first: load_values[:, 0]).
     servo_k: (B,) [N/m], servo_c: (B,) [N s/m], servo_target: (B,) [m] optional servo on s.
     s, s_dot, s_acc: (B,) [m, m/s, m/s^2] state of the free DOF.
-    ref: (B, 2) [m], angle: (B,) [rad], v_ref: (B, 2) [m/s]: the pose and reference-point
-      velocity at the current step (omega is the spin).
+    ref: (B, 2) [m], angle: (B,) [rad], v_ref: (B, 2) [m/s], spin: (B,) [rad/s]: the pose,
+      reference-point velocity and angular velocity at the current step (spin = omega once
+      any ramp is over).
     force: (B, 2) [N] total contact force the particles exert on the body (last step).
     torque: (B,) [N m] its moment about the reference point. power: (B,) [W] delivered by the
-      body to the particles, -(force . v_ref + torque omega).
+      body to the particles, -(force . v_ref + torque spin).
     """
 
     ref0: jnp.ndarray
@@ -53,6 +60,7 @@ class Bodies:
     omega: jnp.ndarray
     vib_amp: jnp.ndarray
     vib_freq: jnp.ndarray
+    ramp_time: jnp.ndarray
     axis: jnp.ndarray
     mass: jnp.ndarray
     load_times: jnp.ndarray
@@ -66,6 +74,7 @@ class Bodies:
     ref: jnp.ndarray
     angle: jnp.ndarray
     v_ref: jnp.ndarray
+    spin: jnp.ndarray
     force: jnp.ndarray
     torque: jnp.ndarray
     power: jnp.ndarray
@@ -76,7 +85,8 @@ class Bodies:
 
 
 def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=None, axis=None, mass=None,
-                load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, dtype=None) -> Bodies:
+                load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, ramp_time=None,
+                dtype=None) -> Bodies:
     """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body)."""
     dtype = dtype or jnp.zeros(()).dtype
     ref0 = np.asarray(ref0, np.float64).reshape(-1, 2)
@@ -102,11 +112,11 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     m = jnp.asarray(mass_np, dtype)
     return Bodies(
         ref0=jnp.asarray(ref0, dtype), angle0=arr(angle0, z1), vel=arr(vel, z2), omega=arr(omega, z1),
-        vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), axis=jnp.asarray(ax, dtype), mass=m,
+        vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), ramp_time=arr(ramp_time, z1), axis=jnp.asarray(ax, dtype), mass=m,
         load_times=jnp.asarray(lt, dtype), load_values=jnp.asarray(lv, dtype),
         servo_k=arr(servo_k, z1), servo_c=arr(servo_c, z1), servo_target=arr(servo_target, z1),
         s=jnp.zeros((b,), dtype), s_dot=jnp.zeros((b,), dtype), s_acc=jnp.zeros((b,), dtype),
-        ref=jnp.asarray(ref0, dtype), angle=arr(angle0, z1), v_ref=arr(vel, z2),
+        ref=jnp.asarray(ref0, dtype), angle=arr(angle0, z1), v_ref=arr(vel, z2), spin=arr(omega, z1),
         force=jnp.zeros((b, 2), dtype), torque=jnp.zeros((b,), dtype), power=jnp.zeros((b,), dtype),
     )
 
@@ -118,8 +128,11 @@ def no_bodies(dtype=None) -> Bodies:
 def prescribed_pose(bodies: Bodies, t):
     """(ref (B, 2), angle (B,)) of the prescribed part of the motion at time t [s]."""
     phase = 2 * jnp.pi * bodies.vib_freq * t
-    ref = bodies.ref0 + bodies.vel * t + bodies.vib_amp * jnp.sin(phase)[:, None]
-    return ref, bodies.angle0 + bodies.omega * t
+    ramp = bodies.ramp_time
+    safe = jnp.where(ramp > 0, ramp, 1.0)
+    tau = jnp.where(ramp > 0, jnp.where(t < ramp, 0.5 * t * t / safe, t - 0.5 * ramp), t)
+    ref = bodies.ref0 + bodies.vel * tau[:, None] + bodies.vib_amp * jnp.sin(phase)[:, None]
+    return ref, bodies.angle0 + bodies.omega * tau
 
 
 def pose_and_velocity(bodies: Bodies, t):
@@ -152,7 +165,7 @@ def place(walls, bodies: Bodies, t, s_dot=None):
         return walls, bodies
     b = bodies if s_dot is None else bodies.replace(s_dot=s_dot)
     ref, angle, v_ref, w = pose_and_velocity(b, t)
-    bodies = bodies.replace(ref=ref, angle=angle, v_ref=v_ref)
+    bodies = bodies.replace(ref=ref, angle=angle, v_ref=v_ref, spin=w)
     if walls.n == 0:
         return walls, bodies
     moving = walls.body >= 0
@@ -177,7 +190,13 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
         return jnp.zeros((), walls.a.dtype)
     moving = walls.body >= 0
     bi = jnp.maximum(walls.body, 0)
-    reach = jnp.maximum(jnp.linalg.norm(walls.a - bodies.ref[bi], axis=1), jnp.linalg.norm(walls.b - bodies.ref[bi], axis=1))
+    ref = bodies.ref[bi]
+    reach = jnp.maximum(jnp.linalg.norm(walls.a - ref, axis=1), jnp.linalg.norm(walls.b - ref, axis=1))
+    arc = walls.bulge != 0  # an arc reaches at most |centre - ref| + R
+    cx, cy, radius = geometry.arc_center_radius(
+        walls.a[:, 0], walls.a[:, 1], walls.b[:, 0], walls.b[:, 1], jnp.where(arc, walls.bulge, 1.0))
+    arc_reach = jnp.hypot(cx - ref[:, 0], cy - ref[:, 1]) + radius
+    reach = jnp.where(arc, jnp.maximum(reach, arc_reach), reach)
     moved = jnp.linalg.norm(bodies.ref - ref_build, axis=1)[bi] + jnp.abs(bodies.angle - angle_build)[bi] * reach
     return jnp.max(jnp.where(moving, moved, 0.0))
 

@@ -40,7 +40,10 @@ def pair_forces(nx, ny, overlap, touching, vx, vy, spin, m_eff, xi, kn, kt, gamm
     Returns:
       fx, fy: [N] force on i (zero where not touching); ft: [N] signed tangential force
       (torque on i is r_i * ft); fn: [N] normal force (signed, unclamped);
-      xi_new: [m] updated spring (zero where not touching).
+      xi_new: [m] updated spring (zero where not touching);
+      loss: [W] power dissipated by the contact: C_n v_n^2 + C_t v_t^2 while sticking, the
+      friction power F_t v_t while sliding (zero where not touching; unused outputs cost
+      nothing under jit).
     """
     tx, ty = -ny, nx
     vn = -(vx * nx + vy * ny)
@@ -60,4 +63,5 @@ def pair_forces(nx, ny, overlap, touching, vx, vy, spin, m_eff, xi, kn, kt, gamm
     xi = jnp.where(touching, xi, 0.0)
     fx = -fn * nx + ft * tx
     fy = -fn * ny + ft * ty
-    return fx, fy, ft, fn, xi
+    loss = jnp.where(touching, cn * vn * vn + jnp.where(sliding, ft * vt, ct * vt * vt), 0.0)
+    return fx, fy, ft, fn, xi, loss

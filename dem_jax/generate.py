@@ -229,3 +229,58 @@ def lattice_discs(
     pos = np.stack([(i % per_row + 0.5) * pitch, (i // per_row + 0.5) * pitch], axis=1)
     pos = pos + np.asarray(lo, np.float64) + jitter
     return make_discs(pos, d / 2, density=density, dtype=dtype)
+
+
+def settle(
+    particles: Particles,
+    walls,
+    params,
+    domain_lo,
+    domain_hi,
+    tol: float = 1e-4,
+    max_steps: int = 200_000,
+    check_every: int = 2_000,
+    dt: Optional[float] = None,
+    progress: bool = False,
+    bodies=None,
+) -> Particles:
+    """Relax a loose fill under gravity inside ``walls`` until it is at rest.
+
+    Runs in chunks of ``check_every`` steps (dem_jax.run, capacities grown as needed) until the
+    mean kinetic energy per particle is below ``tol`` times the energy of lifting a mean
+    particle by a mean diameter, m g d. Returns the settled particles with zero velocities.
+
+    Args:
+      domain_lo, domain_hi: (x, y) [m] the box of the cell grid (must hold the fill).
+      dt: [s] default dem_jax.stable_timestep for these particles and params.
+      bodies: the bodies that segments of ``walls`` belong to (held still: give them no motion).
+    Raises:
+      ValueError when the fill is still moving after ``max_steps`` (raise max_steps or tol, or
+      add damping: lower eps).
+    """
+    from .simulate import run
+    from .state import make_config
+    from .timestep import stable_timestep
+
+    act = np.asarray(particles.active)
+    m = float(np.mean(np.asarray(particles.mass)[act]))
+    d = float(np.mean(2 * np.asarray(particles.radius)[act]))
+    g = float(np.linalg.norm(np.asarray(params.gravity)))
+    if not g > 0:
+        raise ValueError("settle: params.gravity is zero; nothing makes the fill settle")
+    threshold = tol * m * g * d
+    config = make_config(particles, dt or stable_timestep(particles, params), domain_lo, domain_hi, walls=walls)
+    state, done = particles, 0
+    while done < max_steps:
+        res = run(state, params, config, check_every, walls=walls, bodies=bodies if done == 0 else None, grow=True,
+                  progress=progress)
+        state, config, done = res.state, res.config, done + check_every
+        p = state.particles
+        a = np.asarray(p.active)
+        ke = 0.5 * np.asarray(p.mass) * np.sum(np.asarray(p.vel) ** 2, axis=1) + 0.5 * np.asarray(p.inertia) * np.asarray(p.omega) ** 2
+        if np.mean(ke[a]) < threshold:
+            return p.replace(vel=jnp.zeros_like(p.vel), omega=jnp.zeros_like(p.omega))
+    raise ValueError(
+        f"settle: the fill still moves after max_steps={max_steps} (mean kinetic energy {np.mean(ke[a]):.3g} J "
+        f"> tol * m g d = {threshold:.3g} J); raise max_steps or tol, or lower eps for more damping"
+    )

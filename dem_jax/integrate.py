@@ -24,7 +24,8 @@ import jax.numpy as jnp
 from . import bodies as bodies_mod
 from .contact import pair_forces
 from .errors import ErrorCode
-from .neighbors import minimum_image_dx, segment_closest_point
+from .geometry import wall_pair_points
+from .neighbors import minimum_image_dx
 from .params import ContactParams, damping_ratio
 from .state import Contacts, Particles, SimConfig, SimState, Walls
 
@@ -46,7 +47,8 @@ def _safe_unit(dx, dy, mask):
 def particle_contact_forces(pos, vel, omega, particles: Particles, idx, xi, params: ContactParams, config: SimConfig, dt):
     """Particle-particle forces over the (N, K) slots.
 
-    Returns force (N, 2) [N], torque (N,) [N m], xi_new (N, K) [m].
+    Returns force (N, 2) [N], torque (N,) [N m], xi_new (N, K) [m], loss (N, K) [W] (each
+    pair appears in both rows).
     """
     n = pos.shape[0]
     mask = idx < n
@@ -63,7 +65,7 @@ def particle_contact_forces(pos, vel, omega, particles: Particles, idx, xi, para
     mi, mj = m[:, None], m[j]
     m_eff = mi * mj / (mi + mj)
     mat_i, mat_j = particles.material[:, None], particles.material[j]
-    fx, fy, ft, _, xi_new = pair_forces(
+    fx, fy, ft, _, xi_new, loss = pair_forces(
         nx, ny, overlap, touching,
         vx[j] - vx[:, None], vy[j] - vy[:, None],
         omega[:, None] * r[:, None] + omega[j] * rj,
@@ -73,7 +75,7 @@ def particle_contact_forces(pos, vel, omega, particles: Particles, idx, xi, para
     )
     force = jnp.stack([fx.sum(1), fy.sum(1)], axis=1)
     torque = r * ft.sum(1)
-    return force, torque, xi_new
+    return force, torque, xi_new, loss
 
 
 def wall_velocity_at(walls: Walls, seg, qx, qy):
@@ -90,20 +92,16 @@ def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, pid
 
     Returns force (N, 2) and torque (N,) on the particles, wxi_new (Mw,), wall_force (S, 2)
     (force on each segment) and wall_moment (S,) (moment of that force about the segment's
-    ``center``).
+    ``center``) and loss (Mw,) [W] dissipated in each pair.
     """
     n, s = particles.n, walls.n
-    mask = sid < s
-    p = jnp.minimum(pid, n - 1)
-    seg = jnp.minimum(sid, s - 1)
-    px, py = pos[p, 0], pos[p, 1]
-    qx, qy = segment_closest_point(px, py, walls.a[seg, 0], walls.a[seg, 1], walls.b[seg, 0], walls.b[seg, 1])
+    p, seg, px, py, qx, qy, mask = wall_pair_points(pos, walls, pid, sid)  # a joint counts once
     nx, ny, d = _safe_unit(qx - px, qy - py, mask)
     r = particles.radius[p]
     overlap = r - d
     touching = mask & (overlap > 0)
     wvx, wvy = wall_velocity_at(walls, seg, qx, qy)
-    fx, fy, ft, _, wxi_new = pair_forces(
+    fx, fy, ft, _, wxi_new, loss = pair_forces(
         nx, ny, overlap, touching,
         wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * r,
         particles.mass[p], wxi, params.kn, params.kt,
@@ -118,7 +116,7 @@ def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, pid
     arm_y = qy - walls.center[seg, 1]
     wall_force = jnp.stack([jax.ops.segment_sum(-fx, to_seg, s + 1)[:s], jax.ops.segment_sum(-fy, to_seg, s + 1)[:s]], axis=1)
     moment = jax.ops.segment_sum(arm_x * -fy - arm_y * -fx, to_seg, s + 1)[:s]
-    return force, torque, wxi_new, wall_force, moment
+    return force, torque, wxi_new, wall_force, moment, loss
 
 
 def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts: Contacts, params: ContactParams, config: SimConfig, dt):
@@ -127,14 +125,14 @@ def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts
     Returns (force (N,2), torque (N,), contacts with updated springs,
     wall_force (S,2), wall_moment (S,)).
     """
-    force, torque, xi = particle_contact_forces(
+    force, torque, xi, _ = particle_contact_forces(
         pos, vel, omega, particles, contacts.nbr_idx, contacts.nbr_xi, params, config, dt
     )
     contacts = contacts.replace(nbr_xi=xi)
     if walls.n == 0:
         zero = jnp.zeros((0,), pos.dtype)
         return force, torque, contacts, zero.reshape(0, 2), zero
-    wf, wt, wxi, wall_force, wall_moment = wall_contact_forces(
+    wf, wt, wxi, wall_force, wall_moment, _ = wall_contact_forces(
         pos, vel, omega, particles, walls, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, params, dt
     )
     contacts = contacts.replace(wall_xi=wxi)
@@ -172,7 +170,7 @@ def update_bodies(b, walls, wall_force, wall_moment, params, t, s_dot_pred, dt):
     s_acc = jnp.where(free, f_axis / jnp.where(free, b.mass, 1.0), 0.0)
     s_dot = b.s_dot + 0.5 * dt * (b.s_acc + s_acc)
     v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis
-    power = -(jnp.sum(force * v_ref, axis=1) + torque * b.omega)  # delivered to the particles
+    power = -(jnp.sum(force * v_ref, axis=1) + torque * b.spin)  # delivered to the particles
     return b.replace(s_dot=s_dot, s_acc=s_acc, v_ref=v_ref, force=force, torque=torque, power=power)
 
 

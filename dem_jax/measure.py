@@ -1,14 +1,17 @@
 """Bulk measures of a state. Pure, jittable; units SI (2-D: per unit depth).
 
-So far: energies (kinetic, elastic), momentum, wall loads, coordination. The seed's
-binning / smoothing / wear / flow-rate toolkit is still to come (issue 5).
+So far: energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination.
+The seed's binning / smoothing / wear /
+flow-rate toolkit is still to come (issue 5).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .neighbors import minimum_image_dx, segment_closest_point
+from .geometry import wall_pair_points
+from .integrate import particle_contact_forces, wall_contact_forces
+from .neighbors import minimum_image_dx
 from .params import ContactParams
 from .state import SimConfig, SimState
 
@@ -37,12 +40,9 @@ def wall_overlaps(state: SimState):
     p, c, w = state.particles, state.contacts, state.walls
     if w.n == 0:
         return jnp.zeros(c.wall_xi.shape, p.pos.dtype)
-    seg = jnp.minimum(c.wall_sid, w.n - 1)
-    i = jnp.minimum(c.wall_pid, p.n - 1)
-    px, py = p.pos[i, 0], p.pos[i, 1]
-    qx, qy = segment_closest_point(px, py, w.a[seg, 0], w.a[seg, 1], w.b[seg, 0], w.b[seg, 1])
+    i, _, px, py, qx, qy, live = wall_pair_points(p.pos, w, c.wall_pid, c.wall_sid)
     ov = p.radius[i] - jnp.sqrt((qx - px) ** 2 + (qy - py) ** 2)
-    return jnp.where((c.wall_sid < w.n) & (ov > 0), ov, 0.0)
+    return jnp.where(live & (ov > 0), ov, 0.0)
 
 
 def elastic_energy(state: SimState, params: ContactParams, config: SimConfig):
@@ -51,6 +51,19 @@ def elastic_energy(state: SimState, params: ContactParams, config: SimConfig):
     pp = 0.5 * jnp.sum(0.5 * params.kn * pair_overlaps(state, config) ** 2 + 0.5 * params.kt * c.nbr_xi**2)
     pw = jnp.sum(0.5 * params.kn * wall_overlaps(state) ** 2 + 0.5 * params.kt * c.wall_xi**2)
     return pp + pw
+
+
+def contact_dissipation(state: SimState, params: ContactParams, config: SimConfig):
+    """Power [W] dissipated in all contacts at this state (dem_jax.contact.pair_forces:
+    dashpots, and friction while sliding), evaluated with the state's velocities and springs.
+    In steady forcing its time average equals the power the boundary objects deliver."""
+    p, c, w = state.particles, state.contacts, state.walls
+    dt = config.dt
+    _, _, _, pp = particle_contact_forces(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, dt)
+    total = 0.5 * jnp.sum(pp)  # each pair sits in both rows
+    if w.n:
+        total = total + jnp.sum(wall_contact_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, dt)[5])
+    return total
 
 
 def potential_energy(state: SimState, params: ContactParams):
@@ -82,3 +95,4 @@ def coordination(state: SimState, config: SimConfig):
 def total_wall_force(state: SimState):
     """(2,) [N] total force the particles exert on all wall segments."""
     return jnp.sum(state.wall_force, axis=0)
+

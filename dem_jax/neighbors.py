@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import Diagnostics, ErrorCode
+from .geometry import closest_point
 from .state import Contacts, Particles, SimConfig, Walls
 
 
@@ -109,14 +110,6 @@ def build_neighbors(particles: Particles, config: SimConfig):
     return idx, jnp.max(counts), occupancy
 
 
-def segment_closest_point(px, py, ax, ay, bx, by):
-    """Closest point on segment a-b to p (broadcasting). Returns (qx, qy)."""
-    ex, ey = bx - ax, by - ay
-    s = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
-    s = jnp.clip(s, 0.0, 1.0)
-    return ax + s * ex, ay + s * ey
-
-
 def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
     """The (particle, segment) pairs closer than r + skin, packed into one global list.
 
@@ -129,8 +122,8 @@ def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
     if s == 0:
         return jnp.full((mw,), n, jnp.int32), jnp.full((mw,), 0, jnp.int32), jnp.zeros((), jnp.int32)
     px, py = particles.pos[:, 0:1], particles.pos[:, 1:2]
-    qx, qy = segment_closest_point(
-        px, py, walls.a[None, :, 0], walls.a[None, :, 1], walls.b[None, :, 0], walls.b[None, :, 1]
+    qx, qy, _ = closest_point(
+        px, py, walls.a[None, :, 0], walls.a[None, :, 1], walls.b[None, :, 0], walls.b[None, :, 1], walls.bulge[None]
     )
     dx, dy = qx - px, qy - py
     reach = particles.radius[:, None] + config.skin

@@ -17,6 +17,7 @@ from typing import Optional
 import jax.numpy as jnp
 import numpy as np
 
+from . import geometry
 from .bodies import Bodies
 from .errors import Diagnostics
 from .struct import pytree_dataclass
@@ -93,7 +94,7 @@ def make_discs(
 
 @pytree_dataclass
 class Walls:
-    """Straight wall segments from a to b.
+    """Wall segments from a to b: straight lines and circular arcs (dem_jax.geometry).
 
     A segment with ``body >= 0`` moves rigidly with that body (dem_jax.bodies): every step its
     geometry is placed from ``a0, b0`` (the end points at t = 0) by the body's pose, and its
@@ -109,6 +110,11 @@ class Walls:
     center: (S, 2) [m] centre of rotation; the wall velocity at a point q is
       ``vel + omega x (q - center)``.
     material: (S,) int32 wall-material index into ContactParams.mu_wall / eps_wall.
+    bulge: (S,) tan(included angle / 4) of an arc swept counter-clockwise from a to b
+      (negative: clockwise; 0: a straight line). Invariant under the body's rigid motion.
+    joint: (S, 2) int32 segment sharing end a (column 0) / end b (column 1), -1 for a free
+      end; joint_end: (S, 2) int32 which end of that segment it is (1: a, 2: b). Set by
+      :func:`make_walls` / :func:`join_walls` from coinciding end points of one body.
     """
 
     a: jnp.ndarray
@@ -120,35 +126,62 @@ class Walls:
     a0: jnp.ndarray
     b0: jnp.ndarray
     body: jnp.ndarray
+    bulge: jnp.ndarray
+    joint: jnp.ndarray
+    joint_end: jnp.ndarray
 
     @property
     def n(self) -> int:
         return self.a.shape[0]
 
 
-def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None, dtype=None) -> Walls:
-    """Build :class:`Walls` from end points a, b: (S, 2) [m] at t = 0; ``body`` (S,) int
-    attaches segments to moving bodies (default -1: fixed)."""
+def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None, bulge=None, dtype=None) -> Walls:
+    """Build :class:`Walls` from end points a, b: (S, 2) [m] at t = 0.
+
+    ``body`` (S,) int attaches segments to moving bodies (default -1: fixed); ``bulge`` (S,)
+    makes arcs (default 0: straight). ``center`` defaults to the midpoint of a line and the
+    centre of an arc (so a surface ``omega`` spins an arc about its own centre). Segments of
+    one body whose end points coincide are joined (see dem_jax.geometry.joint_shadowed).
+    """
     dtype = dtype or jnp.zeros(()).dtype
     a = np.asarray(a, np.float64).reshape(-1, 2)
     b = np.asarray(b, np.float64).reshape(-1, 2)
     s = a.shape[0]
+    body = np.broadcast_to(-1 if body is None else np.asarray(body), (s,)).astype(np.int32)
+    bulge = np.broadcast_to(0.0 if bulge is None else np.asarray(bulge, np.float64), (s,))
+    joint, joint_end, a, b = geometry.find_joints(a, b, body)
+    if center is None:
+        center = 0.5 * (a + b)
+        arc = bulge != 0
+        if np.any(arc):
+            cx, cy, _ = geometry.arc_center_radius(a[arc, 0], a[arc, 1], b[arc, 0], b[arc, 1], bulge[arc])
+            center[arc] = np.stack([np.asarray(cx), np.asarray(cy)], axis=1)
     return Walls(
         a=jnp.asarray(a, dtype),
         b=jnp.asarray(b, dtype),
         vel=jnp.asarray(np.zeros((s, 2)) if vel is None else vel, dtype),
         omega=jnp.asarray(np.zeros(s) if omega is None else omega, dtype),
-        center=jnp.asarray(0.5 * (a + b) if center is None else center, dtype),
+        center=jnp.asarray(center, dtype),
         material=jnp.asarray(np.broadcast_to(0 if material is None else material, (s,)), jnp.int32),
         a0=jnp.asarray(a, dtype),
         b0=jnp.asarray(b, dtype),
-        body=jnp.asarray(np.broadcast_to(-1 if body is None else body, (s,)), jnp.int32),
+        body=jnp.asarray(body, jnp.int32),
+        bulge=jnp.asarray(bulge, dtype),
+        joint=jnp.asarray(joint, jnp.int32),
+        joint_end=jnp.asarray(joint_end, jnp.int32),
     )
 
 
 def join_walls(*groups: Walls) -> Walls:
-    """Concatenate wall groups into one Walls."""
-    return Walls(*[jnp.concatenate([getattr(g, f.name) for g in groups]) for f in dataclasses.fields(Walls)])
+    """Concatenate wall groups (at t = 0, before a run) into one Walls; the joints are found
+    again over all of them, so a polyline split over groups is joined too."""
+    cat = Walls(*[jnp.concatenate([getattr(g, f.name) for g in groups]) for f in dataclasses.fields(Walls)])
+    if cat.n == 0:
+        return cat
+    joint, joint_end, a, b = geometry.find_joints(cat.a0, cat.b0, np.asarray(cat.body))
+    dtype = cat.a.dtype
+    a, b = jnp.asarray(a, dtype), jnp.asarray(b, dtype)
+    return cat.replace(a=a, b=b, a0=a, b0=b, joint=jnp.asarray(joint, jnp.int32), joint_end=jnp.asarray(joint_end, jnp.int32))
 
 
 def box_walls(lo, hi, material=0, open_top=False, body=-1, dtype=None) -> Walls:
@@ -313,11 +346,11 @@ def make_config(
 
 def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     """Number of (particle, segment) pairs closer than r + skin (host, numpy)."""
-    p = np.asarray(particles.pos, np.float64)[:, None, :]
-    a, b = np.asarray(walls.a, np.float64)[None], np.asarray(walls.b, np.float64)[None]
-    e = b - a
-    t = np.clip(np.sum((p - a) * e, -1) / np.sum(e * e, -1), 0.0, 1.0)
-    d = np.linalg.norm(a + t[..., None] * e - p, axis=-1)
+    p = np.asarray(particles.pos, np.float64)
+    a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
+    px, py = p[:, None, 0], p[:, None, 1]
+    qx, qy, _ = geometry.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None])
+    d = np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)
     r = np.asarray(particles.radius, np.float64)[:, None]
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
 

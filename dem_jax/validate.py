@@ -120,11 +120,20 @@ def max_initial_overlap(particles) -> float:
     return worst
 
 
+MAX_BULGE = 100.0  # tan(theta / 4): theta = 358.9 degrees
+
+
 def validate_walls(walls, params=None) -> None:
     if walls.n == 0:
         return
-    for name in ("a", "b", "vel", "omega", "center"):
+    for name in ("a", "b", "vel", "omega", "center", "bulge"):
         _finite(f"Walls.{name}", getattr(walls, name))
+    bulge = np.abs(np.asarray(walls.bulge))
+    if np.any(bulge > MAX_BULGE):
+        raise ValueError(
+            f"Walls: segment {int(np.argmax(bulge > MAX_BULGE))} has |bulge| = {bulge.max():.4g} > {MAX_BULGE} "
+            "(an arc of nearly 360 degrees on a tiny chord); build a full circle from two arcs (dem_jax.shapes.circle)"
+        )
     length = np.linalg.norm(np.asarray(walls.b) - np.asarray(walls.a), axis=1)
     if np.any(length <= 0):
         raise ValueError(f"Walls: segment {int(np.argmax(length <= 0))} has zero length (a == b)")
@@ -178,8 +187,10 @@ def validate_timestep(particles, params, config, allow_large_dt: bool = False) -
 def validate_bodies(bodies, walls) -> None:
     if bodies is None:
         return
-    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "load_values", "servo_k", "servo_c"):
+    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "load_values", "servo_k", "servo_c"):
         _finite(f"Bodies.{name}", getattr(bodies, name))
+    if _concrete(bodies.ramp_time) and np.any(np.asarray(bodies.ramp_time) < 0):
+        raise ValueError(f"Bodies.ramp_time must be >= 0 [s]; got {np.asarray(bodies.ramp_time).tolist()}")
     body = np.asarray(walls.body)
     if body.size and (body.min() < -1 or body.max() >= bodies.n):
         raise ValueError(f"Walls.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); got {body.min()}..{body.max()}")

@@ -98,3 +98,19 @@ def test_body_power_is_minus_force_dot_velocity_plus_torque_omega():
     assert np.max(np.abs(rec["torque"])) > 0
     np.testing.assert_allclose(rec["power"], -rec["torque"] * 2.0, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(rec["torque"], rec["moment"], rtol=1e-12, atol=1e-15)
+
+
+def test_start_up_ramp_pose_velocity_and_gradient():
+    """ramp_time T: velocity and spin rise linearly over T; the pose is their integral."""
+    T, w, v = 0.2, 3.0, 0.5
+    b = dj.make_bodies([[1.0, 2.0]], omega=[w], vel=[[v, 0.0]], ramp_time=[T])
+    for t in (0.05, 0.2, 0.5):
+        ref, angle, v_ref, spin = dj.bodies.pose_and_velocity(b, jnp.asarray(t))
+        tau = t * t / (2 * T) if t < T else t - T / 2
+        np.testing.assert_allclose([float(angle[0]), float(ref[0, 0])], [w * tau, 1.0 + v * tau], rtol=1e-12)
+        np.testing.assert_allclose([float(spin[0]), float(v_ref[0, 0])], [w * min(1, t / T), v * min(1, t / T)], rtol=1e-12)
+    # gradients flow through the motion parameters, ramp included: d angle / dT = -w / 2 after the ramp
+    g = jax.grad(lambda T_: dj.bodies.prescribed_pose(b.replace(ramp_time=jnp.array([T_])), 0.5)[1][0])(T)
+    assert float(g) == pytest.approx(-w / 2, rel=1e-12)
+    with pytest.raises(ValueError, match="ramp_time"):
+        dj.validate.validate_bodies(dj.make_bodies([[0.0, 0.0]], ramp_time=[-1.0]), dj.no_walls())

@@ -11,7 +11,29 @@ from dem_jax.params import damping_ratio
 def call(overlap=1e-5, vx=0.0, vy=0.0, spin=0.0, xi=0.0, kn=1e5, kt=3e4, eps=0.5, ct_ratio=0.5, mu=0.5, dt=1e-6, nx=1.0, ny=0.0):
     a = lambda v: jnp.asarray(v, jnp.float64)
     return pair_forces(a(nx), a(ny), a(overlap), a(overlap) > 0, a(vx), a(vy), a(spin), a(1e-3), a(xi),
-                       a(kn), a(kt), damping_ratio(a(eps)), a(ct_ratio), a(mu), dt)
+                       a(kn), a(kt), damping_ratio(a(eps)), a(ct_ratio), a(mu), dt)[:5]
+
+
+def loss(**kw):
+    a = lambda v: jnp.asarray(v, jnp.float64)
+    kw = {**dict(overlap=1e-5, vx=0.0, vy=0.0, spin=0.0, xi=0.0, kn=1e5, kt=3e4, eps=0.5, ct_ratio=0.5, mu=0.5), **kw}
+    out = pair_forces(a(1.0), a(0.0), a(kw["overlap"]), a(kw["overlap"]) > 0, a(kw["vx"]), a(kw["vy"]), a(kw["spin"]),
+                      a(1e-3), a(kw["xi"]), a(kw["kn"]), a(kw["kt"]), damping_ratio(a(kw["eps"])), a(kw["ct_ratio"]),
+                      a(kw["mu"]), 1e-6)
+    return out[2], out[3], out[5]
+
+
+def test_dissipated_power_sticking_and_sliding():
+    cn = 2 * float(damping_ratio(jnp.asarray(0.5))) * np.sqrt(1e-3 * 1e5)
+    # sticking: both dashpots, C_n v_n^2 + C_t v_t^2 (v_n = 0.1 closing, v_t = 0.01)
+    ft, fn, p = loss(vx=-0.1, vy=0.01)
+    assert float(abs(ft)) < 0.5 * float(fn)
+    assert float(p) == pytest.approx(cn * 0.1**2 + 0.5 * cn * 0.01**2, rel=1e-12)
+    # sliding: the friction power mu F_n |v_t| replaces the tangential dashpot's
+    ft, fn, p = loss(vx=-0.1, vy=1.0, xi=1e-3)
+    assert float(abs(ft)) == pytest.approx(0.5 * float(fn), rel=1e-12)
+    assert float(p) == pytest.approx(cn * 0.1**2 + 0.5 * float(fn) * 1.0, rel=1e-12)
+    assert float(loss(overlap=-1e-6, vx=-1.0)[2]) == 0.0
 
 
 def test_hooke_value_and_no_force_apart():

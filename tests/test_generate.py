@@ -68,3 +68,23 @@ def test_polygon_fill_to_area_fraction_and_its_limit():
         gen.fill_polygon(KEY, square, groups, area_fraction=0.8)
     with pytest.raises(ValueError, match="fractions must be"):
         gen.fill_polygon(KEY, square, [gen.Subgroup(gen.constant(1e-3), 0.5)], count=10)
+
+
+def test_settle_relaxes_a_loose_fill_under_gravity():
+    W, H = 0.01, 0.02
+    poly = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    loose = dj.generate.fill_polygon(jax.random.PRNGKey(4), poly, [dj.generate.Subgroup(dj.generate.uniform(0.8e-3, 1.2e-3))],
+                                     area_fraction=0.3)
+    walls = dj.box_walls((0.0, 0.0), (W, H), open_top=True)
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)
+    lo, hi = (-1e-3, -1e-3), (W + 1e-3, H + 1e-3)
+    with pytest.raises(ValueError, match="max_steps"):
+        dj.generate.settle(loose, walls, params, lo, hi, max_steps=500, check_every=500)
+    bed = dj.generate.settle(loose, walls, params, lo, hi)
+    top = lambda p: float(np.max(np.asarray(p.pos[:, 1] + p.radius)))
+    assert top(bed) < 0.75 * top(loose)  # it fell together: area fraction 0.3 -> ~0.8
+    assert float(np.max(np.abs(bed.vel))) == 0.0
+    # at rest means at rest: a further run barely moves it
+    cfg = dj.make_config(bed, dj.stable_timestep(bed, params), lo, hi, walls=walls)
+    later = dj.run(bed, params, cfg, 2000, walls=walls, max_overlap=0.2).state.particles  # own weight: ~6 %
+    assert float(np.max(np.linalg.norm(np.asarray(later.pos - bed.pos), axis=1))) < 0.02 * 0.8e-3
