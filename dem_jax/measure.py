@@ -1,13 +1,15 @@
 """Bulk measures of a state. Pure, jittable; units SI (2-D: per unit depth).
 
-So far: energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination.
-The seed's binning / smoothing / wear /
+So far: energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination,
+the centroid of a material and the mixing index. The seed's binning / smoothing / wear /
 flow-rate toolkit is still to come (issue 5).
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .geometry import wall_pair_points
 from .integrate import particle_contact_forces, wall_contact_forces
@@ -96,3 +98,51 @@ def total_wall_force(state: SimState):
     """(2,) [N] total force the particles exert on all wall segments."""
     return jnp.sum(state.wall_force, axis=0)
 
+
+def centroid(state: SimState, select, weight: str = "mass"):
+    """(2,) [m] centroid of the active particles where ``select`` (N,) bool is True,
+    mass-weighted (or ``weight="count"``). The tumbler's signal (seed, section 10)."""
+    p = state.particles
+    w = jnp.where(p.active & select, p.mass if weight == "mass" else 1.0, 0.0)
+    return jnp.sum(w[:, None] * p.pos, axis=0) / jnp.maximum(jnp.sum(w), jnp.finfo(p.pos.dtype).tiny)
+
+
+def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 0.0, weights=None):
+    """Segregation of two species: 0 perfectly mixed, 1 perfectly segregated (DESIGN.md).
+
+    The local fraction phi_g of species 1 in square bins g of ``bin_size`` [m] over lo..hi,
+    its occupancy-weighted standard deviation sigma about the global fraction Phi, scaled by
+    the fully segregated value sqrt(Phi (1 - Phi)):  I = sigma / sqrt(Phi (1 - Phi)). (A random
+    mixture of n particles per bin gives about 1 / sqrt(n), not 0.)
+
+    With ``smooth`` = l > 0 [m] each particle counts in every bin centre g with the Gaussian
+    weight exp(-|x - g|^2 / (2 l^2)) instead of only in its own bin: a smooth function of the
+    positions, for gradients; it tends to the binned form as l -> 0 (keep l above ~bin / 20
+    in float32: the weights of a bin's own particles must not underflow).
+
+    pos: (N, 2) [m]; species: (N,) 0/1 (or a fraction in [0, 1]); active: (N,) bool;
+    weights: (N,) per-particle weight (mass for a mass fraction; default 1, by number).
+    """
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    nx, ny = (int(v) for v in np.maximum(1, np.ceil((hi - lo) / bin_size)))
+    w = jnp.where(active, 1.0 if weights is None else weights, 0.0).astype(pos.dtype)
+    a = w * jnp.asarray(species, pos.dtype)
+    if smooth > 0:
+        gx = jnp.asarray(lo[0] + bin_size * (np.arange(nx) + 0.5), pos.dtype)
+        gy = jnp.asarray(lo[1] + bin_size * (np.arange(ny) + 0.5), pos.dtype)
+        kx = jnp.exp(-((pos[:, 0:1] - gx[None]) ** 2) / (2 * smooth**2))  # (N, nx)
+        ky = jnp.exp(-((pos[:, 1:2] - gy[None]) ** 2) / (2 * smooth**2))  # (N, ny)
+        n_g = jnp.einsum("i,ix,iy->xy", w, kx, ky).ravel()
+        a_g = jnp.einsum("i,ix,iy->xy", a, kx, ky).ravel()
+    else:
+        c = jnp.floor((pos - jnp.asarray(lo, pos.dtype)) / bin_size).astype(jnp.int32)
+        cell = jnp.clip(c[:, 0], 0, nx - 1) + nx * jnp.clip(c[:, 1], 0, ny - 1)
+        n_g = jax.ops.segment_sum(w, cell, nx * ny)
+        a_g = jax.ops.segment_sum(a, cell, nx * ny)
+    total = jnp.sum(w)
+    phi = jnp.sum(a) / total
+    occupied = n_g > 0
+    local = jnp.where(occupied, a_g / jnp.where(occupied, n_g, 1.0), phi)
+    ratio = jnp.sum(n_g * (local - phi) ** 2) / jnp.maximum(jnp.sum(n_g), jnp.finfo(pos.dtype).tiny) / (phi * (1 - phi))
+    ok = ratio > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, ratio, 1.0)), 0.0)  # double where: finite gradient at 0
