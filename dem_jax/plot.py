@@ -84,3 +84,31 @@ def plot_shear_trace(displacement, shear, normal, stage_edges=None, load=None, t
     ax.legend()
     ax.grid(alpha=0.3)
     return fig
+
+
+def plot_power_speed(speeds, curves: dict, torque: dict = None, seed_points: dict = None, title: str = ""):
+    """Seed Figures 5b / 6a: mill power [W/m] (and torque [N m/m]) against speed [% of
+    critical]. curves / torque: {label: (mean (S,), sem (S,) or None)}; seed_points: {label:
+    (speeds, values)} drawn as black markers."""
+    plt = _plt()
+    n = 2 if torque else 1
+    fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    pct = 100 * np.asarray(speeds)
+    for label, (mean, sem) in curves.items():
+        axes[0, 0].errorbar(pct, np.asarray(mean) / 1e3, yerr=None if sem is None else np.asarray(sem) / 1e3,
+                            fmt="o-", capsize=3, label=label)
+    for label, (x, y) in (seed_points or {}).items():
+        axes[0, 0].plot(100 * np.asarray(x), np.asarray(y) / 1e3, "k*", ms=11, label=label)
+    axes[0, 0].set_ylabel("power draw [kW per m of mill length]")
+    for label, (mean, sem) in (torque or {}).items():
+        axes[0, 1].errorbar(pct, np.asarray(mean) / 1e3, yerr=None if sem is None else np.asarray(sem) / 1e3,
+                            fmt="s-", capsize=3, label=label)
+    if torque:
+        axes[0, 1].set_ylabel("torque [kN m per m]")
+    for a in axes[0]:
+        a.set_xlabel("mill speed N [% of critical]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,241 @@
+"""A 2-D ball mill: torque and power draw versus speed (seed, section 4, Figures 4-6).
+
+Geometry (lengths in m, angles counter-clockwise from +x):
+
+  a drum of ``diameter`` (seed: 5 m) with ``lifters`` (seed: 23) rectangular lifter bars
+  of ``lifter_height`` x ``lifter_width`` (the seed does not give them; we take 0.1 x 0.15 m),
+  one rigid body turning clockwise (as in the seed) about its centre at N times the critical
+  speed (seed: 19.5 rpm), after a start-up ramp.
+
+Charge (seed): steel balls, 5 % by number of 200 mm and equal numbers of 100 and 75 mm,
+eps = 0.3, mu = 0.75 (ball-ball and ball-liner), a 50 % fill: the settled bed at rest covers
+``fill`` of the mill's cross-section (the number of balls is chosen from an assumed bed
+solid fraction, and the fill actually reached is measured and reported by :func:`prepare`).
+
+Outcome: the torque the charge exerts on the mill and the power the mill delivers to the
+charge, -(torque x spin), time-averaged after ``spin_up`` revolutions over ``measure``
+revolutions; W per metre of mill length (discs are cylinders 1 m long: masses kg/m).
+
+Scalings (say them with every result):
+- Stiffness kn = 1e7 N/m (per metre) keeps the overlap at the bottom of the charge near 1 %
+  of a 100 mm ball; 20 steps per collision of the lightest (75 mm) pair at eps = 1.
+- 2-D discs, not spheres; the seed's mill is 2-D too.
+- The mill turns at constant speed (no motor or mill inertia), as in the seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import generate, shapes
+from ..bodies import make_bodies
+from ..params import ContactParams, make_params
+from ..simulate import rollout, run
+from ..state import SimConfig, SimState, make_config
+from ..timestep import collision_time
+
+RPM = 2 * math.pi / 60  # rad/s per rpm
+
+
+@dataclasses.dataclass(frozen=True)
+class BallMill:
+    """The mill, its charge and the run plan (SI units; defaults are the seed's case)."""
+
+    diameter: float = 5.0
+    lifters: int = 23
+    lifter_height: float = 0.1
+    lifter_width: float = 0.15
+    fill: float = 0.5
+    sizes: tuple = ((0.2, 0.05), (0.1, 0.475), (0.075, 0.475))  # (diameter [m], fraction by number)
+    density: float = 7800.0
+    bed_solid_fraction: float = 0.82  # assumed, to size the charge; the reached fill is measured
+    critical_rpm: float = 19.5
+    mu: float = 0.75
+    eps: float = 0.3
+    kn: float = 1e7
+    steps_per_collision: int = 20
+    ramp_revolutions: float = 0.25
+    spin_up: float = 1.0  # revolutions before measuring
+    measure: float = 2.0  # revolutions measured
+    record_every: int = 10
+    settle_steps: int = 40_000
+
+    def __post_init__(self):
+        bad = [k for k in ("diameter", "lifter_height", "lifter_width", "density", "critical_rpm", "kn")
+               if not getattr(self, k) > 0]
+        if not 0 < self.fill < 0.9:
+            bad.append("fill")
+        if not 0 < self.bed_solid_fraction < 0.91:
+            bad.append("bed_solid_fraction")
+        if not (self.measure > 0 and self.spin_up >= self.ramp_revolutions >= 0):
+            bad += ["measure/spin_up/ramp_revolutions"]
+        sizes = np.asarray(self.sizes, np.float64)
+        if sizes.ndim != 2 or sizes.shape[1] != 2 or np.any(sizes <= 0) or not np.isclose(sizes[:, 1].sum(), 1.0):
+            bad.append("sizes")
+        if bad:
+            raise ValueError(f"BallMill: invalid {', '.join(f'{k}={getattr(self, k, None)!r}' for k in bad)} "
+                             "(sizes: (diameter, number fraction) rows with fractions summing to 1)")
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * self.diameter
+
+    @property
+    def d_min(self) -> float:
+        return float(min(d for d, _ in self.sizes))
+
+    @property
+    def n_balls(self) -> int:
+        """Balls for a bed of ``fill`` of the cross-section at ``bed_solid_fraction``."""
+        mean_area = sum(f * math.pi * d * d / 4 for d, f in self.sizes)
+        return int(round(self.fill * math.pi * self.radius**2 * self.bed_solid_fraction / mean_area))
+
+    @property
+    def dt(self) -> float:
+        """[s] ``steps_per_collision`` steps of the lightest pair's contact at eps = 1 (the
+        shortest for any eps, so every restitution of a sensitivity study shares one dt)."""
+        m = self.density * math.pi * (self.d_min / 2) ** 2
+        return float(collision_time(self.kn, m / 2, 1.0)) / self.steps_per_collision
+
+    def omega(self, speed: float) -> float:
+        """Mill spin [rad/s] at ``speed`` x critical; negative: clockwise."""
+        return -speed * self.critical_rpm * RPM
+
+    def steps(self, speed: float, revolutions: float) -> int:
+        """Whole records covering ``revolutions`` at ``speed``."""
+        n = revolutions * 2 * math.pi / abs(self.omega(speed)) / self.dt
+        return max(1, int(round(n / self.record_every))) * self.record_every
+
+
+def mill_params(mill: BallMill, mu=None, eps=None, mu_wall=None, eps_wall=None, kn=None, dtype=None) -> ContactParams:
+    """Contact parameters: ball-ball mu, eps; ball-liner tied to them unless given."""
+    mu = mill.mu if mu is None else mu
+    eps = mill.eps if eps is None else eps
+    return make_params(kn=mill.kn if kn is None else kn, mu=mu, eps=eps, mu_wall=mu if mu_wall is None else mu_wall,
+                       eps_wall=eps if eps_wall is None else eps_wall, dtype=dtype)
+
+
+def shell(mill: BallMill):
+    """The mill's liner: one closed outline of arcs and lifter bars, body 0."""
+    return shapes.drum((0.0, 0.0), mill.radius, lifters=mill.lifters, lifter_height=mill.lifter_height,
+                       lifter_width=mill.lifter_width, first_lifter=-0.5 * math.pi, arcs_between=2, body=0)
+
+
+def _box(mill: BallMill):
+    reach = 1.02 * mill.radius
+    return (-reach, -reach), (reach, reach)
+
+
+def prepare(mill: BallMill, key, progress: bool = False):
+    """Fill the mill with its charge and let it settle at rest (not differentiated).
+
+    Returns (particles at rest, a dict with the fill reached: ``fill`` = bed area / mill area,
+    the bed area estimated as the balls' area / ``bed_solid_fraction`` measured in the bed).
+    """
+    walls = shell(mill)
+    inner = mill.radius - 1.05 * mill.lifter_height  # the fill region clears the lifters
+    t = np.linspace(0, 2 * np.pi, 97)[:-1]
+    poly = inner * np.stack([np.cos(t), np.sin(t)], axis=1)
+    groups = [generate.Subgroup(generate.constant(d), fraction=f, density=mill.density) for d, f in mill.sizes]
+    loose = generate.fill_polygon(key, poly, groups, count=mill.n_balls)
+    params = mill_params(mill)
+    lo, hi = _box(mill)
+    bed = generate.settle(loose, walls, params, lo, hi, dt=mill.dt, max_steps=mill.settle_steps, check_every=5_000,
+                          progress=progress, bodies=make_bodies([[0.0, 0.0]]))
+    return bed, {"n_balls": int(bed.n), "fill": bed_fill(mill, bed)}
+
+
+def bed_fill(mill: BallMill, particles) -> float:
+    """The fraction of the mill's cross-section the settled bed covers: the free surface
+    (the mean over columns one largest diameter wide of the highest ball top in each) turned
+    into the area of the circular segment below it."""
+    pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
+    top = pos[:, 1] + r
+    width = 2 * r.max()
+    column = np.floor(pos[:, 0] / width).astype(int)
+    surface = float(np.mean([top[column == c].max() for c in np.unique(column)]))
+    R = mill.radius
+    h = np.clip(surface, -R, R)
+    theta = 2 * math.acos(-h / R)  # central angle of the segment below y = h
+    return float((theta - math.sin(theta)) / (2 * math.pi))
+
+
+def config(mill: BallMill, particles) -> SimConfig:
+    lo, hi = _box(mill)
+    return make_config(particles, mill.dt, lo, hi, walls=shell(mill), skin=0.4 * mill.d_min, max_neighbors=16,
+                       cell_capacity=16)
+
+
+def mill_bodies(mill: BallMill, speed: float, dtype=None):
+    omega = mill.omega(speed)
+    ramp = mill.ramp_revolutions * 2 * math.pi / abs(omega)
+    return make_bodies([[0.0, 0.0]], omega=[omega], ramp_time=[ramp], dtype=dtype)
+
+
+def mill_observe(state: SimState, params) -> dict:
+    b = state.bodies
+    return {"power": b.power[0], "torque": b.torque[0]}
+
+
+def power_draw(mill: BallMill, particles, speed: float, params=None, cfg=None, progress: bool = False) -> dict:
+    """Run the mill at ``speed`` (fraction of critical) and return the records and the
+    time-averaged torque [N m/m] and power [W/m] over the measured revolutions."""
+    params = mill_params(mill) if params is None else params
+    cfg = config(mill, particles) if cfg is None else cfg
+    walls = shell(mill)
+    n_spin, n_meas = mill.steps(speed, mill.spin_up), mill.steps(speed, mill.measure)
+    res = run(particles, params, cfg, n_spin + n_meas, walls=walls, bodies=mill_bodies(mill, speed),
+              observe=mill_observe, record_every=mill.record_every, grow=True, progress=progress, max_overlap=0.2)
+    k = n_spin // mill.record_every
+    rec = {name: np.asarray(v) for name, v in res.records.items()}
+    return {"speed": speed, "power": float(rec["power"][k:].mean()), "torque": float(rec["torque"][k:].mean()),
+            "records": rec, "state": res.state, "config": res.config, "dt": mill.dt}
+
+
+def window_power(mill: BallMill, state: SimState, params: ContactParams, cfg: SimConfig, speed: float) -> float:
+    """Mean power [W/m] over ``measure`` revolutions continuing from a spun-up ``state``
+    (the final state of :func:`power_draw`), with the host driver's checks."""
+    n = mill.steps(speed, mill.measure)
+    res = run(state, params, cfg, n, observe=mill_observe, record_every=mill.record_every, max_overlap=0.2)
+    return float(np.mean(np.asarray(res.records["power"])))
+
+
+def with_mu_eps(params: ContactParams, mu, eps) -> ContactParams:
+    """params with every mu and eps table (ball-ball and ball-liner) set to mu, eps (traceable)."""
+    full = lambda table, v: jnp.full(table.shape, v, table.dtype)
+    return params.replace(mu=full(params.mu, mu), mu_wall=full(params.mu_wall, mu),
+                          eps=full(params.eps, eps), eps_wall=full(params.eps_wall, eps))
+
+
+def power_jacobian(mill: BallMill, state: SimState, params: ContactParams, cfg: SimConfig, speed: float,
+                   gradient_memory=None):
+    """Forward-mode derivative of the mean power over ``measure`` revolutions continuing from
+    a spun-up ``state``, with respect to (mu, eps) (ball-ball and ball-liner tied).
+
+    Returns (mean power [W/m], (dP/dmu, dP/deps) [W/m]). gradient_memory [steps]: see
+    dem_jax.simulate.rollout (None: exact tangents, which grow exponentially in a chaotic
+    charge). Raises ValueError when the run sets an error flag (use :func:`power_draw`'s
+    config, whose capacities have grown to fit).
+    """
+    n = mill.steps(speed, mill.measure)
+    cfg = cfg.replace(rebuild="adaptive")
+    mu0, eps0 = float(params.mu.ravel()[0]), float(params.eps.ravel()[0])
+
+    def mean_power(theta):
+        fin, rec = rollout(state, with_mu_eps(params, theta[0], theta[1]), cfg, n, observe=mill_observe,
+                           record_every=mill.record_every, gradient_memory=gradient_memory)
+        p = jnp.mean(rec["power"])
+        return p, (p, fin.diag.flags)
+
+    theta = jnp.asarray([mu0, eps0], state.particles.pos.dtype)
+    jac, (value, flags) = jax.jit(jax.jacfwd(mean_power, has_aux=True))(theta)
+    if int(flags):
+        from ..errors import ErrorCode
+
+        raise ValueError(f"power_jacobian: the run set {ErrorCode(int(flags))!r}; grow the config with power_draw first")
+    return float(value), tuple(float(v) for v in jac)

@@ -1,0 +1,63 @@
+"""The ball-mill scenario on a small mill: the charge fills what was asked, the power is
+what the torque says, and forward-mode derivatives of the mean power match central finite
+differences over a short horizon (float64)."""
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+import pytest
+
+from dem_jax.scenarios import ball_mill as bm
+
+SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
+                    sizes=((0.04, 0.5), (0.03, 0.5)), kn=1e6, spin_up=0.25, measure=0.25, settle_steps=30_000)
+
+
+@functools.lru_cache(maxsize=1)
+def charge():
+    return bm.prepare(SMALL, jax.random.PRNGKey(0))
+
+
+def test_charge_fills_the_mill_as_asked():
+    bed, info = charge()
+    assert info["n_balls"] == SMALL.n_balls
+    # the bed solid fraction was assumed (0.82); 49 balls among lifters pack looser: 0.34 measured
+    assert info["fill"] == pytest.approx(SMALL.fill, rel=0.2)
+    r = np.hypot(*np.asarray(bed.pos).T) + np.asarray(bed.radius)
+    assert np.all(r < SMALL.radius * (1 + 0.01))
+
+
+def test_power_draw_is_torque_times_spin_and_positive():
+    bed, _ = charge()
+    out = bm.power_draw(SMALL, bed, 0.8)
+    rec = out["records"]
+    omega = SMALL.omega(0.8)
+    k = len(rec["power"]) // 2  # after the ramp
+    np.testing.assert_allclose(rec["power"][k:], -rec["torque"][k:] * omega, rtol=1e-9)
+    assert out["power"] > 0 and out["torque"] * omega < 0  # the charge resists the turning mill
+
+
+def test_power_derivatives_match_finite_differences_on_a_short_horizon():
+    bed, _ = charge()
+    mill = dataclasses.replace(SMALL, measure=0.01)  # ~100 steps: the tangent has not yet grown
+    spun = bm.power_draw(SMALL, bed, 0.8)
+    state, cfg = spun["state"], spun["config"]
+    params = bm.mill_params(mill)
+    _, (d_mu, d_eps) = bm.power_jacobian(mill, state, params, cfg, 0.8)
+    h = 1e-5
+    def p(**kw):
+        return bm.window_power(mill, state, bm.with_mu_eps(params, kw.get("mu", mill.mu), kw.get("eps", mill.eps)), cfg, 0.8)
+    fd_mu = (p(mu=mill.mu + h) - p(mu=mill.mu - h)) / (2 * h)
+    fd_eps = (p(eps=mill.eps + h) - p(eps=mill.eps - h)) / (2 * h)
+    assert abs(fd_mu) > 0 and abs(fd_eps) > 0
+    assert d_mu == pytest.approx(fd_mu, rel=1e-3)
+    assert d_eps == pytest.approx(fd_eps, rel=1e-3)
+
+
+def test_bad_mill_is_refused():
+    with pytest.raises(ValueError, match="fill"):
+        bm.BallMill(fill=0.95)
+    with pytest.raises(ValueError, match="sizes"):
+        bm.BallMill(sizes=((0.1, 0.5), (0.05, 0.4)))
