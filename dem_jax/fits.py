@@ -26,34 +26,34 @@ def decaying_sinusoid(p, t):
     return c0 + a * jnp.exp(-gamma * t) * jnp.cos(omega * t + phi)
 
 
-def initial_guess(t, y) -> np.ndarray:
-    """Host: (c0, A, gamma, omega, phi) from the FFT peak and a grid over gamma."""
+def initial_guess(t, y, n_grid: int = 120) -> np.ndarray:
+    """Host: (c0, A, gamma, omega, phi) from a grid over (gamma, omega) with the linear
+    parameters (c0 and the cosine and sine amplitudes) solved exactly at each node: the best
+    node starts the Levenberg-Marquardt steps. omega spans 1/4 to len(t)/4 cycles over the
+    record, gamma 0 to 20 e-foldings over it."""
     t, y = np.asarray(t, np.float64), np.asarray(y, np.float64)
     if t.ndim != 1 or t.shape != y.shape or len(t) < 8:
         raise ValueError(f"fit_decaying_sinusoid: t and y must be 1-D of equal length >= 8; got {t.shape}, {y.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise ValueError("fit_decaying_sinusoid: t and y must be finite")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
+    if np.any(np.diff(t) <= 0):
         raise ValueError("fit_decaying_sinusoid: t must be strictly increasing")
     span = t[-1] - t[0]
-    uniform = np.interp(np.linspace(t[0], t[-1], len(t)), t, y - y.mean())
-    n_pad = 16 * len(t)
-    spec = np.abs(np.fft.rfft(uniform, n_pad))
-    freq = np.fft.rfftfreq(n_pad, span / (len(t) - 1))
-    k = 1 + int(np.argmax(spec[1:]))
-    omega = 2 * np.pi * freq[k]
-    best = None
-    for gamma in np.linspace(0.0, 20.0 / span, 201):  # up to 20 e-foldings over the record
-        e = np.exp(-gamma * (t - t[0]))
-        basis = np.stack([np.ones_like(t), e * np.cos(omega * t), e * np.sin(omega * t)], axis=1)
-        coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
-        err = np.sum((basis @ coef - y) ** 2)
-        if best is None or err < best[0]:
-            best = (err, gamma, coef)
-    _, gamma, (c0, ca, cb) = best
+    s = t - t[0]
+    gammas = np.linspace(0.0, 20.0 / span, n_grid)
+    omegas = 2 * np.pi / span * np.geomspace(0.25, max(1.0, len(t) / 4), n_grid)
+    e = np.exp(-gammas[:, None, None] * s)  # (G, 1, n)
+    basis = np.stack([np.broadcast_to(np.ones_like(s), (n_grid, n_grid, len(s))),
+                      e * np.cos(omegas[None, :, None] * s), e * np.sin(omegas[None, :, None] * s)], axis=-1)
+    gram = np.einsum("gwnk,gwnl->gwkl", basis, basis) + 1e-12 * np.eye(3)
+    coef = np.linalg.solve(gram, np.einsum("gwnk,n->gwk", basis, y)[..., None])[..., 0]
+    err = np.sum((np.einsum("gwnk,gwk->gwn", basis, coef) - y) ** 2, axis=-1)
+    g, w = np.unravel_index(np.argmin(err), err.shape)
+    c0, ca, cb = coef[g, w]
+    gamma, omega = gammas[g], omegas[w]
+    # ca cos(w s) + cb sin(w s) = amp cos(w s + psi) with s = t - t0; shift the phase to t
     amp = np.hypot(ca, cb) * np.exp(gamma * t[0])
-    phi = np.arctan2(-cb, ca)
+    phi = np.arctan2(-cb, ca) - omega * t[0]
     return np.array([c0, amp, gamma, omega, phi])
 
 

@@ -112,3 +112,18 @@ def plot_power_speed(speeds, curves: dict, torque: dict = None, seed_points: dic
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def plot_series(t, series: dict, xlabel: str = "time", ylabel: str = "", title: str = ""):
+    """Time series {label: (T,)} against t on one axis."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, y in series.items():
+        ax.plot(t, y, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
