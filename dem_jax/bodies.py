@@ -5,8 +5,12 @@ motions can also be specified. External forces, such as cables ..., can be attac
 
 Each body b has a reference point and an angle. Its pose at time t:
 
-  ref(t)   = ref0 + v tau(t) + A sin(2 pi f t) + s(t) u
+  ref(t)   = ref0 + v tau(t) + A sin(2 pi f t) + r_o (cos(W tau) - 1, sin(W tau)) + s(t) u
   angle(t) = angle0 + omega tau(t)
+
+(the r_o term: the reference point orbits the point ref0 - (r_o, 0) at W rad/s, as the
+cylinder of a centrifugal mill on its arm, seed section 5; with omega = 0 the cylinder keeps
+its orientation, with omega = -W it turns against the arm)
 
 where tau(t) = t, or with a start-up ramp of ``ramp_time`` T > 0 (velocity and spin rising
 linearly from 0 to v and omega over T, as a mill motor starting): tau = t^2 / (2 T) for
@@ -40,6 +44,7 @@ class Bodies:
     angle0: (B,) [rad]. vel: (B, 2) [m/s] prescribed translation. omega: (B,) [rad/s].
     vib_amp: (B, 2) [m] and vib_freq: (B,) [Hz] sinusoidal vibration of the reference point.
     ramp_time: (B,) [s] start-up time over which vel and omega rise linearly from 0 (0: none).
+    orbit_radius: (B,) [m] and orbit_omega: (B,) [rad/s] circular orbit of the reference point.
     axis: (B, 2) unit vector of the force-controlled DOF (zeros: none).
     mass: (B,) [kg] (per unit depth) of the force-controlled DOF.
     load_times: (B, L) [s] ascending switch times; load_values: (B, L) [N] applied force along
@@ -61,6 +66,8 @@ class Bodies:
     vib_amp: jnp.ndarray
     vib_freq: jnp.ndarray
     ramp_time: jnp.ndarray
+    orbit_radius: jnp.ndarray
+    orbit_omega: jnp.ndarray
     axis: jnp.ndarray
     mass: jnp.ndarray
     load_times: jnp.ndarray
@@ -86,7 +93,7 @@ class Bodies:
 
 def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=None, axis=None, mass=None,
                 load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, ramp_time=None,
-                dtype=None) -> Bodies:
+                orbit_radius=None, orbit_omega=None, dtype=None) -> Bodies:
     """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body)."""
     dtype = dtype or jnp.zeros(()).dtype
     ref0 = np.asarray(ref0, np.float64).reshape(-1, 2)
@@ -112,7 +119,8 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     m = jnp.asarray(mass_np, dtype)
     return Bodies(
         ref0=jnp.asarray(ref0, dtype), angle0=arr(angle0, z1), vel=arr(vel, z2), omega=arr(omega, z1),
-        vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), ramp_time=arr(ramp_time, z1), axis=jnp.asarray(ax, dtype), mass=m,
+        vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), ramp_time=arr(ramp_time, z1),
+        orbit_radius=arr(orbit_radius, z1), orbit_omega=arr(orbit_omega, z1), axis=jnp.asarray(ax, dtype), mass=m,
         load_times=jnp.asarray(lt, dtype), load_values=jnp.asarray(lv, dtype),
         servo_k=arr(servo_k, z1), servo_c=arr(servo_c, z1), servo_target=arr(servo_target, z1),
         s=jnp.zeros((b,), dtype), s_dot=jnp.zeros((b,), dtype), s_acc=jnp.zeros((b,), dtype),
@@ -131,7 +139,9 @@ def prescribed_pose(bodies: Bodies, t):
     ramp = bodies.ramp_time
     safe = jnp.where(ramp > 0, ramp, 1.0)
     tau = jnp.where(ramp > 0, jnp.where(t < ramp, 0.5 * t * t / safe, t - 0.5 * ramp), t)
-    ref = bodies.ref0 + bodies.vel * tau[:, None] + bodies.vib_amp * jnp.sin(phase)[:, None]
+    turn = bodies.orbit_omega * tau
+    orbit = bodies.orbit_radius[:, None] * jnp.stack([jnp.cos(turn) - 1.0, jnp.sin(turn)], axis=1)
+    ref = bodies.ref0 + bodies.vel * tau[:, None] + bodies.vib_amp * jnp.sin(phase)[:, None] + orbit
     return ref, bodies.angle0 + bodies.omega * tau
 
 

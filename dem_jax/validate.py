@@ -187,7 +187,7 @@ def validate_timestep(particles, params, config, allow_large_dt: bool = False) -
 def validate_bodies(bodies, walls) -> None:
     if bodies is None:
         return
-    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "load_values", "servo_k", "servo_c"):
+    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "orbit_radius", "orbit_omega", "load_values", "servo_k", "servo_c"):
         _finite(f"Bodies.{name}", getattr(bodies, name))
     if _concrete(bodies.ramp_time) and np.any(np.asarray(bodies.ramp_time) < 0):
         raise ValueError(f"Bodies.ramp_time must be >= 0 [s]; got {np.asarray(bodies.ramp_time).tolist()}")

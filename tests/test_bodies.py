@@ -114,3 +114,16 @@ def test_start_up_ramp_pose_velocity_and_gradient():
     assert float(g) == pytest.approx(-w / 2, rel=1e-12)
     with pytest.raises(ValueError, match="ramp_time"):
         dj.validate.validate_bodies(dj.make_bodies([[0.0, 0.0]], ramp_time=[-1.0]), dj.no_walls())
+
+
+def test_orbit_with_counter_rotation_pose_and_velocity():
+    """A centrifugal-mill cylinder (seed, section 5): its centre orbits at W on an arm of r_o
+    while the cylinder turns at -W; pose and rigid velocity against the closed form."""
+    r_o, W = 0.06, 2 * np.pi * 1000 / 60
+    b = dj.make_bodies([[0.1, 0.0]], orbit_radius=[r_o], orbit_omega=[W], omega=[-W])
+    for t in (0.0, 0.25 * np.pi / W, np.pi / (2 * W), 1.3 / W):
+        ref, angle, v_ref, spin = dj.bodies.pose_and_velocity(b, jnp.asarray(t))
+        c = np.array([0.1 - r_o, 0.0])  # the arm's pivot
+        np.testing.assert_allclose(ref[0], c + r_o * np.array([np.cos(W * t), np.sin(W * t)]), atol=1e-15)
+        np.testing.assert_allclose(v_ref[0], r_o * W * np.array([-np.sin(W * t), np.cos(W * t)]), atol=1e-12)
+        assert float(angle[0]) == pytest.approx(-W * t, abs=1e-15) and float(spin[0]) == -W
