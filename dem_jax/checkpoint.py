@@ -1,0 +1,90 @@
+"""Checkpoint and resume: the whole simulation state in one HDF5 file (h5py).
+
+A checkpoint holds every leaf of the :class:`~dem_jax.state.SimState` pytree (particles,
+contact slots with their tangential springs, walls, bodies with their free degrees of
+freedom, the last forces, the step counter, the diagnostics) at full precision, the static
+:class:`~dem_jax.state.SimConfig` as JSON, and optionally the ContactParams. Resuming from it
+gives the same run, bit for bit, as never stopping (tests/test_checkpoint.py).
+
+Layout: one group per dataclass (attribute ``class`` names it), one dataset per array leaf,
+root attributes ``format = "dem-jax checkpoint"``, ``version``, ``config`` (JSON). The file is
+written to a temporary name and renamed (dem_jax.io.atomic_path): a run killed while writing
+leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax.numpy as jnp
+import numpy as np
+
+from .bodies import Bodies
+from .errors import Diagnostics
+from .io import atomic_path
+from .params import ContactParams
+from .state import Contacts, Particles, SimConfig, SimState, Walls
+
+FORMAT, VERSION = "dem-jax checkpoint", 1
+CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics, ContactParams)}
+
+
+def _write(group, obj) -> None:
+    group.attrs["class"] = type(obj).__name__
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if type(value).__name__ in CLASSES:
+            _write(group.create_group(f.name), value)
+        else:
+            group.create_dataset(f.name, data=np.asarray(value))
+
+
+def _read(group):
+    name = group.attrs["class"]
+    if name not in CLASSES:
+        raise ValueError(f"checkpoint: unknown class {name!r} in group {group.name}")
+    cls = CLASSES[name]
+    kw = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in group:
+            raise ValueError(f"checkpoint: {group.name}/{f.name} is missing (a file from another version of dem-jax?)")
+        item = group[f.name]
+        kw[f.name] = _read(item) if "class" in item.attrs else jnp.asarray(item[()])
+    return cls(**kw)
+
+
+def save_checkpoint(path, state: SimState, config: SimConfig, params: ContactParams | None = None) -> None:
+    """Write ``state`` (and ``config``, ``params``) to ``path`` atomically."""
+    import h5py
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            f.attrs["version"] = VERSION
+            f.attrs["config"] = json.dumps(dataclasses.asdict(config))
+            _write(f.create_group("state"), state)
+            if params is not None:
+                _write(f.create_group("params"), params)
+
+
+def load_checkpoint(path):
+    """Read a checkpoint: returns (state, config, params or None).
+
+    Raises ValueError naming the file for anything that is not a dem-jax checkpoint."""
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise ValueError(f"{path}: not a readable HDF5 checkpoint ({e})") from None
+    with f:
+        if f.attrs.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a dem-jax checkpoint (format attribute {f.attrs.get('format')!r})")
+        if int(f.attrs["version"]) > VERSION:
+            raise ValueError(f"{path}: checkpoint version {int(f.attrs['version'])} is newer than this dem-jax ({VERSION})")
+        cfg = json.loads(f.attrs["config"])
+        config = SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
+        state = _read(f["state"])
+        params = _read(f["params"]) if "params" in f else None
+    return state, config, params

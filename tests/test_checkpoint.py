@@ -1,0 +1,68 @@
+"""Checkpoint and resume (issue 5, must-show 2): a run stopped, saved, loaded and continued
+equals the run that never stopped, bit for bit."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dem_jax as dj
+from dem_jax.checkpoint import load_checkpoint, save_checkpoint
+
+
+def scene():
+    """A bed with friction (tangential history) in a box with a moving, force-controlled lid."""
+    parts = dj.generate.lattice_discs(jax.random.PRNGKey(5), 60, (0.0, 0.0), 0.01, 0.8e-3, 1.2e-3, gap=0.02)
+    lid = dj.make_walls([[0.0, 0.012]], [[0.01, 0.012]], body=0)
+    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.01, 0.02), open_top=True), lid)
+    bodies = dj.make_bodies([[0.005, 0.012]], axis=[[0.0, -1.0]], mass=[0.01], load_values=[[0.5]], servo_c=[1.0],
+                            vel=[[0.01, 0.0]])
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.4)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.021), walls=walls)
+    return parts, walls, bodies, params, cfg
+
+
+def test_resume_from_checkpoint_is_bit_identical(tmp_path):
+    parts, walls, bodies, params, cfg = scene()
+    whole = dj.run(parts, params, cfg, 4000, walls=walls, bodies=bodies, chunk_steps=1000)
+    half = dj.run(parts, params, cfg, 2000, walls=walls, bodies=bodies, chunk_steps=1000)
+    path = tmp_path / "run.h5"
+    save_checkpoint(path, half.state, half.config, params)
+    state, config, p = load_checkpoint(path)
+    assert config == half.config
+    rest = dj.run(state, p, config, 2000, chunk_steps=1000)
+    a, b = whole.state, rest.state
+    assert int(b.step) == 4000 and float(jnp.max(jnp.abs(a.contacts.nbr_xi))) > 0  # springs carry history
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_checkpoint_write_is_atomic_and_bad_files_are_refused(tmp_path, monkeypatch):
+    parts, walls, bodies, params, cfg = scene()
+    state = dj.init_state(parts, walls, params, cfg, bodies)
+    path = tmp_path / "run.h5"
+    save_checkpoint(path, state, cfg)
+    before = path.read_bytes()
+    # a write that dies half way leaves the old checkpoint as it was, and no stray file
+    import dem_jax.checkpoint as ck
+
+    def boom(group, obj):
+        group.create_dataset("partial", data=np.zeros(3))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ck, "_write", boom)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, state, cfg)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["run.h5"]
+    monkeypatch.undo()
+    assert load_checkpoint(path)[2] is None
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not hdf5")
+    with pytest.raises(ValueError, match="not a readable HDF5"):
+        load_checkpoint(bad)
+    import h5py
+
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f.attrs["format"] = "something else"
+    with pytest.raises(ValueError, match="not a dem-jax checkpoint"):
+        load_checkpoint(tmp_path / "other.h5")
