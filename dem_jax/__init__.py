@@ -1,6 +1,6 @@
 """dem-jax: a differentiable 2-D discrete element simulator of granular flow in JAX."""
 
-from . import bodies, generate, geometry, measure, shapes
+from . import bodies, checkpoint, fits, generate, geometry, measure, shapes
 from .bodies import Bodies, make_bodies, no_bodies
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .params import ContactParams, damping_ratio, make_params
@@ -22,7 +22,7 @@ from .timestep import collision_time, shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
-    "bodies", "generate", "geometry", "measure", "shapes", "Bodies", "make_bodies", "no_bodies", "join_walls",
+    "bodies", "checkpoint", "fits", "generate", "geometry", "measure", "shapes", "Bodies", "make_bodies", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",
