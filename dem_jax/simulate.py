@@ -303,6 +303,7 @@ def run(
     progress: bool = False,
     allow_large_dt: bool = False,
     max_overlap: float = 0.05,
+    callback: Optional[Callable] = None,
 ) -> RunResult:
     """Run a simulation from Particles (+ Walls) or from a SimState, on the host.
 
@@ -317,6 +318,9 @@ def run(
       grow: on a capacity overflow, enlarge the capacity and replay the chunk instead of
         raising. The returned ``config`` has the capacities used.
       progress: show a tqdm progress bar.
+      callback: ``callback(state)`` on the host after every chunk (and once before the first),
+        for example a :class:`dem_jax.trajectory.TrajectoryWriter`'s ``append``; set
+        ``chunk_steps`` to its interval.
     Raises:
       ValueError for bad inputs (naming the field), SimulationError for an in-run failure.
     """
@@ -351,6 +355,8 @@ def run(
 
         bar = tqdm(total=n_steps, unit="step", desc="simulate", leave=False)
     records, done = [], 0
+    if callback is not None:
+        callback(state)
     try:
         while done < n_steps:
             n = min(chunk_steps, n_steps - done)
@@ -367,6 +373,8 @@ def run(
                     continue
                 raise SimulationError(message, flags, needed)
             state = new_state
+            if callback is not None:
+                callback(state)
             if rec is not None:
                 records.append(jax.tree_util.tree_map(np.asarray, rec))
             done += n

@@ -1,0 +1,159 @@
+"""Trajectories in H5MD (the HDF5 convention for particle simulations, version 1.1).
+
+Layout written by :class:`TrajectoryWriter`::
+
+  h5md/                      version [1, 1]; author/ (name); creator/ (name, version)
+  particles/all/
+    box/                     dimension 2, boundary ["periodic" | "none", "none"], edges (2,) [m]
+    position/ velocity/ force/   step (F,) int, time (F,) [s], value (F, N, 2), attribute unit
+    radius, mass, species    fixed (N,) datasets (species = material index), with units
+    active                   fixed (N,) bool (padding rows are False)
+  observables/bodies/        force (F, B, 2) [N], torque (F, B) [N m], power (F, B) [W],
+                             ref (F, B, 2) [m], angle (F, B) [rad]; each with step, time
+  observables/walls/         a, b (F, S, 2) [m]: the segments' end points (moving objects)
+  parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
+                             walls/ a0, b0, bulge, body, material (the geometry at t = 0)
+
+Time-dependent data are chunked (one frame per chunk) and gzip-compressed. Every frame is
+flushed to disk when appended, so a run killed between frames leaves a file that opens with
+all frames completed before the kill. (A kill in the middle of writing a frame can leave the
+HDF5 file damaged; HDF5 itself offers no protection against that without SWMR.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+UNITS = {"position": "m", "velocity": "m s-1", "force": "N", "radius": "m", "mass": "kg", "time": "s",
+         "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m"}
+
+
+class TrajectoryWriter:
+    """Append frames of a run to an H5MD file. Use as ``run(..., callback=writer.append,
+    chunk_steps=every)`` (one frame per chunk, the first at the start), or call ``append``.
+
+    Args:
+      path: the file (overwritten). particles, config: fix N, dt, the box.
+      walls, bodies: optional, for observables and the geometry.
+      fields: which of "position", "velocity", "force" to store per frame.
+      author: the h5md author name.
+    """
+
+    def __init__(self, path, particles, config, walls=None, bodies=None, fields=("position", "velocity", "force"),
+                 author: str = "dem-jax user", compression: str = "gzip"):
+        import h5py
+
+        from . import __version__
+
+        bad = set(fields) - {"position", "velocity", "force"}
+        if bad:
+            raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from position, velocity, force")
+        self.fields, self.dt, self.frames = tuple(fields), float(config.dt), 0
+        self._comp = compression
+        self.file = f = h5py.File(path, "w")
+        h = f.create_group("h5md")
+        h.attrs["version"] = np.array([1, 1])
+        h.create_group("author").attrs["name"] = author
+        creator = h.create_group("creator")
+        creator.attrs["name"], creator.attrs["version"] = "dem-jax", __version__
+        g = f.create_group("particles/all")
+        box = g.create_group("box")
+        box.attrs["dimension"] = 2
+        box.attrs["boundary"] = np.array(["periodic" if config.periodic_x else "none", "none"], dtype="S8")
+        box.create_dataset("edges", data=np.subtract(config.domain_hi, config.domain_lo))
+        box.attrs["origin"] = np.asarray(config.domain_lo, np.float64)
+        n = particles.n
+        for name, value in (("radius", particles.radius), ("mass", particles.mass), ("species", particles.material),
+                            ("active", particles.active)):
+            d = g.create_dataset(name, data=np.asarray(value))
+            if name in UNITS:
+                d.attrs["unit"] = UNITS[name]
+        self._series = {name: self._element(g, name, (n, 2), np.asarray(particles.pos).dtype) for name in self.fields}
+        par = f.create_group("parameters")
+        par.attrs["config"] = json.dumps(dataclasses.asdict(config))
+        par.attrs["dem-jax"] = __version__
+        self._walls = walls is not None and walls.n > 0
+        self._bodies = bodies is not None and bodies.n > 0
+        if self._walls:
+            wg = par.create_group("walls")
+            for name in ("a0", "b0", "bulge", "body", "material"):
+                wg.create_dataset(name, data=np.asarray(getattr(walls, name)))
+            ow = f.create_group("observables/walls")
+            self._series.update({f"walls/{k}": self._element(ow, k, (walls.n, 2), np.asarray(walls.a).dtype) for k in ("a", "b")})
+        if self._bodies:
+            ob = f.require_group("observables/bodies")
+            dt = np.asarray(bodies.ref).dtype
+            shapes = {"force": (bodies.n, 2), "torque": (bodies.n,), "power": (bodies.n,), "ref": (bodies.n, 2), "angle": (bodies.n,)}
+            self._series.update({f"bodies/{k}": self._element(ob, k, s, dt) for k, s in shapes.items()})
+        f.flush()
+
+    def _element(self, parent, name, shape, dtype):
+        g = parent.create_group(name)
+        g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(256,))
+        t = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(256,))
+        t.attrs["unit"] = "s"
+        v = g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                             chunks=(1,) + shape, compression=self._comp)
+        if name in UNITS:
+            v.attrs["unit"] = UNITS[name]
+        return g
+
+    def append(self, state) -> None:
+        """Write one frame from a SimState and flush it to disk."""
+        step = int(state.step)
+        values = {"position": state.particles.pos, "velocity": state.particles.vel, "force": state.force}
+        if self._walls:
+            values.update({"walls/a": state.walls.a, "walls/b": state.walls.b})
+        if self._bodies:
+            b = state.bodies
+            values.update({"bodies/force": b.force, "bodies/torque": b.torque, "bodies/power": b.power,
+                           "bodies/ref": b.ref, "bodies/angle": b.angle})
+        for name, g in self._series.items():
+            v = g["value"]
+            k = v.shape[0]
+            for d in (g["step"], g["time"], v):
+                d.resize(k + 1, axis=0)
+            v[k] = np.asarray(values[name.split("/")[-1] if "/" not in name else name])
+            g["step"][k] = step
+            g["time"][k] = step * self.dt
+        self.frames += 1
+        self.file.flush()
+
+    def close(self) -> None:
+        if self.file.id.valid:
+            self.file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_trajectory(path) -> dict:
+    """Read a trajectory written by :class:`TrajectoryWriter` into numpy arrays:
+    {"step", "time", "position", ..., "radius", "mass", "species", "active", "box_edges",
+    "config", "bodies/force", ..., "walls/a", ...} (only what the file holds)."""
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+        if "h5md" not in f or "particles/all" not in f:
+            raise ValueError(f"{path}: not an H5MD trajectory (no h5md/ or particles/all/ group)")
+        g = f["particles/all"]
+        for name in ("radius", "mass", "species", "active"):
+            out[name] = g[name][()]
+        out["box_edges"] = g["box/edges"][()]
+        for name in ("position", "velocity", "force"):
+            if name in g:
+                out[name] = g[name]["value"][()]
+                out["step"], out["time"] = g[name]["step"][()], g[name]["time"][()]
+        for group in ("bodies", "walls"):
+            if f"observables/{group}" in f:
+                for name, e in f[f"observables/{group}"].items():
+                    out[f"{group}/{name}"] = e["value"][()]
+        out["config"] = json.loads(f["parameters"].attrs["config"])
+    return out

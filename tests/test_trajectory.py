@@ -1,0 +1,94 @@
+"""H5MD trajectories (issue 5, must-shows 1 and 3): a run's frames open in an independent
+reader (pyh5md) and round-trip through ours; a writer killed between frames leaves a readable
+file with every frame it completed."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pyh5md
+import pytest
+
+import dem_jax as dj
+from dem_jax.trajectory import TrajectoryWriter, read_trajectory
+
+sys.path.insert(0, os.path.dirname(__file__))
+from test_checkpoint import scene  # noqa: E402
+
+
+def test_trajectory_opens_in_pyh5md_and_round_trips(tmp_path):
+    parts, walls, bodies, params, cfg = scene()
+    path = tmp_path / "traj.h5"
+    every, n = 500, 3000
+    frames = []
+    with TrajectoryWriter(path, parts, cfg, walls=walls, bodies=bodies) as w:
+        def keep(state):
+            w.append(state)
+            frames.append(state)
+        res = dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, callback=keep, chunk_steps=every)
+    assert len(frames) == n // every + 1
+    # an independent reader: pyh5md checks the h5md header and reads the time-dependent elements
+    with pyh5md.File(str(path), "r") as f:
+        pos = pyh5md.element(f["particles/all"], "position")
+        assert pos.element_type == "TimeElement"
+        assert pos.value.shape == (len(frames), parts.n, 2)
+        np.testing.assert_array_equal(pos.step[()], every * np.arange(len(frames)))
+        np.testing.assert_allclose(pos.time[()], cfg.dt * every * np.arange(len(frames)))
+        np.testing.assert_array_equal(pos.value[-1], np.asarray(res.state.particles.pos))
+        assert f["h5md"].attrs["version"].tolist() == [1, 1] and f["particles/all/box"].attrs["dimension"] == 2
+    # ours: every field of every frame
+    tr = read_trajectory(path)
+    for k, s in enumerate(frames):
+        np.testing.assert_array_equal(tr["position"][k], np.asarray(s.particles.pos))
+        np.testing.assert_array_equal(tr["velocity"][k], np.asarray(s.particles.vel))
+        np.testing.assert_array_equal(tr["force"][k], np.asarray(s.force))
+        np.testing.assert_array_equal(tr["bodies/force"][k], np.asarray(s.bodies.force))
+        np.testing.assert_array_equal(tr["bodies/ref"][k], np.asarray(s.bodies.ref))
+        np.testing.assert_array_equal(tr["walls/a"][k], np.asarray(s.walls.a))
+    for name in ("radius", "mass", "active"):
+        np.testing.assert_array_equal(tr[name], np.asarray(getattr(parts, name)))
+    np.testing.assert_array_equal(tr["species"], np.asarray(parts.material))
+    assert tr["config"]["dt"] == cfg.dt
+    with pytest.raises(ValueError, match="unknown fields"):
+        TrajectoryWriter(tmp_path / "x.h5", parts, cfg, fields=("position", "spin"))
+
+
+WRITER = textwrap.dedent("""
+    import sys, time
+    sys.path.insert(0, {tests!r})
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import dem_jax as dj
+    from dem_jax.trajectory import TrajectoryWriter
+    from test_checkpoint import scene
+    parts, walls, bodies, params, cfg = scene()
+    w = TrajectoryWriter({path!r}, parts, cfg, walls=walls, bodies=bodies)
+    def slow(state):
+        w.append(state)
+        print("frame", w.frames, flush=True)
+        time.sleep(0.5)
+    dj.run(parts, params, cfg, 100_000, walls=walls, bodies=bodies, callback=slow, chunk_steps=100)
+""")
+
+
+def test_killed_writer_leaves_all_completed_frames(tmp_path):
+    path = tmp_path / "killed.h5"
+    code = WRITER.format(tests=os.path.dirname(__file__), path=str(path))
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    seen = 0
+    for line in proc.stdout:
+        seen = int(line.split()[1])
+        if seen == 4:
+            proc.send_signal(signal.SIGKILL)
+            break
+    proc.wait(timeout=60)
+    assert seen == 4
+    tr = read_trajectory(path)
+    assert tr["position"].shape[0] >= 4  # (a fifth may have been completed before the kill landed)
+    np.testing.assert_array_equal(tr["step"][:4], 100 * np.arange(4))
+    assert np.all(np.isfinite(tr["position"]))
+    with pyh5md.File(str(path), "r") as f:
+        assert pyh5md.element(f["particles/all"], "position").value.shape[0] == tr["position"].shape[0]
