@@ -2,6 +2,7 @@
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--iterations N]
+  dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
     cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
+    plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.trajectory)")
+    plo.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
+    plo.add_argument("--frame", type=int, default=-1, help="frame index (default: the last; negative counts back)")
+    plo.add_argument("--color", choices=["species", "speed", "force"], default="species")
+    plo.add_argument("--out", help="PNG to write (default: TRAJECTORY with _frameK.png)")
     return p
 
 
@@ -56,7 +62,45 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.command == "calibrate":
         return _calibrate(args)
+    if args.command == "plot":
+        return _plot(args)
     return 2
+
+
+def _plot(args) -> int:
+    import pathlib
+
+    import numpy as np
+
+    from . import plot
+    from .trajectory import read_trajectory
+
+    try:
+        tr = read_trajectory(args.trajectory)
+    except (OSError, ValueError, KeyError) as e:
+        print(f"dem-jax plot: error: {args.trajectory}: {e}", file=sys.stderr)
+        return 2
+    n = tr["position"].shape[0] if "position" in tr else 0
+    if not -n <= args.frame < n:
+        print(f"dem-jax plot: error: --frame {args.frame} is outside the {n} frames of {args.trajectory}", file=sys.stderr)
+        return 2
+    k = args.frame % n
+    need = {"speed": "velocity", "force": "force"}.get(args.color)
+    if need and need not in tr:
+        print(f"dem-jax plot: error: --color {args.color} needs the {need} field, which {args.trajectory} lacks",
+              file=sys.stderr)
+        return 2
+    color = {"species": lambda: tr["species"], "speed": lambda: np.linalg.norm(tr["velocity"][k], axis=1),
+             "force": lambda: np.linalg.norm(tr["force"][k], axis=1)}[args.color]()
+    walls = (tr["walls/a"][k], tr["walls/b"][k], tr["walls/bulge"]) if "walls/a" in tr else None
+    units = {"species": "material", "speed": "speed [m/s]", "force": "contact force [N]"}[args.color]
+    fig = plot.plot_snapshot(tr["position"][k], tr["radius"], color, walls, tr["active"], label=units,
+                             title=f"{pathlib.Path(args.trajectory).name}: frame {k}, step {int(tr['step'][k])}, "
+                                   f"t = {tr['time'][k]:.4g} s")
+    out = args.out or str(pathlib.Path(args.trajectory).with_suffix("")) + f"_frame{k}.png"
+    plot.save(fig, out)
+    print(f"wrote {out}")
+    return 0
 
 
 def _calibrate(args) -> int:

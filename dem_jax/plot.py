@@ -127,3 +127,54 @@ def plot_series(t, series: dict, xlabel: str = "time", ylabel: str = "", title: 
     ax.legend()
     ax.grid(alpha=0.3)
     return fig
+
+
+def wall_polylines(a, b, bulge, points_per_arc: int = 24):
+    """[(P, 2) points] one per segment: straight segments as their ends, arcs sampled."""
+    from .geometry import arc_center_radius
+
+    out = []
+    for ai, bi, beta in zip(np.asarray(a, float), np.asarray(b, float), np.asarray(bulge, float)):
+        if beta == 0:
+            out.append(np.stack([ai, bi]))
+            continue
+        cx, cy, r = (float(v) for v in arc_center_radius(ai[0], ai[1], bi[0], bi[1], beta))
+        start = np.arctan2(ai[1] - cy, ai[0] - cx)
+        t = start + 4 * np.arctan(beta) * np.linspace(0, 1, points_per_arc)
+        out.append(np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1))
+    return out
+
+
+def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis"):
+    """Particles drawn as true-size discs, coloured by ``color`` (N,) (a material index, a
+    speed, a force...; default one colour), with wall segments ``walls`` = (a, b, bulge)."""
+    from matplotlib.collections import EllipseCollection, LineCollection
+
+    plt = _plt()
+    pos, radius = np.asarray(pos, float), np.asarray(radius, float)
+    keep = np.ones(len(pos), bool) if active is None else np.asarray(active, bool)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    d = 2 * radius[keep]
+    discs = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=pos[keep], offset_transform=ax.transData,
+                              cmap=cmap, edgecolors="k", linewidths=0.2)
+    if color is not None:
+        discs.set_array(np.asarray(color, float)[keep])
+        fig.colorbar(discs, ax=ax, label=label, shrink=0.8)
+    else:
+        discs.set_facecolor("tab:orange")
+    ax.add_collection(discs)
+    pts = pos[keep]
+    lo, hi = pts.min(0) - radius.max(), pts.max(0) + radius.max()
+    if walls is not None:
+        lines = wall_polylines(*walls)
+        ax.add_collection(LineCollection(lines, colors="k", linewidths=1.2))
+        allw = np.concatenate(lines)
+        lo, hi = np.minimum(lo, allw.min(0)), np.maximum(hi, allw.max(0))
+    pad = 0.03 * (hi - lo).max()
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    return fig

@@ -155,5 +155,8 @@ def read_trajectory(path) -> dict:
             if f"observables/{group}" in f:
                 for name, e in f[f"observables/{group}"].items():
                     out[f"{group}/{name}"] = e["value"][()]
+        if "parameters/walls" in f:
+            for name, d in f["parameters/walls"].items():
+                out[f"walls/{name}"] = d[()]
         out["config"] = json.loads(f["parameters"].attrs["config"])
     return out

@@ -92,3 +92,19 @@ def test_killed_writer_leaves_all_completed_frames(tmp_path):
     assert np.all(np.isfinite(tr["position"]))
     with pyh5md.File(str(path), "r") as f:
         assert pyh5md.element(f["particles/all"], "position").value.shape[0] == tr["position"].shape[0]
+
+
+def test_plot_command_draws_a_frame_and_refuses_bad_requests(tmp_path, capsys):
+    from dem_jax import cli
+
+    parts, walls, bodies, params, cfg = scene()
+    path = tmp_path / "traj.h5"
+    with TrajectoryWriter(path, parts, cfg, walls=walls, bodies=bodies, fields=("position",)) as w:
+        dj.run(parts, params, cfg, 1000, walls=walls, bodies=bodies, callback=w.append, chunk_steps=500)
+    out = tmp_path / "snap.png"
+    assert cli.main(["plot", str(path), "--frame", "1", "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+    assert cli.main(["plot", str(path), "--frame", "7"]) == 2
+    assert cli.main(["plot", str(path), "--color", "speed"]) == 2  # no velocities stored
+    assert "lacks" in capsys.readouterr().err
+    assert cli.main(["plot", str(tmp_path / "missing.h5")]) == 2
