@@ -98,3 +98,16 @@ def damping_ratio(eps):
     """gamma(eps) = -ln(eps) / sqrt(pi^2 + ln^2(eps)) (seed, section 2). eps in (0, 1]."""
     log_e = jnp.log(eps)
     return -log_e / jnp.sqrt(jnp.pi**2 + log_e**2)
+
+
+def with_mu_eps(params: ContactParams, mu=None, eps=None) -> ContactParams:
+    """params with every friction table (particle-particle and particle-wall) set to ``mu``
+    and every restitution table to ``eps`` (None: unchanged). Traceable: mu and eps may be
+    tracers, for derivatives with respect to one tied friction and one tied restitution."""
+    full = lambda table, v: jnp.full(table.shape, v, table.dtype)
+    out = params
+    if mu is not None:
+        out = out.replace(mu=full(params.mu, mu), mu_wall=full(params.mu_wall, mu))
+    if eps is not None:
+        out = out.replace(eps=full(params.eps, eps), eps_wall=full(params.eps_wall, eps))
+    return out

@@ -2,7 +2,7 @@
 derivatives with respect to mu and eps by forward-mode AD (finite gradient memory) checked
 against central finite differences of the ensemble mean.
 
-    python experiments/tumbler_mixing.py                     # M = 4 beds, ~30 min on 2 cores
+    python experiments/tumbler_mixing.py                     # M = 4 beds, mu = 1, ~30 min on 2 cores
     python experiments/tumbler_mixing.py --members 2 --revolutions 2 --memories 200
 
 Writes results/tumbler/{tumbler.json, centroid.png}. Scalings: dem_jax/scenarios/tumbler.py.
@@ -41,12 +41,15 @@ def main():
     ap.add_argument("--members", type=int, default=4)
     ap.add_argument("--revolutions", type=float, default=3.0)
     ap.add_argument("--diameter", type=float, default=0.1, help="[m] drum (the seed's is 0.3; scaled() keeps its Froude number)")
+    ap.add_argument("--mu", type=float, default=1.0,
+                    help="friction (default 1.0: at the seed's 0.75 our 2-D bed slumps and T is ill-determined)")
+    ap.add_argument("--eps", type=float, default=0.5)
     ap.add_argument("--h", type=float, default=0.1, help="finite-difference step in mu and eps")
     ap.add_argument("--memories", nargs="*", default=["500"], help="[steps] gradient memories of the AD estimates")
     ap.add_argument("--out", default="results/tumbler")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
-    tum = tb.Tumbler.scaled(diameter=args.diameter, revolutions=args.revolutions)
+    tum = tb.Tumbler.scaled(diameter=args.diameter, revolutions=args.revolutions, mu=args.mu, eps=args.eps)
     t0 = time.perf_counter()
     prepared = [tb.prepare(tum, jax.random.PRNGKey(i)) for i in range(args.members)]
     beds, cfgs = [b for b, _ in prepared], [c for _, c in prepared]

@@ -9,6 +9,7 @@ import jax
 import numpy as np
 import pytest
 
+from dem_jax.params import with_mu_eps
 from dem_jax.scenarios import ball_mill as bm
 
 SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
@@ -48,7 +49,7 @@ def test_power_derivatives_match_finite_differences_on_a_short_horizon():
     _, (d_mu, d_eps) = bm.power_jacobian(mill, state, params, cfg, 0.8)
     h = 1e-5
     def p(**kw):
-        return bm.window_power(mill, state, bm.with_mu_eps(params, kw.get("mu", mill.mu), kw.get("eps", mill.eps)), cfg, 0.8)
+        return bm.window_power(mill, state, with_mu_eps(params, kw.get("mu", mill.mu), kw.get("eps", mill.eps)), cfg, 0.8)
     fd_mu = (p(mu=mill.mu + h) - p(mu=mill.mu - h)) / (2 * h)
     fd_eps = (p(eps=mill.eps + h) - p(eps=mill.eps - h)) / (2 * h)
     assert abs(fd_mu) > 0 and abs(fd_eps) > 0

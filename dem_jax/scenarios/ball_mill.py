@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import generate, shapes
 from ..bodies import make_bodies
-from ..params import ContactParams, make_params
+from ..params import ContactParams, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
 from ..timestep import collision_time
@@ -203,13 +203,6 @@ def window_power(mill: BallMill, state: SimState, params: ContactParams, cfg: Si
     n = mill.steps(speed, mill.measure)
     res = run(state, params, cfg, n, observe=mill_observe, record_every=mill.record_every, max_overlap=0.2)
     return float(np.mean(np.asarray(res.records["power"])))
-
-
-def with_mu_eps(params: ContactParams, mu, eps) -> ContactParams:
-    """params with every mu and eps table (ball-ball and ball-liner) set to mu, eps (traceable)."""
-    full = lambda table, v: jnp.full(table.shape, v, table.dtype)
-    return params.replace(mu=full(params.mu, mu), mu_wall=full(params.mu_wall, mu),
-                          eps=full(params.eps, eps), eps_wall=full(params.eps_wall, eps))
 
 
 def power_jacobian(mill: BallMill, state: SimState, params: ContactParams, cfg: SimConfig, speed: float,

@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import fits, generate, measure, shapes
 from ..bodies import make_bodies
-from ..params import ContactParams, make_params
+from ..params import ContactParams, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
 from ..timestep import collision_time
@@ -207,10 +207,8 @@ def outcome_jacobian(tumbler: Tumbler, particles, cfg: SimConfig, gradient_memor
         start = fits.initial_guess(np.asarray(t), simulate(tumbler, particles, cfg, params)["records"]["centroid"])
 
     def outcome(theta):
-        p = params.replace(mu=jnp.full(params.mu.shape, theta[0]), mu_wall=jnp.full(params.mu_wall.shape, theta[0]),
-                           eps=jnp.full(params.eps.shape, theta[1]), eps_wall=jnp.full(params.eps_wall.shape, theta[1]))
-        fin, rec = rollout(state, p, cfg, tumbler.n_steps, observe=observe, record_every=tumbler.record_every,
-                           gradient_memory=gradient_memory)
+        fin, rec = rollout(state, with_mu_eps(params, theta[0], theta[1]), cfg, tumbler.n_steps, observe=observe,
+                           record_every=tumbler.record_every, gradient_memory=gradient_memory)
         fit = fits.fit_decaying_sinusoid(t, rec["centroid"], steps=steps, start=start)
         out = jnp.stack([fit["gamma"], fit["period"]])
         return out, (out, fin.diag.flags)
