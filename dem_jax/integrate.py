@@ -28,6 +28,7 @@ from .geometry import wall_pair_points
 from .neighbors import minimum_image_dx
 from .params import ContactParams, damping_ratio
 from .state import Contacts, Particles, SimConfig, SimState, Walls
+from .struct import pytree_dataclass
 
 
 def _table(table, mi, mj):
@@ -87,36 +88,62 @@ def wall_velocity_at(walls: Walls, seg, qx, qy):
     )
 
 
-def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, pid, sid, wxi, params: ContactParams, dt):
-    """Particle-wall forces over the global list of Mw (particle, segment) pair slots.
+@pytree_dataclass
+class WallPairs:
+    """Per-slot results of the particle-wall contacts (all (Mw,)): particle p and segment seg
+    (clamped indices), live (a real, unshadowed slot), touching, the contact point q [m], the
+    force (fx, fy) [N] on the particle, ft [N] its signed tangential part, xi [m] the updated
+    spring, loss [W] the dissipated power."""
 
-    Returns force (N, 2) and torque (N,) on the particles, wxi_new (Mw,), wall_force (S, 2)
-    (force on each segment) and wall_moment (S,) (moment of that force about the segment's
-    ``center``) and loss (Mw,) [W] dissipated in each pair.
-    """
-    n, s = particles.n, walls.n
-    p, seg, px, py, qx, qy, mask = wall_pair_points(pos, walls, pid, sid)  # a joint counts once
-    nx, ny, d = _safe_unit(qx - px, qy - py, mask)
+    p: jnp.ndarray
+    seg: jnp.ndarray
+    live: jnp.ndarray
+    touching: jnp.ndarray
+    qx: jnp.ndarray
+    qy: jnp.ndarray
+    fx: jnp.ndarray
+    fy: jnp.ndarray
+    ft: jnp.ndarray
+    xi: jnp.ndarray
+    loss: jnp.ndarray
+
+
+def wall_pair_forces(pos, vel, omega, particles: Particles, walls: Walls, pid, sid, wxi, params: ContactParams, dt) -> WallPairs:
+    """The contact law of eqs. (2)-(3) over the global list of Mw (particle, segment) slots."""
+    p, seg, px, py, qx, qy, live = wall_pair_points(pos, walls, pid, sid)  # a joint counts once
+    nx, ny, d = _safe_unit(qx - px, qy - py, live)
     r = particles.radius[p]
     overlap = r - d
-    touching = mask & (overlap > 0)
+    touching = live & (overlap > 0)
     wvx, wvy = wall_velocity_at(walls, seg, qx, qy)
-    fx, fy, ft, _, wxi_new, loss = pair_forces(
+    fx, fy, ft, _, xi, loss = pair_forces(
         nx, ny, overlap, touching,
         wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * r,
         particles.mass[p], wxi, params.kn, params.kt,
         damping_ratio(_table(params.eps_wall, particles.material[p], walls.material[seg])), params.ct_ratio,
         _table(params.mu_wall, particles.material[p], walls.material[seg]), dt,
     )
-    to_particle = jnp.where(mask, p, n)  # empty slots go to a dropped bin
-    force = jnp.stack([jax.ops.segment_sum(fx, to_particle, n + 1)[:n], jax.ops.segment_sum(fy, to_particle, n + 1)[:n]], axis=1)
-    torque = jax.ops.segment_sum(r * ft, to_particle, n + 1)[:n]
-    to_seg = jnp.where(mask, seg, s)
-    arm_x = qx - walls.center[seg, 0]
-    arm_y = qy - walls.center[seg, 1]
-    wall_force = jnp.stack([jax.ops.segment_sum(-fx, to_seg, s + 1)[:s], jax.ops.segment_sum(-fy, to_seg, s + 1)[:s]], axis=1)
-    moment = jax.ops.segment_sum(arm_x * -fy - arm_y * -fx, to_seg, s + 1)[:s]
-    return force, torque, wxi_new, wall_force, moment, loss
+    return WallPairs(p=p, seg=seg, live=live, touching=touching, qx=qx, qy=qy, fx=fx, fy=fy, ft=ft, xi=xi, loss=loss)
+
+
+def wall_contact_forces(pos, vel, omega, particles: Particles, walls: Walls, pid, sid, wxi, params: ContactParams, dt):
+    """Particle-wall forces summed onto particles and segments.
+
+    Returns force (N, 2) and torque (N,) on the particles, wxi_new (Mw,), wall_force (S, 2)
+    (force on each segment) and wall_moment (S,) (moment of that force about the segment's
+    ``center``).
+    """
+    n, s = particles.n, walls.n
+    w = wall_pair_forces(pos, vel, omega, particles, walls, pid, sid, wxi, params, dt)
+    to_particle = jnp.where(w.live, w.p, n)  # empty slots go to a dropped bin
+    force = jnp.stack([jax.ops.segment_sum(w.fx, to_particle, n + 1)[:n], jax.ops.segment_sum(w.fy, to_particle, n + 1)[:n]], axis=1)
+    torque = jax.ops.segment_sum(particles.radius[w.p] * w.ft, to_particle, n + 1)[:n]
+    to_seg = jnp.where(w.live, w.seg, s)
+    arm_x = w.qx - walls.center[w.seg, 0]
+    arm_y = w.qy - walls.center[w.seg, 1]
+    wall_force = jnp.stack([jax.ops.segment_sum(-w.fx, to_seg, s + 1)[:s], jax.ops.segment_sum(-w.fy, to_seg, s + 1)[:s]], axis=1)
+    moment = jax.ops.segment_sum(arm_x * -w.fy - arm_y * -w.fx, to_seg, s + 1)[:s]
+    return force, torque, w.xi, wall_force, moment
 
 
 def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts: Contacts, params: ContactParams, config: SimConfig, dt):
@@ -132,7 +159,7 @@ def compute_forces(pos, vel, omega, particles: Particles, walls: Walls, contacts
     if walls.n == 0:
         zero = jnp.zeros((0,), pos.dtype)
         return force, torque, contacts, zero.reshape(0, 2), zero
-    wf, wt, wxi, wall_force, wall_moment, _ = wall_contact_forces(
+    wf, wt, wxi, wall_force, wall_moment = wall_contact_forces(
         pos, vel, omega, particles, walls, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, params, dt
     )
     contacts = contacts.replace(wall_xi=wxi)

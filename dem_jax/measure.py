@@ -1,8 +1,10 @@
 """Bulk measures of a state. Pure, jittable; units SI (2-D: per unit depth).
 
-So far: energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination,
-the centroid of a material and the mixing index. The seed's binning / smoothing / wear /
-flow-rate toolkit is still to come (issue 5).
+Energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination, the
+centroid of a material and the mixing index, and part of the seed's toolkit (section 3):
+surface bins of wall forces, the smoothing of bin sequences, mass flow through a sample line,
+granular temperature. Not yet: Finnie wear, collision-intensity maps, bins moving with an
+object (issue 5).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .geometry import wall_pair_points
-from .integrate import particle_contact_forces, wall_contact_forces
+from .integrate import particle_contact_forces, wall_pair_forces
 from .neighbors import minimum_image_dx
 from .params import ContactParams
 from .state import SimConfig, SimState
@@ -64,7 +66,7 @@ def contact_dissipation(state: SimState, params: ContactParams, config: SimConfi
     _, _, _, pp = particle_contact_forces(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, dt)
     total = 0.5 * jnp.sum(pp)  # each pair sits in both rows
     if w.n:
-        total = total + jnp.sum(wall_contact_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, dt)[5])
+        total = total + jnp.sum(wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, dt).loss)
     return total
 
 
@@ -146,3 +148,98 @@ def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 
     ratio = jnp.sum(n_g * (local - phi) ** 2) / jnp.maximum(jnp.sum(n_g), jnp.finfo(pos.dtype).tiny) / (phi * (1 - phi))
     ok = ratio > 0
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, ratio, 1.0)), 0.0)  # double where: finite gradient at 0
+
+
+# --- the seed's measurement toolkit (section 3) -------------------------------------------
+
+
+def surface_bins(state: SimState, params: ContactParams, config: SimConfig, bin_size: float, max_bins: int):
+    """Contact forces collected in bins along every wall segment (seed, section 3: "the
+    surfaces of each object are subdivided into sequences of equal sized bins").
+
+    Each touching particle-wall contact (re-evaluated at this state, eqs. 2-3) adds the force
+    it exerts on the wall to the bin of its contact point, at distance s along the chord from
+    the segment's end a (bins of ``bin_size`` [m]; the seed uses d_min / 2; split arcs into
+    short segments for arc-length bins). Returns (normal (S, max_bins), tangential (S,
+    max_bins)) [N]: the component into the wall (> 0 pushing) and the one along a -> b.
+    Contacts past ``max_bins`` land in the last bin.
+    """
+    p, w, c = state.particles, state.walls, state.contacts
+    if w.n == 0:
+        z = jnp.zeros((0, max_bins), p.pos.dtype)
+        return z, z
+    pair = wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config.dt)
+    seg = pair.seg
+    fx, fy = -pair.fx, -pair.fy  # on the wall
+    ax, ay = w.a[seg, 0], w.a[seg, 1]
+    ex, ey = w.b[seg, 0] - ax, w.b[seg, 1] - ay
+    length = jnp.sqrt(ex * ex + ey * ey)
+    nx, ny = p.pos[pair.p, 0] - pair.qx, p.pos[pair.p, 1] - pair.qy  # from the wall to the particle
+    nd = jnp.sqrt(jnp.where(pair.touching, nx * nx + ny * ny, 1.0))
+    normal = -(fx * nx + fy * ny) / nd
+    along = (fx * ex + fy * ey) / length
+    s = ((pair.qx - ax) * ex + (pair.qy - ay) * ey) / length
+    k = jnp.clip(jnp.floor(s / bin_size).astype(jnp.int32), 0, max_bins - 1)
+    flat = jnp.where(pair.touching, seg * max_bins + k, w.n * max_bins)
+    bins = lambda v: jax.ops.segment_sum(jnp.where(pair.touching, v, 0.0), flat, w.n * max_bins + 1)[:-1].reshape(w.n, max_bins)
+    return bins(normal), bins(along)
+
+
+def smoothing_lambda(spacing: float, cutoff: float, removal: float = 0.9) -> float:
+    """The penalty of :func:`smooth_sequence` that removes ``removal`` of any variation of
+    wavelength ``cutoff`` [m] (and more of shorter ones) for samples ``spacing`` [m] apart."""
+    g = (2 - 2 * np.cos(2 * np.pi * spacing / cutoff)) ** 2
+    return float((1 / (1 - removal) - 1) / g)
+
+
+def smooth_sequence(y, lam: float, axis: int = -1):
+    """Penalised least-squares smoothing of a bin sequence: argmin_f |y - f|^2 + lam |D2 f|^2
+    with D2 the second difference (the discrete cubic smoothing spline of the seed, section
+    3; Whittaker-Henderson). Its gain at wavenumber k is 1 / (1 + lam (2 - 2 cos k h)^2): choose
+    lam with :func:`smoothing_lambda` (the seed: remove > 90 % of variation below d_max)."""
+    y = jnp.moveaxis(jnp.asarray(y), axis, -1)
+    n = y.shape[-1]
+    if n < 3:
+        return jnp.moveaxis(y, -1, axis)
+    d2 = np.diff(np.eye(n), 2, axis=0)
+    a = jnp.asarray(np.eye(n) + lam * d2.T @ d2, y.dtype)
+    f = jnp.linalg.solve(a, y.reshape(-1, n).T).T.reshape(y.shape)
+    return jnp.moveaxis(f, -1, axis)
+
+
+def flow_through_line(pos0, pos1, mass, active, a, b):
+    """Net mass [kg] whose centres crossed the sample line a-b between two states (positions
+    pos0 -> pos1, (N, 2)), counted positive from the left of a -> b to its right. Divide by the
+    time between the states for the mass flow rate (seed, section 3: "mass and velocity flow
+    rates through arbitrary parts of the flow"); use states closer together than a particle
+    takes to cross the line's length."""
+    a, b = jnp.asarray(a, pos0.dtype), jnp.asarray(b, pos0.dtype)
+    e = b - a
+    side0 = e[0] * (pos0[:, 1] - a[1]) - e[1] * (pos0[:, 0] - a[0])  # > 0: left of a -> b
+    side1 = e[0] * (pos1[:, 1] - a[1]) - e[1] * (pos1[:, 0] - a[0])
+    crossed = (side0 > 0) != (side1 > 0)
+    # where along the line did it cross? the step's intersection parameter along a -> b
+    frac = side0 / jnp.where(crossed, side0 - side1, 1.0)
+    x = pos0 + frac[:, None] * (pos1 - pos0)
+    s = jnp.sum((x - a) * e, axis=1) / jnp.sum(e * e)
+    on_line = crossed & (s >= 0) & (s <= 1) & active
+    return jnp.sum(jnp.where(on_line, jnp.where(side0 > 0, 1.0, -1.0) * mass, 0.0))
+
+
+def granular_temperature(state: SimState, lo, hi, bin_size: float):
+    """Granular temperature [m^2/s^2] in square bins: T_g = <|v - <v>_bin|^2> / 2 over the
+    particles of each bin (2-D: per degree of freedom), mass-weighted; (nx, ny) array, 0 where
+    a bin holds fewer than 2 particles."""
+    p = state.particles
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    nx, ny = (int(v) for v in np.maximum(1, np.ceil((hi - lo) / bin_size)))
+    c = jnp.floor((p.pos - jnp.asarray(lo, p.pos.dtype)) / bin_size).astype(jnp.int32)
+    inside = p.active & jnp.all((c >= 0) & (c < jnp.asarray([nx, ny])), axis=1)
+    cell = jnp.where(inside, c[:, 0] * ny + c[:, 1], nx * ny)
+    m = jnp.where(inside, p.mass, 0.0)
+    seg = lambda v: jax.ops.segment_sum(v, cell, nx * ny + 1)[:-1]
+    mass, count = seg(m), seg(inside.astype(p.pos.dtype))
+    mean_v = jnp.stack([seg(m * p.vel[:, 0]), seg(m * p.vel[:, 1])], axis=1) / jnp.maximum(mass, 1e-300)[:, None]
+    dv = p.vel - mean_v[jnp.minimum(cell, nx * ny - 1)]
+    t = seg(m * jnp.sum(dv * dv, axis=1)) / jnp.maximum(mass, 1e-300) / 2
+    return jnp.where(count >= 2, t, 0.0).reshape(nx, ny)

@@ -1,0 +1,81 @@
+"""The seed's measurement toolkit (issue 5, must-show 4 and section 3): surface bins, the
+smoothing of bin sequences, flow through a sample line, granular temperature."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dem_jax as dj
+from dem_jax import measure
+
+G = 9.81
+
+
+def test_smoothing_removes_short_wavelengths_and_keeps_long_ones():
+    d_min, d_max = 0.75e-3, 1.5e-3
+    h = d_min / 2  # the seed's bin size
+    x = h * np.arange(400)
+    lam = measure.smoothing_lambda(h, d_max)
+    spikes = (np.arange(400) % 4 == 0).astype(float)  # a spike train of period d_max
+    long = np.sin(2 * np.pi * x / (20 * d_max))
+    s_spikes = np.asarray(measure.smooth_sequence(spikes, lam))
+    s_long = np.asarray(measure.smooth_sequence(long, lam))
+    assert np.std(s_spikes[20:-20]) < 0.1 * np.std(spikes)  # > 90 % of the variation removed
+    assert np.max(np.abs(s_long - long)) < 0.05  # the long wave kept within 5 %
+    # batched along an axis, the same
+    both = np.asarray(measure.smooth_sequence(np.stack([spikes, long], axis=0), lam, axis=1))
+    np.testing.assert_allclose(both, np.stack([s_spikes, s_long]), rtol=1e-10, atol=1e-12)
+
+
+def test_flow_rate_through_a_line_for_a_constructed_stream():
+    """A stream 10 discs wide falling at v through a 5 mm sample line: the net mass that crossed
+    in dt equals the mass in the slab v dt above the line (counted one by one)."""
+    rng = np.random.default_rng(0)
+    pos0 = np.stack([rng.uniform(-2.5e-3, 2.5e-3, 2000), rng.uniform(0.0, 0.02, 2000)], axis=1)
+    mass = rng.uniform(1e-3, 2e-3, 2000)
+    v, dt = 0.5, 0.01
+    pos1 = pos0 - np.array([0.0, v * dt])
+    line = ((-2.0e-3, 0.01), (2.0e-3, 0.01))  # narrower than the stream: edges excluded
+    crossed = measure.flow_through_line(jnp.asarray(pos0), jnp.asarray(pos1), jnp.asarray(mass),
+                                        jnp.ones(2000, bool), *line)
+    expect = mass[(pos0[:, 1] > 0.01) & (pos1[:, 1] <= 0.01) & (np.abs(pos0[:, 0]) <= 2e-3)].sum()
+    assert expect > 0 and float(crossed) == pytest.approx(expect, rel=1e-12)  # left of a->b is up: positive
+    rate = float(crossed) / dt
+    density = mass.sum() / (5e-3 * 0.02)  # kg per m^2 of stream
+    assert rate == pytest.approx(density * 4e-3 * v, rel=0.15)  # the stream's flux through 4 mm
+    back = measure.flow_through_line(jnp.asarray(pos1), jnp.asarray(pos0), jnp.asarray(mass), jnp.ones(2000, bool), *line)
+    assert float(back) == pytest.approx(-expect, rel=1e-12)
+
+
+def test_granular_temperature_of_constructed_velocities():
+    rng = np.random.default_rng(1)
+    n = 20_000
+    pos = rng.uniform(0, 0.01, (n, 2))
+    sigma = 0.03
+    parts = dj.make_discs(pos, 1e-5, vel=np.array([1.0, -0.5]) + sigma * rng.standard_normal((n, 2)))
+    state = dj.SimState(particles=parts, contacts=None, walls=None, bodies=None, force=None, torque=None,
+                        wall_force=None, wall_moment=None, step=None, diag=None)
+    t = np.asarray(measure.granular_temperature(state, (0, 0), (0.01, 0.01), 0.0025))
+    assert t.shape == (4, 4)
+    np.testing.assert_allclose(t, sigma**2, rtol=0.1)  # per degree of freedom
+    drift = dj.SimState(**{**state.__dict__, "particles": parts.replace(vel=jnp.broadcast_to(jnp.array([1.0, -0.5]), (n, 2)))})
+    assert float(np.max(measure.granular_temperature(drift, (0, 0), (0.01, 0.01), 0.0025))) < 1e-20
+
+
+def test_surface_bins_carry_each_resting_disc_weight_under_it():
+    r, kn = 0.5e-3, 1e4
+    xs = np.array([1.2e-3, 4.1e-3, 7.3e-3])
+    parts = dj.make_discs(np.stack([xs, np.full(3, r)], axis=1), r)
+    m = float(parts.mass[0])
+    parts = parts.replace(pos=parts.pos.at[:, 1].set(r - m * G / kn))  # at equilibrium
+    floor = dj.make_walls([[0.0, 0.0]], [[0.01, 0.0]])
+    params = dj.make_params(kn=kn, mu=0.5, eps=0.5)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.005), walls=floor)
+    state = dj.init_state(parts, floor, params, cfg)
+    bin_size = 0.375e-3
+    normal, along = (np.asarray(v) for v in measure.surface_bins(state, params, cfg, bin_size, 32))
+    expect = np.zeros(32)
+    expect[(xs // bin_size).astype(int)] = m * G
+    np.testing.assert_allclose(normal[0], expect, rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(along)) < 1e-12
+    np.testing.assert_allclose(normal.sum(), -float(state.wall_force[0, 1]), rtol=1e-12)
