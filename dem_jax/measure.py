@@ -3,8 +3,8 @@
 Energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination, the
 centroid of a material and the mixing index, and part of the seed's toolkit (section 3):
 surface bins of wall forces, the smoothing of bin sequences, mass flow through a sample line,
-granular temperature. Not yet: Finnie wear, collision-intensity maps, bins moving with an
-object (issue 5).
+granular temperature, wall impacts and Finnie wear. Not yet: collision-intensity maps, bins
+moving with an object (issue 5).
 """
 
 from __future__ import annotations
@@ -243,3 +243,38 @@ def granular_temperature(state: SimState, lo, hi, bin_size: float):
     dv = p.vel - mean_v[jnp.minimum(cell, nx * ny - 1)]
     t = seg(m * jnp.sum(dv * dv, axis=1)) / jnp.maximum(mass, 1e-300) / 2
     return jnp.where(count >= 2, t, 0.0).reshape(nx, ny)
+
+
+def finnie_wear(mass, speed, angle, hardness, efficiency: float = 0.1):
+    """Volume [m^3] (2-D: per unit depth when the mass is) cut by one impact (Finnie's model,
+    seed section 3): W = c m v^2 / p * f(alpha) with the impact angle alpha to the surface,
+    f = sin(2 alpha) - 3 sin^2(alpha) for tan(alpha) <= 1/3 and cos^2(alpha) / 3 above;
+    c: the wear efficiency (the seed's estimate 0.1 to 0.2), p: the surface's flow stress [Pa]."""
+    a = jnp.clip(angle, 0.0, 0.5 * jnp.pi)
+    shallow = jnp.tan(a) <= 1.0 / 3.0
+    f = jnp.where(shallow, jnp.sin(2 * a) - 3 * jnp.sin(a) ** 2, jnp.cos(a) ** 2 / 3)
+    return efficiency * mass * speed**2 / hardness * f
+
+
+def wall_impacts(before: SimState, after: SimState):
+    """The particle-wall contacts that began between two consecutive states (one step apart)
+    and their impact kinematics, over ``after``'s pair slots (Mw,):
+    (new (bool), speed [m/s] and angle [rad] to the surface of the particle relative to the
+    wall at the contact point, from ``before``'s velocities, segment index, contact point
+    (qx, qy))."""
+    p0, p1, w = before.particles, after.particles, after.walls
+    c = after.contacts
+    _, seg, px1, py1, qx1, qy1, live = wall_pair_points(p1.pos, w, c.wall_pid, c.wall_sid)
+    i, _, px0, py0, qx0, qy0, _ = wall_pair_points(p0.pos, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n))
+    r = p1.radius[i]
+    touching_now = live & ((qx1 - px1) ** 2 + (qy1 - py1) ** 2 < r * r)
+    touching_before = (qx0 - px0) ** 2 + (qy0 - py0) ** 2 < r * r
+    new = touching_now & ~touching_before
+    wv = w.vel[seg] + w.omega[seg][:, None] * jnp.stack([-(qy1 - w.center[seg, 1]), qx1 - w.center[seg, 0]], axis=1)
+    rel = p0.vel[i] - wv
+    nx, ny = qx1 - px1, qy1 - py1  # towards the wall
+    nd = jnp.sqrt(jnp.where(new, nx * nx + ny * ny, 1.0))
+    speed = jnp.sqrt(jnp.sum(rel * rel, axis=1))
+    vn = (rel[:, 0] * nx + rel[:, 1] * ny) / nd
+    angle = jnp.arcsin(jnp.clip(vn / jnp.where(speed > 0, speed, 1.0), -1.0, 1.0))
+    return new, speed, angle, seg, qx1, qy1

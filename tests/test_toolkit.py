@@ -1,6 +1,7 @@
 """The seed's measurement toolkit (issue 5, must-show 4 and section 3): surface bins, the
 smoothing of bin sequences, flow through a sample line, granular temperature."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -79,3 +80,40 @@ def test_surface_bins_carry_each_resting_disc_weight_under_it():
     np.testing.assert_allclose(normal[0], expect, rtol=1e-9, atol=1e-12)
     assert np.max(np.abs(along)) < 1e-12
     np.testing.assert_allclose(normal.sum(), -float(state.wall_force[0, 1]), rtol=1e-12)
+
+
+def test_finnie_wear_of_single_impacts_against_the_closed_form():
+    """A disc shot at a floor at angle alpha (no gravity): the impact found from consecutive
+    states has the launch speed and angle, and its wear is Finnie's closed form; the model's
+    shape: zero at grazing incidence, 0.3 c m v^2 / p at tan(alpha) = 1/3 from both branches,
+    maximal at alpha = atan(2/3) / 2 (16.8 degrees), zero at normal incidence."""
+    impacts = jax.jit(measure.wall_impacts)
+    m_, v = 1e-3, 2.0
+    for deg in (10.0, 18.43, 30.0, 60.0):
+        a = np.radians(deg)
+        r, dt = 0.5e-3, 2e-6
+        start = np.array([0.0, r + 5.5 * v * np.sin(a) * dt])  # touches in the 6th step
+        parts = dj.make_discs(start[None], r, vel=np.array([[v * np.cos(a), -v * np.sin(a)]]))
+        floor = dj.make_walls([[-0.01, 0.0]], [[0.02, 0.0]])
+        params = dj.make_params(kn=1e4, mu=0.3, eps=0.5, gravity=(0.0, 0.0))
+        cfg = dj.make_config(parts, dt, (-0.011, -1e-3), (0.021, 0.004), walls=floor)
+        state = dj.init_state(parts, floor, params, cfg)
+        step = jax.jit(lambda s: dj.rollout(s, params, cfg, 1)[0])
+        found = []
+        for _ in range(30):
+            nxt = step(state)
+            new, speed, angle, seg, qx, qy = (np.asarray(x) for x in impacts(state, nxt))
+            found += [(s, an) for s, an in zip(speed[new], angle[new])]
+            state = nxt
+        assert len(found) == 1
+        speed, angle = found[0]
+        assert speed == pytest.approx(v, rel=1e-12) and angle == pytest.approx(a, rel=1e-9)
+        w = float(measure.finnie_wear(m_, speed, angle, hardness=1e9, efficiency=0.1))
+        f = np.sin(2 * a) - 3 * np.sin(a) ** 2 if np.tan(a) <= 1 / 3 else np.cos(a) ** 2 / 3
+        assert w == pytest.approx(0.1 * m_ * v**2 / 1e9 * f, rel=1e-9)
+    wear = lambda deg: float(measure.finnie_wear(1.0, 1.0, np.radians(deg), 1.0, 1.0))
+    k = np.degrees(np.arctan(1 / 3))
+    assert wear(k - 1e-6) == pytest.approx(wear(k + 1e-6), rel=1e-5) == pytest.approx(0.3, rel=1e-5)
+    angles = np.linspace(0.1, 89.9, 900)
+    assert abs(angles[np.argmax([wear(x) for x in angles])] - np.degrees(0.5 * np.arctan(2 / 3))) < 0.2
+    assert wear(0.0) == 0.0 and wear(90.0) == pytest.approx(0.0, abs=1e-15)
