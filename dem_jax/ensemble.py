@@ -1,0 +1,121 @@
+"""Ensembles as one program: many particle sets run by one ``vmap``, sharded over devices.
+
+An ensemble is a SimState whose every leaf has a leading member axis (M, ...). Members may
+have different particle counts: :func:`pad` adds inactive rows (masked everywhere) so that
+all share one N, and :func:`stack` gives them one set of contact capacities. The run is
+``jit(vmap(rollout))`` with ``rebuild="fixed"`` (a batch-wide rebuild schedule; an adaptive
+``lax.cond`` would turn into a rebuild every step under vmap). With several devices the member
+axis is sharded across them (``jax.sharding``: a 1-D Mesh and NamedSharding(P("members"))):
+the same program, the same numbers, M / D members per device. Multi-host: call
+``jax.distributed.initialize()`` first; ``jax.devices()`` then spans every host.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import ErrorCode, SimulationError, describe
+from .simulate import resize, rollout
+from .state import Particles, SimConfig, SimState
+
+
+def pad(particles: Particles, n: int, park=(0.0, 0.0)) -> Particles:
+    """``particles`` with inactive rows appended up to ``n`` (parked at ``park`` [m], radius
+    and mass copied from the first row so that nothing divides by zero)."""
+    extra = n - particles.n
+    if extra < 0:
+        raise ValueError(f"pad: the particles already have {particles.n} > n={n} rows")
+    if extra == 0:
+        return particles
+
+    def grow(name, value):
+        v = jnp.asarray(value)
+        if name == "active":
+            fill = jnp.zeros((extra,), bool)
+        elif name == "pos":
+            fill = jnp.broadcast_to(jnp.asarray(park, v.dtype), (extra, 2))
+        elif name in ("radius", "mass", "inertia", "material"):
+            fill = jnp.broadcast_to(v[:1], (extra,) + v.shape[1:])
+        else:
+            fill = jnp.zeros((extra,) + v.shape[1:], v.dtype)
+        return jnp.concatenate([v, fill])
+
+    return particles.replace(**{k: grow(k, getattr(particles, k)) for k in particles.__dataclass_fields__})
+
+
+def stack(states, config: SimConfig):
+    """Stack single SimStates (same N, walls and bodies shapes) into one ensemble state with
+    the capacities of ``config`` (raised to what any member needs). Returns (state, config)."""
+    states = list(states)
+    if not states:
+        raise ValueError("stack: give at least one state")
+    ns = {s.particles.n for s in states}
+    if len(ns) > 1:
+        raise ValueError(f"stack: members have different particle counts {sorted(ns)}; pad them to one N first")
+    if config.rebuild != "fixed":
+        raise ValueError('stack: an ensemble runs with SimConfig.rebuild="fixed" (a batch-wide rebuild schedule)')
+    resized = [resize(s, config) for s in states]
+    need = {}
+    for s in resized:
+        if int(s.diag.flags):
+            _, needed = describe(s.diag, config)
+            for k, v in needed.items():
+                need[k] = max(need.get(k, 0), v)
+    if need:
+        config = config.replace(**{k: int(math.ceil(1.25 * v)) for k, v in need.items()})
+        resized = [resize(s, config) for s in states]
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *resized), config
+
+
+def member_sharding(n_members: int, devices=None):
+    """NamedSharding of a leading member axis over ``devices`` (default all), or None when
+    there is one device or the members do not divide evenly (then it runs unsharded)."""
+    devices = list(jax.devices() if devices is None else devices)
+    if len(devices) < 2:
+        return None
+    if n_members % len(devices):
+        raise ValueError(f"run_ensemble: {n_members} members do not divide over {len(devices)} devices; "
+                         "pad the ensemble to a multiple or pass devices=")
+    mesh = jax.sharding.Mesh(np.asarray(devices), ("members",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("members"))
+
+
+def run_ensemble(states: SimState, params, config: SimConfig, n_steps: int, observe: Optional[Callable] = None,
+                 record_every: Optional[int] = None, batched_params: bool = False, devices=None, check: bool = True):
+    """Run every member of an ensemble state ``n_steps`` in one vmapped, jitted program.
+
+    Args:
+      states: an ensemble from :func:`stack` (leading member axis M).
+      params: shared ContactParams, or with ``batched_params`` one per member (leading axis M).
+      devices: shard the member axis over these (default: all devices; one device: no sharding).
+      check: raise SimulationError naming the failed members (by index) if any member set an
+        error flag; with check=False the per-member flags are returned for the caller.
+    Returns (final states, records with leading axes (M, R, ...), flags (M,) int).
+    """
+    if config.rebuild != "fixed":
+        raise ValueError('run_ensemble: use SimConfig.rebuild="fixed" (a batch-wide rebuild schedule)')
+    m = jax.tree_util.tree_leaves(states)[0].shape[0]
+    sharding = member_sharding(m, devices)
+    if sharding is not None:
+        states = jax.device_put(states, sharding)
+        if batched_params:
+            params = jax.device_put(params, sharding)
+
+    def one(state, p):
+        return rollout(state, p, config, n_steps, observe=observe, record_every=record_every)
+
+    fn = jax.jit(jax.vmap(one, in_axes=(0, 0 if batched_params else None)))
+    final, records = fn(states, params)
+    flags = np.asarray(final.diag.flags)
+    if check and np.any(flags):
+        bad = np.flatnonzero(flags)
+        first = jax.tree_util.tree_map(lambda a: a[bad[0]], final.diag)
+        message, needed = describe(first, config)
+        raise SimulationError(f"ensemble members {bad.tolist()} failed; member {bad[0]}: {message}",
+                              ErrorCode(int(np.bitwise_or.reduce(flags))), needed)
+    return final, records, flags
