@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import pathlib
 import time
 
@@ -32,6 +33,17 @@ def sem(x):
     return float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
+def figure(report: dict, out: pathlib.Path) -> None:
+    speeds = [r["speed"] for r in next(iter(report["curves"].values()))]
+    curves = {k: ([r["power"] for r in v], [r["power_sem"] for r in v]) for k, v in report["curves"].items()}
+    torque = {k: ([r["torque"] for r in v], [r["torque_sem"] for r in v]) for k, v in report["curves"].items()}
+    mill = report["mill"]
+    fig = plot.plot_power_speed(speeds, curves, torque, SEED,
+                                title=f"2-D ball mill, D = {mill['diameter']} m, fill {np.mean(report['fills']):.2f}; "
+                                      f"{mill['measure']} rev measured")
+    plot.save(fig, out / "power_speed.png")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--speeds", type=float, nargs="+", default=[0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3])
@@ -45,8 +57,13 @@ def main():
     ap.add_argument("--spin-up", type=float, default=1.0, help="revolutions before measuring")
     ap.add_argument("--measure", type=float, default=1.5, help="revolutions measured")
     ap.add_argument("--out", default="results/ball_mill")
+    ap.add_argument("--replot", action="store_true", help="only redraw the figure from OUT/power.json")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
+    if args.replot:
+        report = json.loads((out / "power.json").read_text())
+        figure(report, out)
+        return
     mill = bm.BallMill(spin_up=args.spin_up, measure=args.measure)
     t0 = time.perf_counter()
     beds = []
@@ -100,12 +117,7 @@ def main():
               f"dP/deps {row['fd']['eps']['mean']:.4g} +- {row['fd']['eps']['sem']:.2g} W/m; AD "
               + "; ".join(f"{k}: {v['dP/dmu']:.4g}, {v['dP/deps']:.4g}" for k, v in row["ad"].items())
               + f"  ({time.perf_counter() - t0:.0f} s)")
-    curves = {k: ([r["power"] for r in v], [r["power_sem"] for r in v]) for k, v in report["curves"].items()}
-    torque = {k: ([r["torque"] for r in v], [r["torque_sem"] for r in v]) for k, v in report["curves"].items()}
-    fig = plot.plot_power_speed(args.speeds, curves, torque, SEED,
-                                title=f"2-D ball mill, D = {mill.diameter} m, {len(beds[0].radius)} balls, fill "
-                                      f"{np.mean(report['fills']):.2f}; {args.measure} rev measured")
-    plot.save(fig, out / "power_speed.png")
+    figure(report, out)
     report["wall_s"] = time.perf_counter() - t0
     write_json(out / "power.json", report)
     print(f"wrote {out / 'power.json'} and {out / 'power_speed.png'} in {report['wall_s']:.0f} s")
