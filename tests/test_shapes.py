@@ -64,6 +64,11 @@ def test_builders_join_their_segments_and_close_circles():
     np.testing.assert_allclose(np.asarray(ring.center), 0.0, atol=1e-15)  # arcs spin about their centre
     drum = shapes.drum((0.0, 0.0), 0.5, lifters=23, lifter_height=0.05, lifter_width=0.06)
     assert drum.n == 23 * 4 and np.all(np.asarray(drum.joint) >= 0)
+    quarter = shapes.arc((1.0, 2.0), 0.5, 0.0, 0.5 * math.pi, n=3)  # a joined quarter circle
+    np.testing.assert_allclose(np.asarray(quarter.a[0]), [1.5, 2.0], atol=1e-15)
+    np.testing.assert_allclose(np.asarray(quarter.b[-1]), [1.0, 2.5], atol=1e-15)
+    np.testing.assert_allclose(np.asarray(quarter.center), np.broadcast_to([1.0, 2.0], (3, 2)), atol=1e-12)
+    assert np.asarray(quarter.joint).tolist() == [[-1, 1], [0, 2], [1, -1]]
     # segments of different bodies never join, even where their end points coincide
     two = dj.join_walls(dj.make_walls([[0, 0]], [[1, 0]]), dj.make_walls([[1, 0]], [[2, 0]], body=0))
     assert np.all(np.asarray(two.joint) == -1)
