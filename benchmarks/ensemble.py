@@ -88,7 +88,7 @@ def main():
     print(f"M = {m} members x N = {args.n} discs, {steps} steps, float32, rebuild every 10; {jax.devices()[0].platform}")
     for k, v in rows.items():
         print(f"  {k:28s} {v / 1e6:8.2f} M particle-steps/s")
-    print(f"  ensemble / one big run: {t_big / t_batch:.2f}x faster; ensemble / sequential: {t_seq / t_batch:.2f}x faster")
+    print(f"  throughput ratios: ensemble / one big run = {t_big / t_batch:.2f}, ensemble / sequential = {t_seq / t_batch:.2f}")
     if args.json:
         print(json.dumps({"members": m, "n": args.n, "steps": steps, "particle_steps_per_s": rows,
                           "ratio_vs_big": t_big / t_batch, "ratio_vs_sequential": t_seq / t_batch}))
