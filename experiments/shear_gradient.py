@@ -13,13 +13,10 @@ nu (step h), over M particle sets. Writes results/shear_gradient.json and prints
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import time
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 from calibration.shear import ShearModel, members_mean
 from calibration.transforms import ParameterSpace
