@@ -178,3 +178,20 @@ def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str =
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     return fig
+
+
+def plot_bands(x, bands: dict, xlabel: str = "", ylabel: str = "", title: str = ""):
+    """Lines with shaded bands: bands = {label: (mean (X,), lo (X,), hi (X,))}."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    x = np.asarray(x, float)
+    for label, (mean, lo, hi) in bands.items():
+        ax.plot(x, mean, "o-", label=label)
+        ax.fill_between(x, lo, hi, alpha=0.2)
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
