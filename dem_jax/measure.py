@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .geometry import wall_pair_points
-from .integrate import particle_contact_forces, wall_pair_forces
+from .integrate import particle_contact_forces, wall_pair_forces, wall_velocity_at
 from .neighbors import minimum_image_dx
 from .params import ContactParams
 from .state import SimConfig, SimState
@@ -270,8 +270,7 @@ def wall_impacts(before: SimState, after: SimState):
     touching_now = live & ((qx1 - px1) ** 2 + (qy1 - py1) ** 2 < r * r)
     touching_before = (qx0 - px0) ** 2 + (qy0 - py0) ** 2 < r * r
     new = touching_now & ~touching_before
-    wv = w.vel[seg] + w.omega[seg][:, None] * jnp.stack([-(qy1 - w.center[seg, 1]), qx1 - w.center[seg, 0]], axis=1)
-    rel = p0.vel[i] - wv
+    rel = p0.vel[i] - jnp.stack(wall_velocity_at(w, seg, qx1, qy1), axis=1)
     nx, ny = qx1 - px1, qy1 - py1  # towards the wall
     nd = jnp.sqrt(jnp.where(new, nx * nx + ny * ny, 1.0))
     speed = jnp.sqrt(jnp.sum(rel * rel, axis=1))
