@@ -220,6 +220,14 @@ def step(state: SimState, params: ContactParams, config: SimConfig) -> SimState:
     # Predictor: full-step velocities for the velocity-dependent forces (second order).
     vel_pred = p.vel + dt * acc
     omega_pred = p.omega + dt * alpha
+    if config.outflow_y is not None:  # an open bottom: what falls through leaves the run
+        gone = act & (pos[:, 1] < config.outflow_y)
+        park = jnp.asarray(config.domain_lo[1] - 2 * config.cell_size, pos.dtype)
+        pos = pos.at[:, 1].set(jnp.where(gone, park, pos[:, 1]))
+        vel_half, vel_pred = (jnp.where(gone[:, None], 0.0, v) for v in (vel_half, vel_pred))
+        omega_half, omega_pred = (jnp.where(gone, 0.0, w) for w in (omega_half, omega_pred))
+        act = act & ~gone
+        p = p.replace(active=act)
     force, torque, contacts, wall_force, wall_moment = compute_forces(
         pos, vel_pred, omega_pred, p, walls, state.contacts, params, config, dt
     )

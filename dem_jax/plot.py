@@ -147,7 +147,8 @@ def wall_polylines(a, b, bulge, points_per_arc: int = 24):
 
 def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis"):
     """Particles drawn as true-size discs, coloured by ``color`` (N,) (a material index, a
-    speed, a force...; default one colour), with wall segments ``walls`` = (a, b, bulge)."""
+    speed, a force...; default one colour), with wall segments ``walls`` (a Walls, or the
+    arrays (a, b, bulge))."""
     from matplotlib.collections import EllipseCollection, LineCollection
 
     plt = _plt()
@@ -166,7 +167,7 @@ def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str =
     pts = pos[keep]
     lo, hi = pts.min(0) - radius.max(), pts.max(0) + radius.max()
     if walls is not None:
-        lines = wall_polylines(*walls)
+        lines = wall_polylines(*((walls.a, walls.b, walls.bulge) if hasattr(walls, "bulge") else walls))
         ax.add_collection(LineCollection(lines, colors="k", linewidths=1.2))
         allw = np.concatenate(lines)
         lo, hi = np.minimum(lo, allw.min(0)), np.maximum(hi, allw.max(0))
@@ -193,5 +194,55 @@ def plot_bands(x, bands: dict, xlabel: str = "", ylabel: str = "", title: str = 
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_member_scores(scores: dict, expected: float = 100.0, ylabel: str = "score", title: str = ""):
+    """The seed's Figure 20a: each member's score (by member index) for each design in
+    ``scores`` = {label: (M,)}, the expected value as a line, and each design's mean with its
+    95 % Student-t interval as a band (NaN members are skipped)."""
+    from .stats import summarize
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, (label, y) in enumerate(scores.items()):
+        y = np.asarray(y, float)
+        ok = np.isfinite(y)
+        s = summarize(y[ok])
+        color = f"C{k}"
+        ax.plot(np.flatnonzero(ok) + 1, y[ok], "o", color=color, ms=4,
+                label=f"{label}: mean {s.mean:.1f} [{s.lo:.1f}, {s.hi:.1f}]")
+        ax.axhline(s.mean, color=color, lw=1)
+        ax.axhspan(s.lo, s.hi, color=color, alpha=0.15)
+    ax.axhline(expected, color="k", lw=1, ls="--", label=f"perfect sampling ({expected:g})")
+    ax.set_xlabel("member (particle set)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_paired(a, b, labels=("A", "B"), expected: float = 100.0, title: str = ""):
+    """The seed's Figure 20b: design B's score against design A's, member by member, with
+    the 45 degree line (no difference) and the expected value on both axes."""
+    plt = _plt()
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot(a[ok], b[ok], "o", ms=4)
+    lo = min(a[ok].min(), b[ok].min(), expected) - 1
+    hi = max(a[ok].max(), b[ok].max(), expected) + 1
+    ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="45 degree line")
+    ax.axvline(expected, color="0.5", ls="--", lw=0.8)
+    ax.axhline(expected, color="0.5", ls="--", lw=0.8)
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(lo, hi)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"score, design {labels[0]}")
+    ax.set_ylabel(f"score, design {labels[1]}")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig

@@ -271,6 +271,10 @@ class SimConfig:
     cell_capacity: particles one grid cell can hold.
     max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
     periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
+    outflow_y: [m] or None. An open bottom: an active particle whose centre drops below this
+      height leaves the run (it turns inactive, at rest, parked two cells below the domain, so
+      its contacts end at once); ``measure.outflow`` counts what left. Without it a falling
+      particle sets ESCAPED at the domain's floor.
     """
 
     dt: float
@@ -284,6 +288,7 @@ class SimConfig:
     cell_capacity: int = 8
     max_wall_contacts: int = 256
     periodic_x: bool = False
+    outflow_y: Optional[float] = None
 
     @property
     def grid_shape(self) -> tuple[int, int]:

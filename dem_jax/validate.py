@@ -159,6 +159,9 @@ def validate_config(config) -> None:
     lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
     if lo.shape != (2,) or hi.shape != (2,) or np.any(hi <= lo):
         raise ValueError(f"SimConfig.domain_lo < domain_hi must hold in x and y; got {config.domain_lo}, {config.domain_hi}")
+    if config.outflow_y is not None and not lo[1] < config.outflow_y < hi[1]:
+        raise ValueError(f"SimConfig.outflow_y={config.outflow_y} must lie inside the domain's height "
+                         f"({config.domain_lo[1]}, {config.domain_hi[1]})")
     config.grid_shape  # raises for a too-narrow periodic domain
 
 
