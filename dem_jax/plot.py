@@ -246,3 +246,23 @@ def plot_paired(a, b, labels=("A", "B"), expected: float = 100.0, title: str = "
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
+
+
+def plot_parameter_paths(paths: dict, truth=None, names=("mu", "eps"), title: str = ""):
+    """Optimiser paths in a two-parameter plane: paths = {label: (I, 2) values per
+    iteration}; ``truth`` (2,) marked with a star and a +-0.03 box."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for k, (label, p) in enumerate(paths.items()):
+        p = np.asarray(p, float)
+        ax.plot(p[:, 0], p[:, 1], "o-", color=f"C{k}", ms=4, label=label)
+        ax.plot(p[0, 0], p[0, 1], "s", color=f"C{k}", ms=7)
+    if truth is not None:
+        ax.plot(truth[0], truth[1], "k*", ms=12, label="truth")
+        ax.add_patch(plt.Rectangle((truth[0] - 0.03, truth[1] - 0.03), 0.06, 0.06, fill=False, ls="--", color="k"))
+    ax.set_xlabel(names[0])
+    ax.set_ylabel(names[1])
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig

@@ -14,10 +14,14 @@ Layout written by :class:`TrajectoryWriter`::
   parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
                              walls/ a0, b0, bulge, body, material (the geometry at t = 0)
 
-Time-dependent data are chunked (one frame per chunk) and gzip-compressed. Every frame is
-flushed to disk when appended, so a run killed between frames leaves a file that opens with
-all frames completed before the kill. (A kill in the middle of writing a frame can leave the
-HDF5 file damaged; HDF5 itself offers no protection against that without SWMR.)
+Time-dependent data are chunked (one frame per chunk) and gzip-compressed. The file is
+written in HDF5's single-writer/multiple-reader mode (SWMR: libver "latest", every object
+created before the first frame, each frame flushed dataset by dataset), which orders what
+reaches the disk so that the file is consistent at every instant: a run killed between
+frames *or in the middle of writing one* leaves a file that :func:`read_trajectory` opens
+with every completed frame (a frame cut short is dropped: the series are cut to the frames
+that all of them hold). Tools that refuse a file a killed writer left "open" can clear that
+mark with ``h5clear -s FILE`` (HDF5's command-line tools).
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ class TrajectoryWriter:
             raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from position, velocity, force")
         self.fields, self.dt, self.frames = tuple(fields), float(config.dt), 0
         self._comp = compression
-        self.file = f = h5py.File(path, "w")
+        self.file = f = h5py.File(path, "w", libver="latest")
         h = f.create_group("h5md")
         h.attrs["version"] = np.array([1, 1])
         h.create_group("author").attrs["name"] = author
@@ -88,6 +92,7 @@ class TrajectoryWriter:
             dt = np.asarray(bodies.ref).dtype
             shapes = {"force": (bodies.n, 2), "torque": (bodies.n,), "power": (bodies.n,), "ref": (bodies.n, 2), "angle": (bodies.n,)}
             self._series.update({f"bodies/{k}": self._element(ob, k, s, dt) for k, s in shapes.items()})
+        f.swmr_mode = True  # from here on the file on disk is consistent at every instant
         f.flush()
 
     def _element(self, parent, name, shape, dtype):
@@ -119,6 +124,8 @@ class TrajectoryWriter:
             v[k] = np.asarray(values[name.split("/")[-1] if "/" not in name else name])
             g["step"][k] = step
             g["time"][k] = step * self.dt
+            for d in (v, g["step"], g["time"]):
+                d.flush()
         self.frames += 1
         self.file.flush()
 
@@ -140,23 +147,52 @@ def read_trajectory(path) -> dict:
     import h5py
 
     out = {}
-    with h5py.File(path, "r") as f:
+    try:
+        f = h5py.File(path, "r")
+    except OSError:  # left marked "open for writing" by a killed writer: read it as SWMR does
+        f = h5py.File(path, "r", libver="latest", swmr=True)
+    with f:
         if "h5md" not in f or "particles/all" not in f:
             raise ValueError(f"{path}: not an H5MD trajectory (no h5md/ or particles/all/ group)")
         g = f["particles/all"]
         for name in ("radius", "mass", "species", "active"):
             out[name] = g[name][()]
         out["box_edges"] = g["box/edges"][()]
-        for name in ("position", "velocity", "force"):
-            if name in g:
-                out[name] = g[name]["value"][()]
-                out["step"], out["time"] = g[name]["step"][()], g[name]["time"][()]
+        series = {name: g[name] for name in ("position", "velocity", "force") if name in g}
         for group in ("bodies", "walls"):
             if f"observables/{group}" in f:
-                for name, e in f[f"observables/{group}"].items():
-                    out[f"{group}/{name}"] = e["value"][()]
+                series.update({f"{group}/{name}": e for name, e in f[f"observables/{group}"].items()})
+        # the frames every series completed (a write cut short by a kill leaves some longer)
+        frames = min((min(e[k].shape[0] for k in ("step", "time", "value")) for e in series.values()), default=0)
+        for name, e in series.items():
+            out[name] = e["value"][:frames]
+            out["step"], out["time"] = e["step"][:frames], e["time"][:frames]
         if "parameters/walls" in f:
             for name, d in f["parameters/walls"].items():
                 out[f"walls/{name}"] = d[()]
         out["config"] = json.loads(f["parameters"].attrs["config"])
     return out
+
+
+def recover(path) -> int:
+    """Rewrite a trajectory a killed writer left behind as a clean, closed H5MD file (the
+    completed frames only), atomically in place, so that any HDF5 tool opens it. Returns the
+    number of frames kept."""
+    import h5py
+
+    from .io import atomic_path
+
+    frames = read_trajectory(path)["position"].shape[0]
+    with h5py.File(path, "r", libver="latest", swmr=True) as src, atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as dst:
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            for name in src:
+                src.copy(src[name], dst, name=name)
+
+            def cut(_, obj):
+                if isinstance(obj, h5py.Dataset) and obj.maxshape and obj.maxshape[0] is None:
+                    obj.resize(frames, axis=0)
+
+            dst.visititems(cut)
+    return frames

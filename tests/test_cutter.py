@@ -15,7 +15,7 @@ from dem_jax.scenarios import cutter as ct
 
 def tiny(**kw):
     """A quick cutter: a soft ore (dt x 2.2), a short belt and drop, a fast cutter."""
-    base = dict(kn=3e6, cutter_speed=1.0, belt_length=0.6, drop=0.15, slot_depth=0.2, linger=0.05)
+    base = dict(kn=3e6, cutter_speed=1.0, belt_length=0.6, drop=0.15, slot_depth=0.2, linger=0.05, max_linger=0.1)
     base.update(kw)
     return ct.Cutter.small(**base)
 
@@ -107,7 +107,7 @@ def test_ensemble_equals_separate_runs_and_accounts_for_every_particle():
     streams, n_real = ct.member_streams(c, keys)
     # a fourth member whose first disc is shot out of the top of the domain: it must fail alone
     bad = streams[0].replace(vel=streams[0].vel.at[0].set(jnp.array([0.0, 40.0])))
-    r = ct.run_members(c, streams + [bad], max_linger=0.1)
+    r = ct.run_members(c, streams + [bad])
     assert list(r.failed) == [3] and "ESCAPED" in r.failed[3] and np.isnan(r.scores[3])
     assert np.all(np.isfinite(r.scores[:3])) and np.all(r.sampled[:3] > 5)
     # bookkeeping: sampled + gone + left on the cutter = every real particle, at every record

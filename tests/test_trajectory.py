@@ -4,6 +4,7 @@ file with every frame it completed."""
 
 import os
 import signal
+import time
 import subprocess
 import sys
 import textwrap
@@ -13,7 +14,7 @@ import pyh5md
 import pytest
 
 import dem_jax as dj
-from dem_jax.trajectory import TrajectoryWriter, read_trajectory
+from dem_jax.trajectory import TrajectoryWriter, read_trajectory, recover
 
 sys.path.insert(0, os.path.dirname(__file__))
 from test_checkpoint import scene  # noqa: E402
@@ -90,8 +91,36 @@ def test_killed_writer_leaves_all_completed_frames(tmp_path):
     assert tr["position"].shape[0] >= 4  # (a fifth may have been completed before the kill landed)
     np.testing.assert_array_equal(tr["step"][:4], 100 * np.arange(4))
     assert np.all(np.isfinite(tr["position"]))
+    # a killed SWMR writer leaves the file marked open; recover() rewrites it clean for any tool
+    assert recover(path) == tr["position"].shape[0]
     with pyh5md.File(str(path), "r") as f:
         assert pyh5md.element(f["particles/all"], "position").value.shape[0] == tr["position"].shape[0]
+
+
+FAST_WRITER = WRITER.replace("time.sleep(0.5)", "pass").replace("chunk_steps=100", "chunk_steps=10")
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.0029])
+def test_writer_killed_during_a_write_leaves_every_completed_frame(tmp_path, delay):
+    """The writer does little but write (a frame every 10 steps), and is killed at a
+    moment that falls anywhere in a frame's write."""
+    path = tmp_path / "killed.h5"
+    proc = subprocess.Popen([sys.executable, "-c", FAST_WRITER.format(tests=os.path.dirname(__file__), path=str(path))],
+                            stdout=subprocess.PIPE, text=True)
+    seen = 0
+    for line in proc.stdout:
+        seen = int(line.split()[1])
+        if seen == 20:
+            time.sleep(delay)
+            proc.send_signal(signal.SIGKILL)
+            break
+    proc.wait(timeout=60)
+    tr = read_trajectory(path)
+    frames = tr["position"].shape[0]
+    assert frames >= 20
+    np.testing.assert_array_equal(tr["step"], 10 * np.arange(frames))
+    for name in ("position", "velocity", "force", "bodies/ref", "walls/a"):
+        assert tr[name].shape[0] == frames and np.all(np.isfinite(tr[name]))
 
 
 def test_plot_command_draws_a_frame_and_refuses_bad_requests(tmp_path, capsys):

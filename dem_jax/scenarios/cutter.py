@@ -74,6 +74,7 @@ class Cutter:
     steps_per_collision: int = 20
     records: int = 100
     linger: float = 0.3  # [s] run on after the cutter has left the stream (the rejects fall clear)
+    max_linger: float = 0.5  # [s] at most this much longer while particles are still in flight
 
     def __post_init__(self):
         if self.design not in DESIGNS:
@@ -222,7 +223,8 @@ class Cutter:
     def domain(self):
         lo = (-self.belt_length - 0.3, self.floor_y - 0.1)
         # nothing outruns the belt's speed for the whole run
-        x_far = max(self.belt_speed * self.duration, self.x0 + self.cutter_speed * self.duration + self.slot_depth) + 0.3
+        t = self.duration + self.max_linger + self.linger
+        x_far = max(self.belt_speed * t, self.x0 + self.cutter_speed * t + self.slot_depth) + 0.3
         return lo, (x_far, 0.6)
 
 
@@ -336,11 +338,10 @@ def member_streams(cutter: Cutter, keys, dtype=None):
     return [pad(p, n, park=park) for p in layers], np.array([p.n for p in layers])
 
 
-def run_members(cutter: Cutter, streams, max_linger: float = 0.5, params=None, devices=None,
-                progress: bool = False) -> EnsembleResult:
+def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bool = False) -> EnsembleResult:
     """Run every member's stream through the cutter in one vmapped program
     (dem_jax.ensemble.run_ensemble), then on in steps of ``linger`` until every member's
-    particles are in the sample or gone, or ``max_linger`` [s] more has run out.
+    particles are in the sample or gone, or ``cutter.max_linger`` [s] more has run out.
 
     Args:
       streams: padded Particles from :func:`member_streams` (one per member, same N).
@@ -360,7 +361,7 @@ def run_members(cutter: Cutter, streams, max_linger: float = 0.5, params=None, d
     state, cfg = stack([init(p) for p in streams], cfg)
     observe = make_observe(cutter, cfg)
     extra = int(math.ceil(cutter.linger / cutter.dt / cutter.record_every)) * cutter.record_every
-    n_runs = 1 + int(math.ceil(max_linger / cutter.linger))
+    n_runs = 1 + int(math.ceil(cutter.max_linger / cutter.linger))
     records, done, flags = [], 0, np.zeros(len(streams), np.int64)
     for i in range(n_runs):
         n = cutter.n_steps if i == 0 else extra
@@ -372,7 +373,11 @@ def run_members(cutter: Cutter, streams, max_linger: float = 0.5, params=None, d
         if progress:
             print(f"  cutter {cutter.design}: {done} steps ({done * cutter.dt:.3f} s)", flush=True)
         last = records[-1]
-        if np.all((last["active"][:, -1] == last["sampled"][:, -1]) | (flags != 0)):
+        done_members = (last["active"][:, -1] == last["sampled"][:, -1]) | (flags != 0)
+        if i > 0:  # or nothing moved in or out during a whole extension (the rest lie on the cutter)
+            done_members |= np.all(last["active"] == last["active"][:, :1], axis=1) & \
+                np.all(last["sampled"] == last["sampled"][:, :1], axis=1)
+        if np.all(done_members):
             break
     rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
     scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_particles(streams)), np.float64)

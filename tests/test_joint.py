@@ -1,0 +1,81 @@
+"""Joint calibration (issue 7): the Levenberg-Marquardt loop over several experiments
+recovers known parameters of an analytic model and gives its analytic covariance and
+per-experiment information; bad targets are named; the vibrated bed's expansion (the eps
+experiment) rises with eps beyond its ensemble scatter."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint
+from calibration.shear import Evaluation
+from calibration.transforms import ParameterSpace
+from dem_jax.scenarios import vibrated_bed as vb
+
+SPACE = ParameterSpace.of(["mu", "eps"])
+
+
+class Analytic:
+    """y(mu, eps) per member: a fixed member offset (matched members) plus ``f``."""
+
+    def __init__(self, f, members=3):
+        self.f, self.offsets = f, np.linspace(-0.01, 0.01, members)[:, None]
+
+    def predict(self, u):
+        v = SPACE.to_physical(np.asarray(u, float))
+        y = np.asarray(self.f(float(v["mu"]), float(v["eps"])), float)
+        return Evaluation(np.asarray(u, float), y[None, :] + self.offsets)
+
+
+def friction_like(mu, eps):
+    return [0.8 * mu - 0.2 * mu**2 + 0.01 * eps, 0.5 * mu]
+
+
+def bounce_like(mu, eps):
+    return [4.0 + 6.0 * eps**2 + 0.1 * mu]
+
+
+def test_joint_fit_recovers_known_parameters_and_the_analytic_covariance():
+    truth = {"mu": 0.5, "eps": 0.7}
+    a, b = Analytic(friction_like), Analytic(bounce_like)
+    ref_a, ref_b = np.mean(a.predict(SPACE.to_unconstrained(truth)).nu, 0), np.mean(b.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    sig_a, sig_b = np.array([0.01, 0.02]), np.array([0.05])
+    targets = [Target("shear", a, ref_a, sig_a), Target("bed", b, ref_b, sig_b, weight=2.0)]
+    fit = fit_joint(targets, SPACE, {"mu": 0.8, "eps": 0.45}, JointSettings(max_iterations=20, fd_step=1e-3, tol_u=1e-7))
+    assert fit.values["mu"] == pytest.approx(0.5, abs=1e-5) and fit.values["eps"] == pytest.approx(0.7, abs=1e-5)
+    # analytic Jacobian in physical units at the truth, with the scales of the start
+    sem = np.std(np.linspace(-0.01, 0.01, 3), ddof=1) / math.sqrt(3)
+    sa, sb = np.sqrt(sig_a**2 + sem**2), np.sqrt(sig_b**2 + sem**2)
+    mu, eps = 0.5, 0.7
+    ja = np.array([[0.8 - 0.4 * mu, 0.01], [0.5, 0.0]]) / sa[:, None]
+    jb = math.sqrt(2.0) * np.array([[0.1, 12.0 * eps]]) / sb[:, None]
+    cov = np.linalg.inv(ja.T @ ja + jb.T @ jb)
+    np.testing.assert_allclose(fit.covariance, cov, rtol=1e-3)
+    np.testing.assert_allclose(fit.information["shear"], ja.T @ ja, rtol=1e-3, atol=1e-6)
+    assert fit.information["bed"][1, 1] > 100 * fit.information["shear"][1, 1]  # the bed pins eps
+    assert fit.history[-1]["loss"] < 1e-8 < fit.history[0]["loss"]
+
+
+def test_bad_targets_are_named():
+    with pytest.raises(ValueError, match="sigma must be >= 0"):
+        Target("x", None, [1.0], [-1.0])
+    with pytest.raises(ValueError, match="weight"):
+        Target("x", None, [1.0], [0.1], weight=0.0)
+    with pytest.raises(ValueError, match="finite"):
+        Target("x", None, [np.nan], [0.1])
+    wrong = Target("shear", Analytic(friction_like), [0.3, 0.2, 0.1], 0.01)  # 3 values, the model gives 2
+    with pytest.raises(ValueError, match="'shear': the model gives"):
+        fit_joint([wrong], SPACE, {"mu": 0.5, "eps": 0.5})
+
+
+def test_vibrated_bed_expansion_rises_with_restitution():
+    bed = vb.VibratedBed(n_discs=20, spin_up_cycles=4, measure_cycles=8)
+    model = VibratedBedModel(bed, [jax.random.PRNGKey(k) for k in range(3)], SPACE)
+    lo = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.6}))
+    hi = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.85}))
+    diff = hi.nu[:, 0] - lo.nu[:, 0]  # matched members
+    assert np.all(diff > 0)
+    assert diff.mean() > 4 * diff.std(ddof=1) / math.sqrt(len(diff))
+    assert np.all(hi.nu > 1.0)  # the layer stands above the base (h/d)
