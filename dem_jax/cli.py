@@ -3,6 +3,7 @@
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--iterations N]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
+  dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
 
 from __future__ import annotations
@@ -55,6 +56,10 @@ def parser() -> argparse.ArgumentParser:
     plo.add_argument("--frame", type=int, default=-1, help="frame index (default: the last; negative counts back)")
     plo.add_argument("--color", choices=["species", "speed", "force"], default="species")
     plo.add_argument("--out", help="PNG to write (default: TRAJECTORY with _frameK.png)")
+    plo.add_argument("--animate", metavar="MP4_OR_GIF", help="write every frame as an animation instead "
+                     "(MP4 needs ffmpeg; without it a GIF is written)")
+    plo.add_argument("--every", type=_positive_int, default=1, help="with --animate: every K-th frame")
+    plo.add_argument("--fps", type=_positive_int, default=20, help="with --animate: frames per second")
     return p
 
 
@@ -70,8 +75,6 @@ def main(argv=None) -> int:
 def _plot(args) -> int:
     import pathlib
 
-    import numpy as np
-
     from . import plot
     from .trajectory import read_trajectory
 
@@ -85,18 +88,23 @@ def _plot(args) -> int:
         print(f"dem-jax plot: error: --frame {args.frame} is outside the {n} frames of {args.trajectory}", file=sys.stderr)
         return 2
     k = args.frame % n
-    need = {"speed": "velocity", "force": "force"}.get(args.color)
-    if need and need not in tr:
-        print(f"dem-jax plot: error: --color {args.color} needs the {need} field, which {args.trajectory} lacks",
-              file=sys.stderr)
+    try:
+        color = plot.frame_color(tr, k, args.color)
+    except ValueError as e:
+        print(f"dem-jax plot: error: --{e} ({args.trajectory})", file=sys.stderr)
         return 2
-    color = {"species": lambda: tr["species"], "speed": lambda: np.linalg.norm(tr["velocity"][k], axis=1),
-             "force": lambda: np.linalg.norm(tr["force"][k], axis=1)}[args.color]()
+    name = pathlib.Path(args.trajectory).name
+    if args.animate:
+        try:
+            written = plot.animate(tr, args.animate, color=args.color, fps=args.fps, every=args.every, title=name)
+        except ValueError as e:
+            print(f"dem-jax plot: error: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {written}")
+        return 0
     walls = (tr["walls/a"][k], tr["walls/b"][k], tr["walls/bulge"]) if "walls/a" in tr else None
-    units = {"species": "material", "speed": "speed [m/s]", "force": "contact force [N]"}[args.color]
-    fig = plot.plot_snapshot(tr["position"][k], tr["radius"], color, walls, tr["active"], label=units,
-                             title=f"{pathlib.Path(args.trajectory).name}: frame {k}, step {int(tr['step'][k])}, "
-                                   f"t = {tr['time'][k]:.4g} s")
+    fig = plot.plot_snapshot(tr["position"][k], tr["radius"], color, walls, tr["active"], label=plot.COLOR_LABELS[args.color],
+                             title=f"{name}: frame {k}, step {int(tr['step'][k])}, t = {tr['time'][k]:.4g} s")
     out = args.out or str(pathlib.Path(args.trajectory).with_suffix("")) + f"_frame{k}.png"
     plot.save(fig, out)
     print(f"wrote {out}")

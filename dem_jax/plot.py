@@ -266,3 +266,93 @@ def plot_parameter_paths(paths: dict, truth=None, names=("mu", "eps"), title: st
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
+
+
+COLOR_LABELS = {"species": "material", "speed": "speed [m/s]", "force": "contact force [N]"}
+
+
+def frame_color(trajectory: dict, k: int, kind: str) -> np.ndarray:
+    """(N,) the colour values of frame k of a trajectory (dem_jax.trajectory.read_trajectory)
+    by ``kind``: "species", "speed" (needs velocity) or "force" (needs force)."""
+    need = {"speed": "velocity", "force": "force"}.get(kind)
+    if kind not in COLOR_LABELS:
+        raise ValueError(f"color must be one of {sorted(COLOR_LABELS)}; got {kind!r}")
+    if need and need not in trajectory:
+        raise ValueError(f"color {kind} needs the {need} field, which the trajectory lacks")
+    if kind == "species":
+        return np.asarray(trajectory["species"], float)
+    return np.linalg.norm(trajectory[need][k], axis=1)
+
+
+def _frame_walls(trajectory: dict, k: int):
+    if "walls/a" not in trajectory:
+        return None
+    return trajectory["walls/a"][k], trajectory["walls/b"][k], trajectory["walls/bulge"]
+
+
+def animate(trajectory: dict, path, color: str = "species", fps: int = 20, every: int = 1, title: str = "") -> str:
+    """Write the frames of a trajectory (read_trajectory's dict) as an animation: MP4 through
+    ffmpeg when ``path`` ends in .mp4 and ffmpeg is installed, else an animated GIF (Pillow,
+    which matplotlib always has). An .mp4 asked for without ffmpeg is written as a .gif
+    beside it, with a message saying so. Discs keep their true size; moving walls move.
+    Returns the path written (atomically)."""
+    import pathlib
+    import warnings
+
+    from matplotlib import animation
+
+    from .io import atomic_path
+
+    plt = _plt()
+    path = pathlib.Path(path)
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"animate: {path} must end in .mp4 or .gif")
+    if path.suffix.lower() == ".mp4" and not animation.writers.is_available("ffmpeg"):
+        gif = path.with_suffix(".gif")
+        warnings.warn(f"animate: ffmpeg is not installed, so {path} cannot be written; writing {gif} instead "
+                      "(install ffmpeg for MP4)", stacklevel=2)
+        path = gif
+    pos = trajectory["position"]
+    frames = list(range(0, pos.shape[0], max(1, int(every))))
+    if not frames:
+        raise ValueError("animate: the trajectory has no frames")
+    # the view holds every frame
+    act = np.asarray(trajectory["active"], bool)
+    r_max = float(np.max(trajectory["radius"]))
+    lo, hi = pos[:, act].min((0, 1)) - r_max, pos[:, act].max((0, 1)) + r_max
+    if "walls/a" in trajectory:
+        ends = np.concatenate([trajectory["walls/a"].reshape(-1, 2), trajectory["walls/b"].reshape(-1, 2)])
+        lo, hi = np.minimum(lo, ends.min(0)), np.maximum(hi, ends.max(0))
+    fig = plot_snapshot(pos[0], trajectory["radius"], frame_color(trajectory, 0, color), _frame_walls(trajectory, 0),
+                        act, label=COLOR_LABELS[color], title=title)
+    ax = fig.axes[0]
+    pad = 0.03 * float((hi - lo).max())
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    discs = ax.collections[0]
+    lines = ax.collections[1] if len(ax.collections) > 1 else None
+    values = [frame_color(trajectory, k, color)[act] for k in frames]
+    discs.set_clim(min(v.min() for v in values), max(v.max() for v in values))
+
+    def draw(i):
+        k = frames[i]
+        discs.set_offsets(pos[k][act])
+        discs.set_array(values[i])
+        if lines is not None:
+            lines.set_segments(wall_polylines(*_frame_walls(trajectory, k)))
+        ax.set_title(f"{title} t = {trajectory['time'][k]:.4g} s".strip())
+        return (discs,) if lines is None else (discs, lines)
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    writer = animation.FFMpegWriter(fps=fps) if path.suffix.lower() == ".mp4" else animation.PillowWriter(fps=fps)
+    try:
+        with atomic_path(path) as tmp:
+            media = tmp.with_suffix(path.suffix)  # the writers want the format's suffix
+            try:
+                anim.save(str(media), writer=writer)
+                media.replace(tmp)
+            finally:
+                media.unlink(missing_ok=True)
+    finally:
+        plt.close(fig)
+    return str(path)

@@ -137,3 +137,31 @@ def test_plot_command_draws_a_frame_and_refuses_bad_requests(tmp_path, capsys):
     assert cli.main(["plot", str(path), "--color", "speed"]) == 2  # no velocities stored
     assert "lacks" in capsys.readouterr().err
     assert cli.main(["plot", str(tmp_path / "missing.h5")]) == 2
+
+
+def test_animation_has_every_frame_and_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
+    from matplotlib import animation
+    from PIL import Image
+
+    from dem_jax import cli, plot
+
+    parts, walls, bodies, params, cfg = scene()
+    path = tmp_path / "traj.h5"
+    with TrajectoryWriter(path, parts, cfg, walls=walls, bodies=bodies) as w:
+        dj.run(parts, params, cfg, 2000, walls=walls, bodies=bodies, callback=w.append, chunk_steps=250)
+    gif = tmp_path / "run.gif"
+    assert cli.main(["plot", str(path), "--animate", str(gif), "--color", "speed", "--every", "2"]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 5  # frames 0, 2, 4, 6, 8 of 9
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"), float)
+        im.seek(4)
+        last = np.asarray(im.convert("RGB"), float)
+    assert np.abs(first - last).mean() > 0.1  # the discs moved
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
+    with pytest.warns(UserWarning, match="ffmpeg is not installed"):
+        written = plot.animate(read_trajectory(path), tmp_path / "run.mp4")
+    assert written.endswith("run.gif") and not (tmp_path / "run.mp4").exists()
+    assert not list(tmp_path.glob(".*part*"))  # no temporary file left behind
+    with pytest.raises(ValueError, match=".mp4 or .gif"):
+        plot.animate(read_trajectory(path), tmp_path / "run.avi")
