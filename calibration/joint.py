@@ -207,7 +207,7 @@ def write_history(path, fit: JointFit, targets: Sequence[Target], meta: Mapping 
                 f.attrs[k] = v if isinstance(v, (int, float, str)) else str(v)
             f.attrs["parameters"] = ",".join(fit.names)
             f.attrs["stop_reason"] = fit.stop_reason
-            for t in targets:
+            for i, t in enumerate(targets):
                 g = f.create_group(f"targets/{t.name}")
                 g.attrs["units"], g.attrs["weight"] = t.units, t.weight
                 g.create_dataset("reference", data=t.reference)

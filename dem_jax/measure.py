@@ -3,8 +3,8 @@
 Energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination, the
 centroid of a material and the mixing index, and part of the seed's toolkit (section 3):
 surface bins of wall forces, the smoothing of bin sequences, mass flow through a sample line,
-granular temperature, wall impacts and Finnie wear. Not yet: collision-intensity maps, bins
-moving with an object (issue 5).
+square bins (fixed, or moving and rotating with a boundary object), granular temperature,
+collision-intensity maps, wall impacts and Finnie wear.
 """
 
 from __future__ import annotations
@@ -226,16 +226,45 @@ def flow_through_line(pos0, pos1, mass, active, a, b):
     return jnp.sum(jnp.where(on_line, jnp.where(side0 > 0, 1.0, -1.0) * mass, 0.0))
 
 
-def granular_temperature(state: SimState, lo, hi, bin_size: float):
-    """Granular temperature [m^2/s^2] in square bins: T_g = <|v - <v>_bin|^2> / 2 over the
-    particles of each bin (2-D: per degree of freedom), mass-weighted; (nx, ny) array, 0 where
-    a bin holds fewer than 2 particles."""
-    p = state.particles
+def to_body_frame(state: SimState, points, body: int):
+    """(..., 2) world points [m] in the frame of body ``body``: its reference point at the
+    origin, axes turned with it (the frame of bins that move and rotate with an object)."""
+    b = state.bodies
+    c, s = jnp.cos(b.angle[body]), jnp.sin(b.angle[body])
+    d = points - b.ref[body]
+    return jnp.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+
+def _grid(lo, hi, bin_size: float):
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     nx, ny = (int(v) for v in np.maximum(1, np.ceil((hi - lo) / bin_size)))
-    c = jnp.floor((p.pos - jnp.asarray(lo, p.pos.dtype)) / bin_size).astype(jnp.int32)
-    inside = p.active & jnp.all((c >= 0) & (c < jnp.asarray([nx, ny])), axis=1)
-    cell = jnp.where(inside, c[:, 0] * ny + c[:, 1], nx * ny)
+    return lo, nx, ny
+
+
+def bin_index(points, mask, lo, hi, bin_size: float):
+    """(cell (...,) int, (nx, ny)): the square bin of each point over lo..hi (the bins are
+    ``bin_size`` [m] wide, cell = ix * ny + iy); points outside or masked out get nx * ny."""
+    lo, nx, ny = _grid(lo, hi, bin_size)
+    c = jnp.floor((points - jnp.asarray(lo, points.dtype)) / bin_size).astype(jnp.int32)
+    inside = mask & jnp.all((c >= 0) & (c < jnp.asarray([nx, ny])), axis=-1)
+    return jnp.where(inside, c[..., 0] * ny + c[..., 1], nx * ny), (nx, ny)
+
+
+def grid_sum(values, cell, shape):
+    """Sum ``values`` into the (nx, ny) bins of ``cell`` (from :func:`bin_index`)."""
+    nx, ny = shape
+    return jax.ops.segment_sum(values.ravel(), cell.ravel(), nx * ny + 1)[:-1].reshape(nx, ny)
+
+
+def granular_temperature(state: SimState, lo, hi, bin_size: float, body=None):
+    """Granular temperature [m^2/s^2] in square bins: T_g = <|v - <v>_bin|^2> / 2 over the
+    particles of each bin (2-D: per degree of freedom), mass-weighted; (nx, ny) array, 0 where
+    a bin holds fewer than 2 particles. With ``body`` the bins (lo..hi in that body's frame)
+    move and rotate with it (seed, section 3.1)."""
+    p = state.particles
+    pos = p.pos if body is None else to_body_frame(state, p.pos, body)
+    cell, (nx, ny) = bin_index(pos, p.active, lo, hi, bin_size)
+    inside = cell < nx * ny
     m = jnp.where(inside, p.mass, 0.0)
     seg = lambda v: jax.ops.segment_sum(v, cell, nx * ny + 1)[:-1]
     mass, count = seg(m), seg(inside.astype(p.pos.dtype))
@@ -277,3 +306,32 @@ def wall_impacts(before: SimState, after: SimState):
     vn = (rel[:, 0] * nx + rel[:, 1] * ny) / nd
     angle = jnp.arcsin(jnp.clip(vn / jnp.where(speed > 0, speed, 1.0), -1.0, 1.0))
     return new, speed, angle, seg, qx1, qy1
+
+
+def collision_intensity(state: SimState, params: ContactParams, config: SimConfig, lo, hi, bin_size: float, body=None):
+    """Collision intensity [W/m^2, per metre of depth]: the power dissipated in contacts
+    (dashpots and sliding friction, as :func:`contact_dissipation`) per unit area, in square
+    bins over lo..hi (in ``body``'s frame when given: bins moving with the object), each
+    contact's loss placed at its contact point. (nx, ny); its sum times the bin area is the
+    dissipation inside the region. Record it with ``observe`` and average over time for the
+    seed's Figure 9a."""
+    p, c, w = state.particles, state.contacts, state.walls
+    n = p.n
+    j = jnp.minimum(c.nbr_idx, n - 1)
+    _, _, _, loss = particle_contact_forces(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
+    dx = minimum_image_dx(p.pos[j, 0] - p.pos[:, None, 0], config)
+    dy = p.pos[j, 1] - p.pos[:, None, 1]
+    share = p.radius[:, None] / (p.radius[:, None] + p.radius[j])  # the contact point divides the centres so
+    points = [jnp.stack([p.pos[:, None, 0] + share * dx, p.pos[:, None, 1] + share * dy], axis=-1)]
+    losses, masks = [0.5 * loss], [c.nbr_idx < n]  # each pair sits in both rows
+    if w.n:
+        wp = wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config.dt)
+        points.append(jnp.stack([wp.qx, wp.qy], axis=-1))
+        losses.append(wp.loss)
+        masks.append(wp.live)
+    total = 0.0
+    for q, l, m in zip(points, losses, masks):
+        q = q if body is None else to_body_frame(state, q, body)
+        cell, shape = bin_index(q, m, lo, hi, bin_size)
+        total = total + grid_sum(jnp.where(m, l, 0.0), cell, shape)
+    return total / bin_size**2

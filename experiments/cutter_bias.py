@@ -37,11 +37,10 @@ SEED = {"bias_percent": -9.0, "ci_half_width_percent": 8.0, "members": 46,
         "paired": "no significant difference between the two cutters (t-test); both biased low"}
 
 
-def separate_run(cut: ct.Cutter, particles, n_steps: int, snapshot_at: float):
-    """One member through the ordinary host driver, with the ensemble's config; returns
-    (score, state at ``snapshot_at`` [s])."""
+def separate_run(cut: ct.Cutter, particles, cfg, n_steps: int, snapshot_at: float):
+    """One member through the ordinary host driver, with the ensemble's config ``cfg``;
+    returns (score, state at ``snapshot_at`` [s])."""
     walls, bodies = ct.cutter_walls(cut, particles.pos.dtype)
-    cfg = ct.config_for(cut, particles, walls)
     every = cut.record_every
     snap_step = int(round(snapshot_at / cut.dt / every)) * every
     first = dj.run(particles, ct.cutter_params(cut, particles.pos.dtype), cfg, snap_step, walls=walls, bodies=bodies,
@@ -147,7 +146,7 @@ def main():
         print(f"  scores mean {data['summary'][design]['mean']:.2f}, wall {r.wall_time:.0f} s", flush=True)
         for m in range(min(args.verify, members)):
             t0 = time.perf_counter()
-            alone, snap = separate_run(cut, streams[m], r.n_steps, snapshot_at=cut.t_mid)
+            alone, snap = separate_run(cut, streams[m], r.config, r.n_steps, snapshot_at=cut.t_mid)
             print(f"  member {m} alone: {alone:.4f} vs ensemble {r.scores[m]:.4f} ({time.perf_counter() - t0:.0f} s)")
             data["verify"].append({"design": design, "member": m, "ensemble": float(r.scores[m]), "alone": alone})
             if m == 0:

@@ -11,7 +11,7 @@ References are made by our simulator at known (mu*, eps*) = (0.5, 0.7) two ways:
   recovery error then includes the two ensembles' noise; compare it with the fit's sigma).
 Each is fitted from two starts, each at least 0.2 away from the truth in both parameters.
 
-    python experiments/joint_calibration.py              # ~15 min on 2 cores
+    python experiments/joint_calibration.py              # 6 members, 2 references x 2 starts
     python experiments/joint_calibration.py --quick      # fewer members and iterations
 
 Writes results/joint/{joint.json, paths.png, history_<reference>_<start>.h5}.
@@ -24,7 +24,6 @@ import pathlib
 import time
 
 import jax
-import numpy as np
 
 from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint, write_history
 from calibration.job import JobSettings
@@ -50,8 +49,9 @@ def references(shear, bed, space):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--members", type=int, default=8)
-    ap.add_argument("--iterations", type=int, default=8)
+    ap.add_argument("--members", type=int, default=6)
+    ap.add_argument("--iterations", type=int, default=6)
+    ap.add_argument("--references", default="matched,independent", help="which references to fit")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="results/joint")
     args = ap.parse_args()
@@ -61,8 +61,11 @@ def main():
     space = ParameterSpace.of(["mu", "eps"])
     t0 = time.perf_counter()
     shear, bed = models([jax.random.PRNGKey(k) for k in range(members)], space)
-    other = models([jax.random.PRNGKey(1000 + k) for k in range(members)], space)
-    refs = {"matched": references(shear, bed, space), "independent": references(*other, space)}
+    other = models([jax.random.PRNGKey(1000 + k) for k in range(members)], space) if "independent" in args.references \
+        else None
+    wanted = args.references.split(",")
+    refs = {"matched": lambda: references(shear, bed, space), "independent": lambda: references(*other, space)}
+    refs = {k: refs[k]() for k in wanted}
     print(f"prepared {members} members per experiment and the references in {time.perf_counter() - t0:.0f} s")
     data = {"truth": TRUTH, "members": members, "fits": [], "references": {}}
     paths = {}

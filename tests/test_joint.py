@@ -79,3 +79,24 @@ def test_vibrated_bed_expansion_rises_with_restitution():
     assert np.all(diff > 0)
     assert diff.mean() > 4 * diff.std(ddof=1) / math.sqrt(len(diff))
     assert np.all(hi.nu > 1.0)  # the layer stands above the base (h/d)
+
+
+def test_history_file_holds_every_iteration(tmp_path):
+    import h5py
+
+    from calibration.joint import write_history
+
+    truth = {"mu": 0.5, "eps": 0.7}
+    a = Analytic(friction_like)
+    ref = np.mean(a.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    b = Analytic(bounce_like)
+    ref_b = np.mean(b.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    targets = [Target("shear", a, ref, 0.01), Target("bed", b, ref_b, 0.05)]
+    fit = fit_joint(targets, SPACE, {"mu": 0.3, "eps": 0.5}, JointSettings(max_iterations=3))
+    write_history(tmp_path / "h.h5", fit, targets, {"note": "test"})
+    with h5py.File(tmp_path / "h.h5", "r") as f:
+        assert f["iterations/values"].shape == (len(fit.history), 2)
+        np.testing.assert_allclose(f["iterations/values"][-1], [fit.values["mu"], fit.values["eps"]])
+        assert f["targets/bed/predicted"].shape == (len(fit.history), 1)
+        assert f["targets/shear/predicted"].shape == (len(fit.history), 2)
+        assert f.attrs["note"] == "test"

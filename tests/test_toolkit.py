@@ -117,3 +117,49 @@ def test_finnie_wear_of_single_impacts_against_the_closed_form():
     angles = np.linspace(0.1, 89.9, 900)
     assert abs(angles[np.argmax([wear(x) for x in angles])] - np.degrees(0.5 * np.arctan(2 / 3))) < 0.2
     assert wear(0.0) == 0.0 and wear(90.0) == pytest.approx(0.0, abs=1e-15)
+
+
+def _shifted_body_state(angle, ref):
+    """Two touching discs approaching each other (they dissipate), one resting on a floor
+    segment, and a body whose pose is (ref, angle)."""
+    floor = dj.make_walls([(-0.02, 0.0)], [(0.02, 0.0)])
+    pos = [(0.0031, 0.0051), (0.0049, 0.0051), (-0.01, 0.00099)]
+    parts = dj.make_discs(pos, [0.001, 0.001, 0.001], vel=[(0.1, 0.0), (-0.1, 0.0), (0.0, -0.05)])
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)
+    cfg = dj.make_config(parts, 1e-5, (-0.03, -0.01), (0.03, 0.03), walls=floor)
+    bodies = dj.make_bodies([ref], angle0=[angle])
+    return dj.init_state(parts, floor, params, cfg, bodies), params, cfg
+
+
+def test_collision_intensity_puts_each_contact_loss_at_its_contact_point():
+    state, params, cfg = _shifted_body_state(0.0, (0.0, 0.0))
+    lo, hi, b = (-0.012, -0.002), (0.008, 0.008), 0.002
+    m = np.asarray(measure.collision_intensity(state, params, cfg, lo, hi, b))
+    total = float(measure.contact_dissipation(state, params, cfg))
+    assert total > 0
+    np.testing.assert_allclose(m.sum() * b * b, total, rtol=1e-12)  # nothing lost, nothing counted twice
+    hot = sorted(zip(*np.nonzero(m)))
+    # the pair touches at x = 4.0 mm, y = 5.1 mm; the wall contact lies at (-10 mm, 0)
+    assert hot == [(1, 1), (8, 3)]
+    # bins moving with a body: turned by 90 degrees about (0.004, 0.0051), the pair's bin follows
+    moved, _, _ = _shifted_body_state(np.pi / 2, (0.004, 0.0051))
+    mb = np.asarray(measure.collision_intensity(moved, params, cfg, (-0.001, -0.001), (0.001, 0.001), 0.001,
+                                                body=0))
+    pair = 0.5 * float(jnp.sum(dj.integrate.particle_contact_forces(
+        state.particles.pos, state.particles.vel, state.particles.omega, state.particles, state.contacts.nbr_idx,
+        state.contacts.nbr_xi, params, cfg, cfg.dt)[3]))
+    np.testing.assert_allclose(mb.sum() * 1e-6, pair, rtol=1e-12)  # only the pair lies in the small region
+
+
+def test_bins_moving_with_a_body_see_the_body_frame():
+    state, _, _ = _shifted_body_state(np.pi / 2, (0.004, 0.0051))
+    q = np.asarray(measure.to_body_frame(state, state.particles.pos, 0))
+    # world offsets (-0.9 mm, 0) and (+0.9 mm, 0) from the ref, seen by a body turned by +90 degrees
+    np.testing.assert_allclose(q[:2], [[0.0, 0.0009], [0.0, -0.0009]], atol=1e-15)
+    cell, shape = measure.bin_index(jnp.asarray(q), state.particles.active, (-0.002, -0.002), (0.002, 0.002), 0.001)
+    assert shape == (4, 4) and np.asarray(cell).tolist() == [2 * 4 + 2, 2 * 4 + 1, 16]  # the third lies outside
+    # the pair moves at +-0.1 m/s along world x, i.e. along the body's -y / +y: one bin each, so no temperature
+    t = np.asarray(measure.granular_temperature(state, (-0.002, -0.002), (0.002, 0.002), 0.001, body=0))
+    assert np.all(t == 0)
+    both = np.asarray(measure.granular_temperature(state, (-0.002, -0.002), (0.002, 0.002), 0.004, body=0))
+    np.testing.assert_allclose(both, [[0.1**2 / 2]], rtol=1e-12)  # one bin holding both: <|dv|^2>/2

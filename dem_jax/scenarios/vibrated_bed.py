@@ -23,9 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .. import generate, measure
 from ..bodies import make_bodies
