@@ -356,3 +356,47 @@ def animate(trajectory: dict, path, color: str = "species", fps: int = 20, every
     finally:
         plt.close(fig)
     return str(path)
+
+
+def plot_curves(x, curves: dict, xlabel: str = "", ylabel: str = "", title: str = "", logx: bool = False,
+                logy: bool = False):
+    """Several curves over one x: curves = {label: (y, yerr or None, matplotlib fmt)}."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, (y, yerr, fmt) in curves.items():
+        if yerr is None:
+            ax.plot(x, y, fmt, label=label)
+        else:
+            ax.errorbar(x, y, yerr=yerr, fmt=fmt, label=label)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_grid(values, lo, bin_size: float, label: str = "", title: str = "", walls=None):
+    """A map of square bins (measure.collision_intensity, granular_temperature, ...):
+    values (nx, ny) with bin (0, 0) at ``lo`` [m], optionally with wall segments over it."""
+    from matplotlib.collections import LineCollection
+
+    plt = _plt()
+    v = np.asarray(values, float)
+    nx, ny = v.shape
+    x0, y0 = float(lo[0]), float(lo[1])
+    fig, ax = plt.subplots(figsize=(6, 6 * ny / max(nx, 1) + 0.5))
+    im = ax.imshow(v.T, origin="lower", extent=(x0, x0 + nx * bin_size, y0, y0 + ny * bin_size), cmap="magma",
+                   interpolation="nearest")
+    fig.colorbar(im, ax=ax, label=label, shrink=0.8)
+    if walls is not None:
+        ax.add_collection(LineCollection(wall_polylines(*((walls.a, walls.b, walls.bulge) if hasattr(walls, "bulge")
+                                                           else walls)), colors="w", linewidths=1.0))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    return fig

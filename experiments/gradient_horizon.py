@@ -147,30 +147,19 @@ def main(argv=None):
 
 
 def plot(rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from dem_jax import plot as figures
 
     t = [r["steps"] for r in rows]
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    ax.plot(t, [abs(r["ad_one"]) for r in rows], "o-", label="|AD| one trajectory")
+    curves = {"|AD| one trajectory": ([abs(r["ad_one"]) for r in rows], None, "o-")}
     for h in rows[0]["fd_one"]:
-        ax.plot(t, [abs(r["fd_one"][h]) for r in rows], "x--", label=f"|FD| one trajectory, h={h}")
-    ax.errorbar(t, [abs(r["ad_mean"]) for r in rows], yerr=[r["ad_sem"] for r in rows], fmt="s-", label="|mean AD| over members")
-    ax.errorbar(t, [abs(r["windowed_mean"]) for r in rows], yerr=[r["windowed_sem"] for r in rows], fmt="d-", label="|windowed AD|")
-    ax.errorbar(t, [abs(r["fd_ensemble"]) for r in rows], yerr=[r["fd_ensemble_sem"] for r in rows], fmt="k^-", lw=2,
-                label="|FD of ensemble mean| (reference)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("horizon T [steps]")
-    ax.set_ylabel("|d(mean shear force)/d mu| [N/m]")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, path)
-    plt.close(fig)
+        curves[f"|FD| one trajectory, h={h}"] = ([abs(r["fd_one"][h]) for r in rows], None, "x--")
+    curves["|mean AD| over members"] = ([abs(r["ad_mean"]) for r in rows], [r["ad_sem"] for r in rows], "s-")
+    curves["|windowed AD|"] = ([abs(r["windowed_mean"]) for r in rows], [r["windowed_sem"] for r in rows], "d-")
+    curves["|FD of ensemble mean| (reference)"] = ([abs(r["fd_ensemble"]) for r in rows],
+                                                   [r["fd_ensemble_sem"] for r in rows], "k^-")
+    fig = figures.plot_curves(t, curves, xlabel="horizon T [steps]", ylabel="|d(mean shear force)/d mu| [N/m]",
+                              logx=True, logy=True)
+    figures.save(fig, path)
 
 
 if __name__ == "__main__":
