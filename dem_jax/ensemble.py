@@ -12,6 +12,7 @@ the same program, the same numbers, M / D members per device. Multi-host: call
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, Optional
 
@@ -85,6 +86,15 @@ def member_sharding(n_members: int, devices=None):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("members"))
 
 
+@functools.lru_cache(maxsize=32)
+def _compiled(config: SimConfig, n_steps: int, observe, record_every, batched_params: bool):
+    """jit(vmap(rollout)), cached: a second call with the same settings does not recompile."""
+    def one(state, p):
+        return rollout(state, p, config, n_steps, observe=observe, record_every=record_every)
+
+    return jax.jit(jax.vmap(one, in_axes=(0, 0 if batched_params else None)))
+
+
 def run_ensemble(states: SimState, params, config: SimConfig, n_steps: int, observe: Optional[Callable] = None,
                  record_every: Optional[int] = None, batched_params: bool = False, devices=None, check: bool = True):
     """Run every member of an ensemble state ``n_steps`` in one vmapped, jitted program.
@@ -106,11 +116,7 @@ def run_ensemble(states: SimState, params, config: SimConfig, n_steps: int, obse
         if batched_params:
             params = jax.device_put(params, sharding)
 
-    def one(state, p):
-        return rollout(state, p, config, n_steps, observe=observe, record_every=record_every)
-
-    fn = jax.jit(jax.vmap(one, in_axes=(0, 0 if batched_params else None)))
-    final, records = fn(states, params)
+    final, records = _compiled(config, n_steps, observe, record_every, batched_params)(states, params)
     flags = np.asarray(final.diag.flags)
     if check and np.any(flags):
         bad = np.flatnonzero(flags)

@@ -342,15 +342,16 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
     """Run every member's stream through the cutter in one vmapped program
     (dem_jax.ensemble.run_ensemble), then on in steps of ``linger`` until every member's
     particles are in the sample or gone, or ``cutter.max_linger`` [s] more has run out.
+    A capacity (neighbours, cell, wall pairs) that overflowed in any member is grown and the
+    whole ensemble run again; any other flag fails that member alone (named in ``failed``).
 
     Args:
       streams: padded Particles from :func:`member_streams` (one per member, same N).
     """
     import time
 
-    from ..ensemble import run_ensemble, stack
-    from ..errors import describe
-    from ..simulate import init_state
+    from ..errors import CAPACITY_FIELDS, ErrorCode, describe
+    from ..simulate import grown_config, init_state
 
     t0 = time.perf_counter()
     dtype = streams[0].pos.dtype
@@ -358,11 +359,40 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
     params = cutter_params(cutter, dtype) if params is None else params
     cfg = config_for(cutter, streams[0], walls)
     init = jax.jit(lambda p: init_state(p, walls, params, cfg, bodies))
-    state, cfg = stack([init(p) for p in streams], cfg)
+    initial = [init(p) for p in streams]
+    for _ in range(4):  # a capacity that overflowed in any member grows, and the ensemble runs again
+        out = _run_schedule(cutter, initial, params, cfg, devices, progress)
+        state, records, flags, done, cfg = out
+        capacity = ErrorCode(int(np.bitwise_or.reduce(flags))) & ErrorCode(sum(CAPACITY_FIELDS))
+        if not capacity:
+            break
+        worst = jax.tree_util.tree_map(lambda a: np.max(np.asarray(a)), state.diag).replace(flags=np.int32(capacity))
+        cfg = grown_config(cfg, describe(worst, cfg)[1])
+        if progress:
+            print(f"  cutter {cutter.design}: {capacity!r}; again with {describe(worst, cfg)[1]}", flush=True)
+    rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
+    scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_particles(streams)), np.float64)
+    failed = {}
+    for m in np.flatnonzero(flags):
+        diag = jax.tree_util.tree_map(lambda a: a[m], state.diag)
+        failed[int(m)] = describe(diag, cfg)[0]
+        scores[m] = np.nan
+    times = (np.arange(rec["active"].shape[1]) + 1) * cutter.record_every * cutter.dt
+    return EnsembleResult(
+        scores=scores, sampled=rec["sampled"][:, -1], unresolved=rec["active"][:, -1] - rec["sampled"][:, -1],
+        n_particles=np.array([int(np.sum(np.asarray(p.active))) for p in streams]), records=rec, times=times,
+        failed=failed, n_steps=done, wall_time=time.perf_counter() - t0, final=state, config=cfg)
+
+
+def _run_schedule(cutter: Cutter, initial, params, cfg, devices, progress):
+    """The crossing, then extensions of ``linger`` while particles are still on the move."""
+    from ..ensemble import run_ensemble, stack
+
+    state, cfg = stack(initial, cfg)
     observe = make_observe(cutter, cfg)
     extra = int(math.ceil(cutter.linger / cutter.dt / cutter.record_every)) * cutter.record_every
     n_runs = 1 + int(math.ceil(cutter.max_linger / cutter.linger))
-    records, done, flags = [], 0, np.zeros(len(streams), np.int64)
+    records, done, flags = [], 0, np.zeros(len(initial), np.int64)
     for i in range(n_runs):
         n = cutter.n_steps if i == 0 else extra
         state, rec, f = run_ensemble(state, params, cfg, n, observe=observe, record_every=cutter.record_every,
@@ -379,18 +409,7 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
                 np.all(last["sampled"] == last["sampled"][:, :1], axis=1)
         if np.all(done_members):
             break
-    rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
-    scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_particles(streams)), np.float64)
-    failed = {}
-    for m in np.flatnonzero(flags):
-        diag = jax.tree_util.tree_map(lambda a: a[m], state.diag)
-        failed[int(m)] = describe(diag, cfg)[0]
-        scores[m] = np.nan
-    times = (np.arange(rec["active"].shape[1]) + 1) * cutter.record_every * cutter.dt
-    return EnsembleResult(
-        scores=scores, sampled=rec["sampled"][:, -1], unresolved=rec["active"][:, -1] - rec["sampled"][:, -1],
-        n_particles=np.array([int(np.sum(np.asarray(p.active))) for p in streams]), records=rec, times=times,
-        failed=failed, n_steps=done, wall_time=time.perf_counter() - t0, final=state, config=cfg)
+    return state, records, flags, done, cfg
 
 
 def stack_particles(particles):
