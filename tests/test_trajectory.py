@@ -97,20 +97,19 @@ def test_killed_writer_leaves_all_completed_frames(tmp_path):
         assert pyh5md.element(f["particles/all"], "position").value.shape[0] == tr["position"].shape[0]
 
 
-FAST_WRITER = WRITER.replace("time.sleep(0.5)", "pass").replace("chunk_steps=100", "chunk_steps=10")
+FAST_WRITER = (WRITER.replace("time.sleep(0.5)", "pass").replace("chunk_steps=100", "chunk_steps=10")
+               .replace("    w.append(state)\n", "    print('begin', w.frames, flush=True)\n    w.append(state)\n"))
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.0029])
 def test_writer_killed_during_a_write_leaves_every_completed_frame(tmp_path, delay):
-    """The writer does little but write (a frame every 10 steps), and is killed at a
-    moment that falls anywhere in a frame's write."""
+    """The writer does little but write (a frame every 10 steps), and is killed as it
+    starts writing frame 20 (delay 0) or a few milliseconds into it."""
     path = tmp_path / "killed.h5"
     proc = subprocess.Popen([sys.executable, "-c", FAST_WRITER.format(tests=os.path.dirname(__file__), path=str(path))],
                             stdout=subprocess.PIPE, text=True)
-    seen = 0
     for line in proc.stdout:
-        seen = int(line.split()[1])
-        if seen == 20:
+        if line.split() == ["begin", "20"]:  # frames 0..19 are complete, frame 20 is being written
             time.sleep(delay)
             proc.send_signal(signal.SIGKILL)
             break
