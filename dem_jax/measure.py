@@ -9,6 +9,8 @@ collision-intensity maps, wall impacts and Finnie wear.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -183,6 +185,48 @@ def surface_bins(state: SimState, params: ContactParams, config: SimConfig, bin_
     flat = jnp.where(pair.touching, seg * max_bins + k, w.n * max_bins)
     bins = lambda v: jax.ops.segment_sum(jnp.where(pair.touching, v, 0.0), flat, w.n * max_bins + 1)[:-1].reshape(w.n, max_bins)
     return bins(normal), bins(along)
+
+
+def chain_bins(per_segment, walls, chain, bin_size: float):
+    """One bin sequence along a chain of segments (seed, section 3.1: "a sequence can follow
+    the edges of several segments"), from :func:`surface_bins` output ``per_segment`` (S,
+    max_bins) and the segment indices of the chain in order (each segment's bins are taken
+    over its own length and reversed where the chain runs from its b to its a end; a
+    segment's last, partial bin is kept).
+
+    Returns (values (B,), s (B,) [m]: the arc length (chord length for arcs) of each bin's
+    start along the chain, from the chain's first end). Host-side geometry (t = 0 ends).
+    """
+    a, b = np.asarray(walls.a0, np.float64), np.asarray(walls.b0, np.float64)
+    chain = [int(k) for k in chain]
+    if not chain:
+        raise ValueError("chain_bins: give at least one segment")
+    max_bins = per_segment.shape[1]
+    forward = []
+    for i, k in enumerate(chain):
+        if i + 1 < len(chain):
+            nxt = chain[i + 1]
+            ends = {"a": a[k], "b": b[k]}
+            touch = [e for e, q in ends.items() if min(np.linalg.norm(q - a[nxt]), np.linalg.norm(q - b[nxt])) < 1e-9]
+            if not touch:
+                raise ValueError(f"chain_bins: segments {k} and {nxt} share no end point")
+            forward.append(touch[0] == "b")
+        else:  # the last one continues from where the previous ended
+            prev_end = (b if forward[-1] else a)[chain[-2]] if len(chain) > 1 else a[k]
+            forward.append(np.linalg.norm(a[k] - prev_end) < 1e-9)
+    values, starts, s0 = [], [], 0.0
+    for k, fwd in zip(chain, forward):
+        length = float(np.linalg.norm(b[k] - a[k]))
+        n = min(max_bins, int(math.ceil(length / bin_size - 1e-9)))
+        v = per_segment[k, :n]
+        values.append(v if fwd else v[::-1])
+        j = np.arange(n)
+        if fwd:
+            starts.append(s0 + j * bin_size)
+        else:  # bin j from the a end covers [j b, min((j + 1) b, L)]; seen from the b end, reversed
+            starts.append(s0 + length - np.minimum((j[::-1] + 1) * bin_size, length))
+        s0 += length
+    return jnp.concatenate(values), np.concatenate(starts)
 
 
 def smoothing_lambda(spacing: float, cutoff: float, removal: float = 0.9) -> float:

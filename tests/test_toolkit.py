@@ -163,3 +163,28 @@ def test_bins_moving_with_a_body_see_the_body_frame():
     assert np.all(t == 0)
     both = np.asarray(measure.granular_temperature(state, (-0.002, -0.002), (0.002, 0.002), 0.004, body=0))
     np.testing.assert_allclose(both, [[0.1**2 / 2]], rtol=1e-12)  # one bin holding both: <|dv|^2>/2
+
+
+def test_chain_bins_follow_a_polyline_through_its_joints():
+    """Discs resting on a flat floor of three joined segments, the middle one drawn from right
+    to left: the chain's sequence has each disc's weight at its distance along the floor."""
+    r, kn = 0.5e-3, 1e4
+    xs = np.array([1.2e-3, 4.1e-3, 7.3e-3, 9.6e-3])
+    parts = dj.make_discs(np.stack([xs, np.full(4, r)], axis=1), r)
+    m = float(parts.mass[0])
+    parts = parts.replace(pos=parts.pos.at[:, 1].set(r - m * G / kn))
+    floor = dj.make_walls([[0.0, 0.0], [0.0065, 0.0], [0.0065, 0.0]], [[0.003, 0.0], [0.003, 0.0], [0.011, 0.0]])
+    params = dj.make_params(kn=kn, mu=0.5, eps=0.5)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.012, 0.005), walls=floor)
+    state = dj.init_state(parts, floor, params, cfg)
+    b = 0.5e-3
+    normal, _ = measure.surface_bins(state, params, cfg, b, 32)
+    seq, s = measure.chain_bins(np.asarray(normal), floor, [0, 1, 2], b)
+    seq = np.asarray(seq)
+    assert len(seq) == 6 + 7 + 9 and s[0] == 0 and np.all(np.diff(s) > 0)
+    np.testing.assert_allclose(seq.sum(), 4 * m * G, rtol=1e-9)
+    for x in xs:  # each weight sits in the bin whose span holds its x along the chain
+        k = int(np.searchsorted(s, x, side="right") - 1)
+        assert seq[k] == pytest.approx(m * G, rel=1e-9)
+    with pytest.raises(ValueError, match="share no end point"):
+        measure.chain_bins(np.asarray(normal), floor, [0, 2], b)
