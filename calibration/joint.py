@@ -221,7 +221,7 @@ def write_history(path, fit: JointFit, targets: Sequence[Target], meta: Mapping 
 
 
 class VibratedBedModel:
-    """The vibrated bed's expansion (dem_jax.scenarios.vibrated_bed) over an ensemble of
+    """The vibrated bed's outcomes (h/d, <v^2>; dem_jax.scenarios.vibrated_bed) over an ensemble of
     particle sets, as a calibration model: ``predict(u)`` runs every member in one vmapped,
     jitted program. Fitted names among mu, eps (wall values tied to them); ``fixed`` gives
     the others."""
@@ -249,9 +249,9 @@ class VibratedBedModel:
             params = with_mu_eps(p0, v["mu"], v["eps"])
 
             def one(state):
-                final, h = rollout(state, params, self.config, bed.n_steps, observe=vb.observe,
-                                   record_every=bed.record_every)
-                return vb.expansion(bed, h)[None], final.diag.flags
+                final, rec = rollout(state, params, self.config, bed.n_steps, observe=vb.observe,
+                                     record_every=bed.record_every)
+                return vb.outcomes(bed, rec), final.diag.flags
 
             return jax.vmap(one)(self.states)
 

@@ -2,7 +2,8 @@
 
 Experiments (calibration.joint.Target):
 - the shear tester of the main job at its quick scale (nu at 400, 300, 200, 100 N): mu;
-- a vibrated bed (dem_jax/scenarios/vibrated_bed.py), its expansion h/d: eps.
+- a vibrated bed (dem_jax/scenarios/vibrated_bed.py), its expansion h/d and mean squared
+  speed <v^2>: eps.
 References are made by our simulator at known (mu*, eps*) = (0.5, 0.7) two ways:
 - "matched": on the fit's own particle sets (common random numbers: the loss is exactly
   zero at the truth, so the run tests the loop, the transforms, the weighting and the
@@ -72,7 +73,7 @@ def main():
     for name, ((nu, nu_sem), (h, h_sem)) in refs.items():
         data["references"][name] = {"nu": nu.tolist(), "nu_sem": nu_sem.tolist(), "h": h.tolist(), "h_sem": h_sem.tolist()}
         targets = [Target("shear", shear, nu, nu_sem, labels=("400 N", "300 N", "200 N", "100 N")),
-                   Target("vibrated_bed", bed, h, h_sem, labels=("h/d",), units="mean diameters")]
+                   Target("vibrated_bed", bed, h, h_sem, labels=("h/d", "<v^2>"), units="mean diameters; m^2/s^2")]
         for i, start in enumerate(STARTS):
             fit = fit_joint(targets, space, start, JointSettings(max_iterations=iterations),
                             on_iteration=lambda h: print(f"  {name} start {i}: it {h['iteration']} "

@@ -1,6 +1,6 @@
 """Joint calibration (issue 7): the Levenberg-Marquardt loop over several experiments
 recovers known parameters of an analytic model and gives its analytic covariance and
-per-experiment information; bad targets are named; the vibrated bed's expansion (the eps
+per-experiment information; bad targets are named; the vibrated bed's outcomes (the eps
 experiment) rises with eps beyond its ensemble scatter."""
 
 import math
@@ -70,15 +70,16 @@ def test_bad_targets_are_named():
         fit_joint([wrong], SPACE, {"mu": 0.5, "eps": 0.5})
 
 
-def test_vibrated_bed_expansion_rises_with_restitution():
-    bed = vb.VibratedBed(n_discs=20, spin_up_cycles=4, measure_cycles=8)
+def test_vibrated_bed_outcomes_rise_with_restitution():
+    bed = vb.VibratedBed(spin_up_cycles=4, measure_cycles=8)
     model = VibratedBedModel(bed, [jax.random.PRNGKey(k) for k in range(3)], SPACE)
-    lo = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.6}))
-    hi = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.85}))
-    diff = hi.nu[:, 0] - lo.nu[:, 0]  # matched members
-    assert np.all(diff > 0)
-    assert diff.mean() > 4 * diff.std(ddof=1) / math.sqrt(len(diff))
-    assert np.all(hi.nu > 1.0)  # the layer stands above the base (h/d)
+    lo = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.4}))
+    hi = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.8}))
+    assert lo.nu.shape == (3, 2)
+    diff = hi.nu - lo.nu  # matched members
+    assert np.all(diff > 0)  # both h/d and <v^2>, every member
+    assert np.all(diff.mean(0) > 4 * diff.std(0, ddof=1) / math.sqrt(3))
+    assert np.all(lo.nu[:, 0] > 1.0)  # the layer stands above the base (h/d)
 
 
 def test_history_file_holds_every_iteration(tmp_path):

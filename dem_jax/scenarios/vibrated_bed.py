@@ -1,18 +1,24 @@
-"""A vibrated bed: the expansion of a shaken layer of discs, a restitution-sensitive outcome.
+"""A vibrated bed: a shaken, sparse layer of discs, a restitution-sensitive experiment.
 
 A closed box ``width`` wide and ``height`` tall, shaken vertically as one rigid body,
 y_base(t) = A sin(2 pi f t) with A = Gamma g / (2 pi f)^2 (seed, section 5 shakes a bed the
-same way for segregation). A shallow layer of discs is thrown up by the base every cycle and
-dissipates the energy it gained in collisions, so how high it stands depends strongly on the
-restitution: the outcome is the time-averaged height of the layer's centre of mass above the
-base, in mean diameters, over the last ``measure_cycles`` cycles (the first ``spin_up_cycles``
-are discarded). It is smooth in the parameters once averaged over cycles and members, and the
-tests and the joint calibration use it as the ε experiment beside the shear tester's μ.
+same way for segregation). A few layers' worth of discs is thrown up by the base every cycle
+and dissipates what it gained in collisions, so how high and how fast it moves depends
+strongly on the restitution. Outcomes (:func:`outcomes`), time-averaged over the last
+``measure_cycles`` cycles (the first ``spin_up_cycles`` are discarded): the height of the
+layer's centre of mass above the base's mean position in mean diameters, h/d, and the mean
+squared speed of its discs, <v^2> [m^2/s^2]. Averaged over cycles and members they are smooth
+in the parameters; the joint calibration uses them as the eps experiment beside the shear
+tester's mu.
 
-Measured (4 members, 40 discs, 30 cycles, Gamma = 10, f = 30 Hz, mu = 0.5; a throw-away
-script with these settings): h/d = 4.35 +- 0.09 at eps = 0.5, 4.29 +- 0.05 at 0.6 and
-6.08 +- 0.04 at 0.8 (inelastic collapse below eps ~ 0.6 makes the bed bounce as a block, so
-the test resolves eps best above 0.6); mu 0.5 -> 0.6 changes it by < 0.1.
+Measured (4 members, 30 cycles, Gamma = 10, f = 30 Hz, mu = 0.5; a throw-away script with
+these settings), eps = 0.3 / 0.5 / 0.7 / 0.8:
+- 12 discs (the default): h/d = 5.2 / 7.9 / 11.6 / 13.2 (+- 0.2 .. 0.9), <v^2> = 0.108 /
+  0.175 / 0.312 / 0.432 (+- 2 .. 8 %): rising all the way.
+- 40 discs: h/d = 4.81 / 4.17 / 4.93 / 6.12 and <v^2> = 0.069 / 0.052 / 0.078 / 0.120: a
+  minimum near eps = 0.5 (below it the dense layer collapses and bounces as a block), so two
+  eps give the same outcome: a joint fit started at eps = 0.45 converged to 0.33 instead of
+  0.7. Keep the layer sparse.
 
 Scalings: 2-D discs of 2.0-2.4 mm, kn = 1e6 N/m per metre (the whole layer lands on the base
 at ~0.3 m/s; a softer spring lets it sink into the base), 20 steps per collision.
@@ -37,7 +43,7 @@ G = 9.81
 @dataclasses.dataclass(frozen=True)
 class VibratedBed:
     width: float = 0.03
-    n_discs: int = 40
+    n_discs: int = 12
     d_min: float = 2.0e-3
     d_max: float = 2.4e-3
     density: float = 2500.0
@@ -88,7 +94,7 @@ class VibratedBed:
     @property
     def height(self) -> float:
         """[m] the box's height: its lid stops the rare disc a strong kick would throw out
-        (the expansion is a few diameters, the lid 40 mean diameters or more up)."""
+        (h/d reaches ~13 at eps = 0.8; the lid is 40 mean diameters or more up)."""
         layer = self.n_discs * self.d_mean**2 / (0.6 * self.width)
         return max(40 * self.d_mean, 6 * layer + 20 * self.amplitude)
 
@@ -126,11 +132,15 @@ def config_for(bed: VibratedBed, particles, walls) -> SimConfig:
 
 
 def observe(state: SimState, params) -> jnp.ndarray:
-    """[m] height of the layer's centre of mass above the base's mean position."""
-    return measure.centroid(state, state.particles.active)[1]
+    """(2,): the height [m] of the layer's centre of mass above the base's mean position, and
+    the mean squared speed [m^2/s^2] of its discs."""
+    p = state.particles
+    v2 = jnp.sum(jnp.where(p.active, jnp.sum(p.vel**2, axis=1), 0.0)) / jnp.sum(p.active)
+    return jnp.stack([measure.centroid(state, p.active)[1], v2])
 
 
-def expansion(bed: VibratedBed, heights) -> jnp.ndarray:
-    """Mean centre-of-mass height [mean diameters] over the measured cycles of records (..., R)."""
+def outcomes(bed: VibratedBed, records) -> jnp.ndarray:
+    """(..., 2): (h/d, <v^2>) averaged over the measured cycles of records (..., R, 2)."""
     k = bed.spin_up_cycles * bed.records_per_cycle
-    return jnp.mean(heights[..., k:], axis=-1) / bed.d_mean
+    mean = jnp.mean(records[..., k:, :], axis=-2)
+    return jnp.stack([mean[..., 0] / bed.d_mean, mean[..., 1]], axis=-1)
