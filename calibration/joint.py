@@ -65,16 +65,20 @@ class Target:
 @dataclasses.dataclass(frozen=True)
 class JointSettings:
     """max_iterations: Levenberg-Marquardt iterations (each 2P + 1 runs per experiment, plus
-    retries); fd_step: the central-difference step in u; damping: the initial LM lambda
-    (scaled by diag(J^T J)); max_step: the largest |du| per parameter and iteration; stop
-    when an accepted step has every |du| < tol_u."""
+    retries); fd_step: the central-difference step in physical units (0.05 in mu or eps;
+    a fixed step in u would shrink to +-0.009 in eps near 0.9, under the ensemble noise);
+    damping: the initial LM lambda
+    (scaled by diag(J^T J)), times 4 after a step that raised the loss (up to ``retries``
+    times: the step then shrinks towards a short gradient step) and / 3 after one that lowered
+    it; max_step: the largest |du| per parameter and iteration; stop when an accepted step has
+    every |du| < tol_u, or when no retry lowers the loss (the noise floor of the ensemble)."""
 
     max_iterations: int = 8
-    fd_step: float = 0.1
+    fd_step: float = 0.05
     damping: float = 1e-2
-    max_step: float = 1.0
+    max_step: float = 0.5
     tol_u: float = 0.01
-    retries: int = 3
+    retries: int = 8
 
     def __post_init__(self):
         if self.max_iterations < 1 or not self.fd_step > 0 or not self.damping > 0 or not self.max_step > 0 \
@@ -101,7 +105,7 @@ class JointFit:
     predictions: dict
 
 
-def _means(targets, evals):
+def _means(evals):
     return [np.asarray(ev.mean, float) for ev in evals]
 
 
@@ -138,22 +142,23 @@ def fit_joint(targets: Sequence[Target], space: ParameterSpace, start: Mapping[s
     for t, s in zip(targets, scales):
         if np.any(s == 0):
             raise ValueError(f"Target {t.name!r}: zero uncertainty (sigma = 0 and one member); give sigma > 0")
-    r = residuals(targets, _means(targets, evals), scales)
+    r = residuals(targets, _means(evals), scales)
     lam = settings.damping
     history, stop = [], f"max_iterations={settings.max_iterations} reached"
     jac = None
     for it in range(settings.max_iterations):
         cols = []
+        du_fd = np.minimum(settings.fd_step / space.jacobian_diag(u), 1.0)  # the same physical step everywhere
         for p in range(n_p):
             e = np.zeros(n_p)
-            e[p] = settings.fd_step
-            rp = residuals(targets, _means(targets, predict(u + e)), scales)
-            rm = residuals(targets, _means(targets, predict(u - e)), scales)
-            cols.append((rp - rm) / (2 * settings.fd_step))
+            e[p] = du_fd[p]
+            rp = residuals(targets, _means(predict(u + e)), scales)
+            rm = residuals(targets, _means(predict(u - e)), scales)
+            cols.append((rp - rm) / (2 * du_fd[p]))
         jac = np.stack(cols, axis=1)  # (K, P) d r / d u
         loss = 0.5 * float(r @ r)
         history.append({"iteration": it, "u": u.tolist(), "values": {k: float(v) for k, v in space.to_physical(u).items()},
-                        "loss": loss, "lambda": lam, "means": [m.tolist() for m in _means(targets, evals)],
+                        "loss": loss, "lambda": lam, "means": [m.tolist() for m in _means(evals)],
                         "wall_time": time.perf_counter() - t0, "runs": runs})
         if on_iteration is not None:
             on_iteration(history[-1])
@@ -163,7 +168,7 @@ def fit_joint(targets: Sequence[Target], space: ParameterSpace, start: Mapping[s
             du = -np.linalg.solve(jtj + lam * np.diag(np.maximum(np.diag(jtj), 1e-12)), g)
             du = np.clip(du, -settings.max_step, settings.max_step)
             trial = predict(u + du)
-            r_trial = residuals(targets, _means(targets, trial), scales)
+            r_trial = residuals(targets, _means(trial), scales)
             if 0.5 * float(r_trial @ r_trial) < loss:
                 u, evals, r, accepted = u + du, trial, r_trial, True
                 lam = max(lam / 3, 1e-6)
@@ -172,14 +177,15 @@ def fit_joint(targets: Sequence[Target], space: ParameterSpace, start: Mapping[s
         if not accepted:
             stop = f"no step lowered the loss after {settings.retries + 1} tries (lambda = {lam:.3g})"
             break
-        if np.max(np.abs(du)) < settings.tol_u:
+        if np.max(np.abs(du)) < settings.tol_u and lam < 1.0:  # a short step that was not just damped short
             stop = f"converged: |du| < {settings.tol_u}"
             break
-    # the final point, its Jacobian's covariance, and each experiment's information
+    # the final point; the covariance and information use the Jacobian of the last iteration
+    # (at the point the final step started from: the step is short there)
     loss = 0.5 * float(r @ r)
     history.append({"iteration": len(history), "u": u.tolist(),
                     "values": {k: float(v) for k, v in space.to_physical(u).items()}, "loss": loss, "lambda": lam,
-                    "means": [m.tolist() for m in _means(targets, evals)], "wall_time": time.perf_counter() - t0,
+                    "means": [m.tolist() for m in _means(evals)], "wall_time": time.perf_counter() - t0,
                     "runs": runs, "final": True})
     dp_du = space.jacobian_diag(u)
     jac_phys = jac / dp_du[None, :]
@@ -194,7 +200,7 @@ def fit_joint(targets: Sequence[Target], space: ParameterSpace, start: Mapping[s
                                                              for i, n in enumerate(space.names)},
                     covariance=cov, information=info, history=history, stop_reason=stop, runs=runs,
                     wall_time=time.perf_counter() - t0,
-                    predictions={t.name: m.tolist() for t, m in zip(targets, _means(targets, evals))})
+                    predictions={t.name: m.tolist() for t, m in zip(targets, _means(evals))})
 
 
 def write_history(path, fit: JointFit, targets: Sequence[Target], meta: Mapping = ()) -> None:

@@ -43,7 +43,7 @@ def test_joint_fit_recovers_known_parameters_and_the_analytic_covariance():
     ref_a, ref_b = np.mean(a.predict(SPACE.to_unconstrained(truth)).nu, 0), np.mean(b.predict(SPACE.to_unconstrained(truth)).nu, 0)
     sig_a, sig_b = np.array([0.01, 0.02]), np.array([0.05])
     targets = [Target("shear", a, ref_a, sig_a), Target("bed", b, ref_b, sig_b, weight=2.0)]
-    fit = fit_joint(targets, SPACE, {"mu": 0.8, "eps": 0.45}, JointSettings(max_iterations=20, fd_step=1e-3, tol_u=1e-7))
+    fit = fit_joint(targets, SPACE, {"mu": 0.8, "eps": 0.45}, JointSettings(max_iterations=20, fd_step=1e-4, tol_u=1e-7))
     assert fit.values["mu"] == pytest.approx(0.5, abs=1e-5) and fit.values["eps"] == pytest.approx(0.7, abs=1e-5)
     # analytic Jacobian in physical units at the truth, with the scales of the start
     sem = np.std(np.linspace(-0.01, 0.01, 3), ddof=1) / math.sqrt(3)
