@@ -8,8 +8,8 @@ design's mean bias with its 95 % Student-t interval, the paired comparison of A 
 (paired t-test), and, for the first ``--verify`` members, the same member run on its own
 through the ordinary host driver (``dem_jax.run``) beside its ensemble score.
 
-    python experiments/cutter_bias.py                 # 46 + 46 members, ~15 min on 2 cores
-    python experiments/cutter_bias.py --quick         # 6 + 6 small members, ~2 min
+    python experiments/cutter_bias.py                 # 46 + 46 members, about 25 min on 2 cores
+    python experiments/cutter_bias.py --quick         # 6 + 6 small members, about 4 min
     python experiments/cutter_bias.py --replot        # figures and report from the saved json
 
 Writes results/cutter/{cutter.json, report.md, scores.png, paired.png, snapshot_A.png,

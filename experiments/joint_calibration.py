@@ -12,7 +12,7 @@ References are made by our simulator at known (mu*, eps*) = (0.5, 0.7) two ways:
   recovery error then includes the two ensembles' noise; compare it with the fit's sigma).
 Each is fitted from two starts, each at least 0.2 away from the truth in both parameters.
 
-    python experiments/joint_calibration.py              # 6 members, 2 references x 2 starts
+    python experiments/joint_calibration.py              # 6 members, 2 references x 2 starts, ~35 min
     python experiments/joint_calibration.py --quick      # fewer members and iterations
 
 Writes results/joint/{joint.json, paths.png, history_<reference>_<start>.h5}.
