@@ -13,7 +13,7 @@ References are made by our simulator at known (mu*, eps*) = (0.5, 0.7) two ways:
 Each is fitted from two starts, each at least 0.2 away from the truth in both parameters.
 
     python experiments/joint_calibration.py              # 6 members, 2 references x 2 starts, ~35 min
-    python experiments/joint_calibration.py --quick      # fewer members and iterations
+    python experiments/joint_calibration.py --quick      # 3 members, 3 iterations, ~6 min: checks the pipeline, not a recovery
 
 Writes results/joint/{joint.json, paths.png, history_<reference>_<start>.h5}.
 """
