@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dem_jax.ensemble import stack_members
 from dem_jax.errors import CAPACITY_FIELDS, ErrorCode, SimulationError, describe
 from dem_jax.scenarios import shear_tester as st
 from dem_jax.simulate import grown_config, resize
@@ -199,4 +200,4 @@ def _resize_all(states, config):
     """Resize each member's contact slots to ``config`` (host loop over members)."""
     n = states.step.shape[0]
     members = [resize(jax.tree_util.tree_map(lambda a: a[i], states), config) for i in range(n)]
-    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *members)
+    return stack_members(members)

@@ -49,6 +49,11 @@ def pad(particles: Particles, n: int, park=(0.0, 0.0)) -> Particles:
     return particles.replace(**{k: grow(k, getattr(particles, k)) for k in particles.__dataclass_fields__})
 
 
+def stack_members(trees):
+    """Stack pytrees of one structure (particle sets, states) along a new leading member axis."""
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *trees)
+
+
 def stack(states, config: SimConfig):
     """Stack single SimStates (same N, walls and bodies shapes) into one ensemble state with
     the capacities of ``config`` (raised to what any member needs). Returns (state, config)."""
@@ -70,7 +75,7 @@ def stack(states, config: SimConfig):
     if need:
         config = config.replace(**{k: int(math.ceil(1.25 * v)) for k, v in need.items()})
         resized = [resize(s, config) for s in states]
-    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *resized), config
+    return stack_members(resized), config
 
 
 def member_sharding(n_members: int, devices=None):

@@ -140,6 +140,21 @@ class TrajectoryWriter:
         self.close()
 
 
+def _series(f) -> dict:
+    """{name: H5MD element group} of every time series in an open trajectory file."""
+    g = f["particles/all"]
+    series = {name: g[name] for name in ("position", "velocity", "force") if name in g}
+    for group in ("bodies", "walls"):
+        if f"observables/{group}" in f:
+            series.update({f"{group}/{name}": e for name, e in f[f"observables/{group}"].items()})
+    return series
+
+
+def _completed_frames(elements) -> int:
+    """The frames every series completed (a write cut short by a kill leaves some longer)."""
+    return min((min(e[k].shape[0] for k in ("step", "time", "value")) for e in elements), default=0)
+
+
 def read_trajectory(path) -> dict:
     """Read a trajectory written by :class:`TrajectoryWriter` into numpy arrays:
     {"step", "time", "position", ..., "radius", "mass", "species", "active", "box_edges",
@@ -158,12 +173,8 @@ def read_trajectory(path) -> dict:
         for name in ("radius", "mass", "species", "active"):
             out[name] = g[name][()]
         out["box_edges"] = g["box/edges"][()]
-        series = {name: g[name] for name in ("position", "velocity", "force") if name in g}
-        for group in ("bodies", "walls"):
-            if f"observables/{group}" in f:
-                series.update({f"{group}/{name}": e for name, e in f[f"observables/{group}"].items()})
-        # the frames every series completed (a write cut short by a kill leaves some longer)
-        frames = min((min(e[k].shape[0] for k in ("step", "time", "value")) for e in series.values()), default=0)
+        series = _series(f)
+        frames = _completed_frames(series.values())
         for name, e in series.items():
             out[name] = e["value"][:frames]
             out["step"], out["time"] = e["step"][:frames], e["time"][:frames]
@@ -182,8 +193,10 @@ def recover(path) -> int:
 
     from .io import atomic_path
 
-    frames = read_trajectory(path)["position"].shape[0]
     with h5py.File(path, "r", libver="latest", swmr=True) as src, atomic_path(path) as tmp:
+        if "h5md" not in src or "particles/all" not in src:
+            raise ValueError(f"{path}: not an H5MD trajectory (no h5md/ or particles/all/ group)")
+        frames = _completed_frames(_series(src).values())
         with h5py.File(tmp, "w") as dst:
             for k, v in src.attrs.items():
                 dst.attrs[k] = v

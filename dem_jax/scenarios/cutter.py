@@ -189,25 +189,25 @@ class Cutter:
     def n_steps(self) -> int:
         return int(math.ceil(self.duration / self.dt / self.record_every)) * self.record_every
 
+    @property
+    def tip_height(self) -> float:
+        """[m] how far below the edges the slot's straight inner faces begin (the inner bevel
+        of a symmetric tip; 0 for design A, whose edge lies on the inner face)."""
+        bevel, angle = DESIGNS[self.design]
+        return 0.0 if bevel == "outside" else 0.5 * self.blade_thickness / math.tan(math.radians(angle / 2))
+
     def blade_outline(self) -> np.ndarray:
         """(P, 2) [m] the bucket's outline in its own frame: slot axis +y, the edges at y = 0
         around x = 0, counter-clockwise."""
         w, t, depth = 0.5 * self.aperture, self.blade_thickness, self.slot_depth
         bevel, angle = DESIGNS[self.design]
-        if bevel == "outside":  # edge on the inner face, one 60 degree bevel outside
-            h = t / math.tan(math.radians(angle))
-            right = [(w + t, -h), (w, 0.0)]
+        if bevel == "outside":  # edge on the inner face, one bevel outside
+            right = [(w + t, -t / math.tan(math.radians(angle))), (w, 0.0)]
         else:  # edge on the centre line, both faces bevelled
-            h = 0.5 * t / math.tan(math.radians(angle / 2))
+            h = self.tip_height
             right = [(w + t, -h), (w + 0.5 * t, 0.0), (w, -h)]
         left = [(-x, y) for x, y in reversed(right)]
         return np.array([(-(w + t), -depth - t), (w + t, -depth - t), *right, (w, -depth), (-w, -depth), *left])
-
-    @property
-    def tip_height(self) -> float:
-        """[m] how far below the edges the slot's straight inner faces begin."""
-        pts = self.blade_outline()
-        return float(-min(y for x, y in pts if abs(abs(x) - 0.5 * self.aperture) < 1e-12 and y > -self.slot_depth))
 
     def to_world(self, local, ref) -> np.ndarray:
         c, s = math.cos(self.tilt), math.sin(self.tilt)
@@ -350,6 +350,7 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
     """
     import time
 
+    from ..ensemble import stack_members
     from ..errors import CAPACITY_FIELDS, ErrorCode, describe
     from ..simulate import grown_config, init_state
 
@@ -367,11 +368,12 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
         if not capacity:
             break
         worst = jax.tree_util.tree_map(lambda a: np.max(np.asarray(a)), state.diag).replace(flags=np.int32(capacity))
-        cfg = grown_config(cfg, describe(worst, cfg)[1])
+        needed = describe(worst, cfg)[1]
+        cfg = grown_config(cfg, needed)
         if progress:
-            print(f"  cutter {cutter.design}: {capacity!r}; again with {describe(worst, cfg)[1]}", flush=True)
+            print(f"  cutter {cutter.design}: {capacity!r}; again with room for {needed}", flush=True)
     rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
-    scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_particles(streams)), np.float64)
+    scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_members(streams)), np.float64)
     failed = {}
     for m in np.flatnonzero(flags):
         diag = jax.tree_util.tree_map(lambda a: a[m], state.diag)
@@ -411,6 +413,3 @@ def _run_schedule(cutter: Cutter, initial, params, cfg, devices, progress):
             break
     return state, records, flags, done, cfg
 
-
-def stack_particles(particles):
-    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *particles)

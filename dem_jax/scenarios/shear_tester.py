@@ -44,12 +44,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .. import generate
 from ..bodies import make_bodies
+from ..ensemble import stack_members
 from ..params import ContactParams, make_params
 from ..simulate import resize, rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
@@ -234,7 +234,7 @@ def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple
         max_wall_contacts=max(c.max_wall_contacts for _, c in preps),
     )
     states = [resize(s, config) for s, _ in preps]
-    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states), config
+    return stack_members(states), config
 
 
 def _progress(keys, desc):
