@@ -92,11 +92,12 @@ def _adaptive_step(state, params, config):
     return verlet_step(state, params, config)
 
 
-def _steps(state, params, config, n):
+def _steps(state, params, config, n, keep=None):
+    """n steps; with ``keep`` (see :func:`forget`) the derivatives forget before each step."""
     step = _adaptive_step if config.rebuild == "adaptive" else verlet_step
 
     def body(s, _):
-        return step(s, params, config), None
+        return step(forget(s, keep), params, config), None
 
     return jax.lax.scan(body, state, None, length=n)[0]
 
@@ -109,7 +110,11 @@ def forget(state, keep):
     outcome to a parameter then collects the parameter's effect over the last ~memory
     steps only, which bounds the exponential growth of tangents in a chaotic run (a
     truncated, bias-for-variance estimator; see :func:`rollout`'s ``gradient_memory``).
+    ``keep=None`` returns the state as it is (exact derivatives).
     """
+    if keep is None:
+        return state
+
     def one(x):
         if not jnp.issubdtype(x.dtype, jnp.inexact):
             return x
@@ -119,11 +124,9 @@ def forget(state, keep):
     return jax.tree_util.tree_map(one, state)
 
 
-def _with_memory(unit, steps_per_unit: int, memory):
-    if memory is None:
-        return unit
-    keep = math.exp(-steps_per_unit / float(memory))
-    return lambda s: unit(forget(s, keep))
+def _keep(steps: int, memory):
+    """The factor by which derivatives decay over ``steps`` steps with an e-folding memory."""
+    return None if memory is None else math.exp(-steps / float(memory))
 
 
 def _scan_units(unit, state, n_units: int, checkpoint: bool):
@@ -170,25 +173,31 @@ def rollout(
         (see :func:`_scan_units`); forward results are identical.
       gradient_memory: [steps] None (default): exact derivatives of the whole run. A number
         tau: derivatives (jvp, grad) forget the state's dependence on the parameters with an
-        e-folding time of tau steps (applied once per record unit, see :func:`forget`);
-        forward values are unchanged (to round-off, as for any other compiled variant). For chaotic runs, where exact tangents grow
-        exponentially with the horizon; it is biased: check it against finite differences
-        of an ensemble average (experiments/shear_gradient.py does).
+        e-folding time of tau steps (see :func:`forget`), applied before every step
+        (rebuild="adaptive") or every rebuild block (rebuild="fixed"), so that tangents
+        cannot grow for long between two forgettings; forward values are unchanged. For
+        chaotic runs, where exact tangents grow exponentially with the horizon; it is
+        biased: check it against finite differences of an ensemble average
+        (experiments/shear_gradient.py and experiments/tumbler_mixing.py do).
     Returns:
       (final state, records) with records stacked along a leading axis of
       n_steps // record_every (None without ``observe``).
     """
     obs = observe if observe is not None else (lambda s, p: None)
+    if gradient_memory is not None and not float(gradient_memory) > 0:
+        raise ValueError(f"gradient_memory={gradient_memory!r} must be a positive number of steps (or None: exact)")
     if config.rebuild == "adaptive":
         m = int(record_every or 1) if observe is not None else _divisor_near_sqrt(n_steps)
         if n_steps % m:
             raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
 
+        keep = _keep(1, gradient_memory)
+
         def unit(s):
-            s = _steps(s, params, config, m)
+            s = _steps(s, params, config, m, keep)
             return s, obs(s, params)
 
-        return _scan_units(_with_memory(unit, m, gradient_memory), state, n_steps // m, checkpoint)
+        return _scan_units(unit, state, n_steps // m, checkpoint)
 
     ns = config.rebuild_every
     if n_steps % ns:
@@ -197,18 +206,20 @@ def rollout(
     if n_steps % m:
         raise ValueError(f"n_steps={n_steps} must be a multiple of record_every={m}")
 
+    keep = _keep(ns, gradient_memory)
+
     def block(s):
-        return _steps(rebuild_state(s, config), params, config, ns)
+        return _steps(rebuild_state(forget(s, keep), config), params, config, ns)
 
     if m % ns == 0:  # a record every few rebuild blocks
         def unit(s):
             s = jax.lax.scan(lambda c, _: (block(c), None), s, None, length=m // ns)[0]
             return s, obs(s, params)
 
-        return _scan_units(_with_memory(unit, m, gradient_memory), state, n_steps // m, checkpoint)
+        return _scan_units(unit, state, n_steps // m, checkpoint)
     if ns % m == 0:  # several records inside each rebuild block
         def unit(s):
-            s = rebuild_state(s, config)
+            s = rebuild_state(forget(s, keep), config)
 
             def sub(c, _):
                 c = _steps(c, params, config, m)
@@ -216,7 +227,7 @@ def rollout(
 
             return jax.lax.scan(sub, s, None, length=ns // m)
 
-        state, rec = _scan_units(_with_memory(unit, ns, gradient_memory), state, n_steps // ns, checkpoint)
+        state, rec = _scan_units(unit, state, n_steps // ns, checkpoint)
         return state, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), rec)
     raise ValueError(f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}")
 

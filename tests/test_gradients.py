@@ -155,3 +155,43 @@ def test_gradient_hygiene_at_degenerate_points():
     for theta in ([0.5, 1.0], [0.0, 0.5], [0.5, 1.0 - 1e-12]):
         g = np.asarray(grad(jnp.asarray(theta)))
         assert np.all(np.isfinite(g)), theta
+
+
+@pytest.mark.parametrize("rebuild", ["adaptive", "fixed"])
+def test_gradient_memory_forgets_before_every_step_or_block(rebuild):
+    """A block sliding down an incline: once it slides, the exact tangent dv/dmu gains the same
+    -g cos dt every step. With a memory tau the tangent must be scaled by exp(-1/tau) before
+    every step (adaptive) or by exp(-5/tau) before every rebuild block of 5 steps (fixed),
+    not once per record (records here every 10 steps); forward values are unchanged."""
+    th, r, kn, tau, n, every = np.deg2rad(35.0), 1e-3, 1e5, 40.0, 400, 10
+    g = (9.81 * np.sin(th), -9.81 * np.cos(th))
+    probe = dj.make_discs([[0.0, r]], r)
+    parts = dj.make_discs([[0.0, r - float(probe.mass[0]) * 9.81 * np.cos(th) / kn]], r)
+    parts = parts.replace(inertia=parts.inertia * 1e12)  # no rolling
+    walls = dj.make_walls([[-0.1, 0.0]], [[0.5, 0.0]])
+    params = dj.make_params(kn=kn, mu=0.5, eps=0.5, gravity=g)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-0.1, -0.01), (0.5, 0.01), walls=walls,
+                         rebuild=rebuild, rebuild_every=5)
+    state = dj.init_state(parts, walls, params, cfg)
+
+    def speeds(mu, memory, record_every):
+        prm = params.replace(mu_wall=jnp.full_like(params.mu_wall, mu))
+        _, rec = dj.rollout(state, prm, cfg, n, observe=lambda s, p: s.particles.vel[0, 0],
+                            record_every=record_every, gradient_memory=memory)
+        return rec
+
+    v_exact, t_exact = jax.jvp(lambda m: speeds(m, None, 1), (0.5,), (1.0,))
+    v_mem, t_mem = jax.jvp(lambda m: speeds(m, tau, every), (0.5,), (1.0,))
+    np.testing.assert_array_equal(np.asarray(v_mem), np.asarray(v_exact)[every - 1::every])
+    gain = np.diff(np.concatenate([[0.0], np.asarray(t_exact)]))  # exact tangent gained in step k
+    assert np.all(gain[50:] < 0) and np.std(gain[50:]) < 1e-6 * abs(gain[50:].mean())  # sliding throughout
+    keep = [np.exp(-1 / tau) if rebuild == "adaptive" else (np.exp(-5 / tau) if k % 5 == 0 else 1.0) for k in range(n)]
+    t_mem = np.asarray(t_mem)
+    for j in range(6, len(t_mem) - 1):  # from record j (after step 10 (j + 1)) to record j + 1
+        t = t_mem[j]
+        for k in range(every * (j + 1), every * (j + 2)):
+            # velocity Verlet: half of a step's gain comes from the force stored in the state,
+            # which is forgotten with it
+            t = keep[k] * (t + gain[k] / 2) + gain[k] / 2
+        assert t_mem[j + 1] == pytest.approx(t, rel=1e-9)
+    assert abs(t_mem[-1]) < 0.5 * abs(t_exact[-1])  # the memory did shorten the tangent
