@@ -40,6 +40,13 @@ def normalised_sensitivity(outcome: Callable, point: dict, members: Sequence, h:
     outcome(params: dict, member) -> y > 0 (a float). point: {name: value > 0}. members: the
     ensemble (keys, particle sets...), at least 2. h: relative step (theta (1 +- h)).
     """
+    return normalised_sensitivities(lambda p, m: {"y": outcome(p, m)}, point, members, h, names, level)["y"]
+
+
+def normalised_sensitivities(outcome: Callable, point: dict, members: Sequence, h: float = 0.05,
+                             names: Sequence[str] = None, level: float = 0.95) -> dict:
+    """As :func:`normalised_sensitivity` for an outcome with several values from one run:
+    outcome(params, member) -> {outcome name: y > 0}. Returns {outcome name: Sensitivity}."""
     names = tuple(point if names is None else names)
     members = list(members)
     if len(members) < 2:
@@ -49,15 +56,19 @@ def normalised_sensitivity(outcome: Callable, point: dict, members: Sequence, h:
     bad = [n for n in names if not point.get(n, 0) > 0]
     if bad:
         raise ValueError(f"normalised_sensitivity: parameters {bad} must be in point and > 0 (a log derivative)")
-    values = np.zeros((len(members), len(names)))
+    values = {}  # outcome name -> (M, P)
     for j, name in enumerate(names):
         for i, m in enumerate(members):
             up = outcome({**point, name: point[name] * (1 + h)}, m)
             down = outcome({**point, name: point[name] * (1 - h)}, m)
-            if not (up > 0 and down > 0):
-                raise ValueError(f"normalised_sensitivity: the outcome must be > 0; got {up}, {down} for {name} on member {i}")
-            values[i, j] = (np.log(up) - np.log(down)) / (np.log1p(h) - np.log1p(-h))
-    return Sensitivity(dict(point), names, tuple(stats.summarize(values[:, j], level) for j in range(len(names))), values)
+            for key in up:
+                if not (up[key] > 0 and down[key] > 0):
+                    raise ValueError(f"normalised_sensitivity: the outcome must be > 0; got {key} = {up[key]}, "
+                                     f"{down[key]} for {name} on member {i}")
+                values.setdefault(key, np.zeros((len(members), len(names))))[i, j] = \
+                    (np.log(up[key]) - np.log(down[key])) / (np.log1p(h) - np.log1p(-h))
+    return {key: Sensitivity(dict(point), names, tuple(stats.summarize(v[:, j], level) for j in range(len(names))), v)
+            for key, v in values.items()}
 
 
 def plot_sensitivities(results: Sequence[Sensitivity], x_name: str, title: str = ""):

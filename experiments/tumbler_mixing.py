@@ -3,7 +3,12 @@ derivatives with respect to mu and eps by forward-mode AD (finite gradient memor
 against central finite differences of the ensemble mean.
 
     python experiments/tumbler_mixing.py                     # M = 4 beds, mu = 1, ~30 min on 2 cores
-    python experiments/tumbler_mixing.py --members 2 --revolutions 2 --memories 200
+    python experiments/tumbler_mixing.py --members 2 --revolutions 2 --memories 30
+    python experiments/tumbler_mixing.py --reuse-fd --memories 10 30 100   # new AD rows only
+
+Exact tangents grow like exp(t / 100 steps) in this drum (measured: x1e21 in 4 700 steps,
+float64), so memories above ~100 steps overflow in float32; shorter ones see little of the
+parameters' effect. The report compares every AD estimate with the ensemble finite differences.
 
 Writes results/tumbler/{tumbler.json, centroid.png}. Scalings: dem_jax/scenarios/tumbler.py.
 """
@@ -36,6 +41,20 @@ def ensemble_fit(tum, beds, cfgs, **params):
     return {k: float(v) for k, v in fit.items()}, runs, signal
 
 
+def reusable_fd(path, tumbler: dict, members: int, h: float):
+    """The finite differences of an earlier report, if it was made with the same settings."""
+    if not path.exists():
+        raise SystemExit(f"--reuse-fd: no earlier report at {path}; run without --reuse-fd first")
+    import json
+
+    old = json.loads(path.read_text())
+    same = old.get("tumbler") == tumbler and old.get("members") == members
+    if not same or old.get("fd", {}).get("h") != h or "mu" not in old["fd"]:
+        raise SystemExit(f"--reuse-fd: {path} was made with other settings (or has no finite differences); "
+                         "run without --reuse-fd")
+    return old["fd"]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--members", type=int, default=4)
@@ -45,11 +64,15 @@ def main():
                     help="friction (default 1.0: at the seed's 0.75 our 2-D bed slumps and T is ill-determined)")
     ap.add_argument("--eps", type=float, default=0.5)
     ap.add_argument("--h", type=float, default=0.1, help="finite-difference step in mu and eps")
-    ap.add_argument("--memories", nargs="*", default=["500"], help="[steps] gradient memories of the AD estimates")
+    ap.add_argument("--memories", nargs="*", default=["10", "30", "100"],
+                    help="[steps] gradient memories of the AD estimates ('exact': none)")
+    ap.add_argument("--reuse-fd", action="store_true",
+                    help="take the finite differences from an earlier report in --out made with the same settings")
     ap.add_argument("--out", default="results/tumbler")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     tum = tb.Tumbler.scaled(diameter=args.diameter, revolutions=args.revolutions, mu=args.mu, eps=args.eps)
+    earlier = reusable_fd(out / "tumbler.json", dataclasses.asdict(tum), args.members, args.h) if args.reuse_fd else None
     t0 = time.perf_counter()
     prepared = [tb.prepare(tum, jax.random.PRNGKey(i)) for i in range(args.members)]
     beds, cfgs = [b for b, _ in prepared], [c for _, c in prepared]
@@ -66,12 +89,17 @@ def main():
           f"members gamma {mean_sem([m['gamma'] for m in members])}, T {mean_sem([m['period'] for m in members])}  "
           f"({time.perf_counter() - t0:.0f} s)")
     write_json(out / "tumbler.json", report)
-    fd = {}
-    for name, value in (("mu", tum.mu), ("eps", tum.eps)):
-        up, _, _ = ensemble_fit(tum, beds, cfgs, **{name: value + args.h})
-        down, _, _ = ensemble_fit(tum, beds, cfgs, **{name: value - args.h})
+    fd = earlier or {}
+    for name, value in (("mu", tum.mu), ("eps", tum.eps)) if earlier is None else ():
+        up, runs_up, _ = ensemble_fit(tum, beds, cfgs, **{name: value + args.h})
+        down, runs_down, _ = ensemble_fit(tum, beds, cfgs, **{name: value - args.h})
         fd[name] = {k: (up[k] - down[k]) / (2 * args.h) for k in ("gamma", "period")}
-        print(f"FD d/d{name}: dgamma {fd[name]['gamma']:.3g}, dT {fd[name]['period']:.3g}  ({time.perf_counter() - t0:.0f} s)")
+        # the same difference member by member (each bed's own fit): its spread is the FD's noise
+        for k in ("gamma", "period"):
+            fd[name][k + "_members"] = mean_sem([(u["fit"][k] - d["fit"][k]) / (2 * args.h) for u, d in zip(runs_up, runs_down)])
+        print(f"FD d/d{name}: dgamma {fd[name]['gamma']:.3g} (members {fd[name]['gamma_members'][0]:.3g} +- "
+              f"{fd[name]['gamma_members'][1]:.2g}), dT {fd[name]['period']:.3g} (members {fd[name]['period_members'][0]:.3g} "
+              f"+- {fd[name]['period_members'][1]:.2g})  ({time.perf_counter() - t0:.0f} s)")
     report["fd"] = {"h": args.h, **fd}
     write_json(out / "tumbler.json", report)
     start = fits.initial_guess(runs[0]["t"], signal)
@@ -81,8 +109,9 @@ def main():
         jacs = [tb.outcome_jacobian(tum, b, c, gradient_memory=mem, start=start)[1] for b, c in zip(beds, cfgs)]
         ad = {k: {"dmu": mean_sem([j[k][0] for j in jacs]), "deps": mean_sem([j[k][1] for j in jacs])} for k in ("gamma", "period")}
         report["ad"][memory] = ad
-        print(f"AD memory {memory}: dgamma/dmu {ad['gamma']['dmu']}, dgamma/deps {ad['gamma']['deps']}, "
-              f"dT/dmu {ad['period']['dmu']}, dT/deps {ad['period']['deps']}  ({time.perf_counter() - t0:.0f} s)")
+        for k in ("gamma", "period"):
+            line = ", ".join(f"d/d{n}: {ad[k]['d' + n][0]:.3g} +- {ad[k]['d' + n][1]:.2g} (FD {fd[n][k]:.3g})" for n in ("mu", "eps"))
+            print(f"AD memory {memory}, {k}: {line}  ({time.perf_counter() - t0:.0f} s)")
         write_json(out / "tumbler.json", report)
     t = runs[0]["t"]
     model = np.asarray(fits.decaying_sinusoid(np.array([base["offset"], base["amplitude"], base["gamma"],

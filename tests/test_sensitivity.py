@@ -4,7 +4,7 @@ bands that cover them."""
 import numpy as np
 import pytest
 
-from calibration.sensitivity import normalised_sensitivity, plot_sensitivities
+from calibration.sensitivity import normalised_sensitivities, normalised_sensitivity, plot_sensitivities
 
 
 def outcome(p, member):
@@ -36,3 +36,18 @@ def test_bad_requests_are_refused():
         normalised_sensitivity(outcome, {"mu": 0.0, "eps": 0.3, "speed": 1.0}, members=[0, 1])
     with pytest.raises(ValueError, match="outcome must be > 0"):
         normalised_sensitivity(lambda p, m: -1.0, {"mu": 0.5}, members=[0, 1])
+
+
+def test_several_outcomes_of_one_run_share_its_calls():
+    calls = []
+
+    def two(p, member):
+        calls.append(member)
+        y = outcome(p, member)
+        return {"y": y, "y_squared": y * y}
+
+    res = normalised_sensitivities(two, {"mu": 0.75, "eps": 0.3, "speed": 0.8}, members=range(4), names=("mu", "eps"))
+    assert len(calls) == 4 * 2 * 2  # one call per member, parameter and direction
+    np.testing.assert_allclose(res["y_squared"].members, 2 * res["y"].members, rtol=1e-12)
+    single = normalised_sensitivity(outcome, {"mu": 0.75, "eps": 0.3, "speed": 0.8}, members=range(4), names=("mu", "eps"))
+    np.testing.assert_array_equal(single.members, res["y"].members)
