@@ -2,11 +2,11 @@
 derivatives with respect to mu and eps by forward-mode AD (finite gradient memory) checked
 against central finite differences of the ensemble mean.
 
-    python experiments/tumbler_mixing.py                     # M = 4 beds, mu = 1, ~30 min on 2 cores
+    python experiments/tumbler_mixing.py                     # M = 4 beds, mu = 1, ~50 min on 2 cores
     python experiments/tumbler_mixing.py --members 2 --revolutions 2 --memories 30
     python experiments/tumbler_mixing.py --reuse-fd --memories 10 30 100   # new AD rows only
 
-Exact tangents grow like exp(t / 100 steps) in this drum (measured: x1e21 in 4 700 steps,
+Exact tangents grow like exp(t / 100 steps) in this drum (measured: x1e22 in 4 700 steps,
 float64), so memories above ~100 steps overflow in float32; shorter ones see little of the
 parameters' effect. The report compares every AD estimate with the ensemble finite differences.
 
