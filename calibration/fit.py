@@ -109,21 +109,56 @@ def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings
     return rec
 
 
+@dataclasses.dataclass(frozen=True)
+class Secant:
+    """Central differences of the ensemble-mean nu at u over +-step along each axis of u:
+    jac (L, P) and its standard error se (L, P) from the members' paired differences, and
+    nu_sum (L,), the sum of the 2 P ensemble means it evaluated (for :func:`polish`)."""
+
+    u: np.ndarray
+    step: float
+    jac: np.ndarray
+    se: np.ndarray
+    nu_sum: np.ndarray
+
+
+def secant(model, u, step: float = 0.15) -> Secant:
+    """The :class:`Secant` at u (2 P evaluations of the ensemble)."""
+    u = np.asarray(u, float)
+    cols, ses, total = [], [], 0.0
+    for p in range(len(u)):
+        e = np.zeros(len(u))
+        e[p] = step
+        up, down = model.predict(u + e).nu, model.predict(u - e).nu  # (M, L), paired members
+        mean, se = members_mean((up - down) / (2 * step))
+        cols.append(mean)
+        ses.append(se)
+        total = total + up.mean(0) + down.mean(0)
+    return Secant(u, step, np.stack(cols, axis=1), np.stack(ses, axis=1), np.asarray(total))
+
+
 def fd_jacobian(model, u, step: float = 0.15) -> tuple:
     """(jac (L, P), se (L, P)): central differences of the ensemble-mean nu in u (2 P
     evaluations of the ensemble) and their standard errors from the members' paired
     differences. The secant over +-step (0.15 in u is about +-0.1 in mu) is what the
     covariance needs; the truncated-memory AD Jacobian is biased low (calibration.shear).
     A slope within 2 se of zero is indistinguishable from the chaotic scatter."""
-    cols, ses = [], []
-    for p in range(len(u)):
-        e = np.zeros(len(u))
-        e[p] = step
-        d = (model.predict(u + e).nu - model.predict(u - e).nu) / (2 * step)  # (M, L), paired members
-        mean, se = members_mean(d)
-        cols.append(mean)
-        ses.append(se)
-    return np.stack(cols, axis=1), np.stack(ses, axis=1)
+    s = secant(model, u, step)
+    return s.jac, s.se
+
+
+def polish(sec: Secant, centre_nu, ref: ReferenceData, scale) -> np.ndarray:
+    """The final estimate: one Gauss-Newton step on the local response surface that the
+    secant's evaluations define, u + du, du clipped to +-step (the surface's extent).
+
+    The surface is linear, nu(u + d) = nu_bar + jac d, with nu_bar the mean of the 2 P + 1
+    ensemble means (centre_nu (L,) at u and the 2 P of the secant), its least-squares
+    intercept for this symmetric design: it averages the chaotic jaggedness of the loss on
+    scales below the step, on which the lowest-loss iterate of the loop sits at random."""
+    nu_bar = (np.asarray(centre_nu) + sec.nu_sum) / (2 * len(sec.u) + 1)
+    a = sec.jac / scale[:, None]
+    du = np.linalg.lstsq(a, (ref.nu - nu_bar) / scale, rcond=None)[0]
+    return sec.u + np.clip(du, -sec.step, sec.step)
 
 
 def covariance(jac, scale) -> np.ndarray:
@@ -187,5 +222,5 @@ def start_scale(model, ref: ReferenceData, u) -> np.ndarray:
     return np.sqrt(ref.sigma**2 + sem**2), ev
 
 
-__all__ = ["FitSettings", "StartRecord", "fit_one", "fd_jacobian", "covariance", "sensitivity_report",
+__all__ = ["FitSettings", "StartRecord", "fit_one", "Secant", "secant", "fd_jacobian", "polish", "covariance", "sensitivity_report",
            "write_history", "start_scale", "chi2", "loss_gradient", "members_mean"]

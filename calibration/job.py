@@ -1,9 +1,10 @@
 """The main job: calibrate friction against shear-tester data (``dem-jax calibrate shear-tester``).
 
 Steps: read the reference; prepare an ensemble of samples (particle sets from keys 0..M-1);
-fit with Adam from each start (multi-start), keep the lowest loss; at the best point check
-the AD Jacobian against central differences of the ensemble mean, take the Gauss-Newton
-covariance from the finite-difference Jacobian (unbiased; the AD one has a finite memory),
+fit with Adam from each start (multi-start), keep the lowest-loss iterate; around it take
+central differences of the ensemble mean and polish the estimate by one Gauss-Newton step on
+the response surface they define (calibration.fit.polish; ``--no-polish`` keeps the iterate);
+take the Gauss-Newton covariance from the finite-difference Jacobian (unbiased; the AD one has a finite memory),
 and write a sensitivity report over every tester parameter. Outputs in ``out``:
 result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
 temporary name and renamed, result.json last, so an interrupted run leaves no result file.
@@ -44,6 +45,7 @@ class JobSettings:
     tester: st.ShearTester = st.ShearTester()
     seed: int = 0
     sensitivity: bool = True
+    polish: bool = True  # final Gauss-Newton step on the secant's response surface (fit.polish)
 
     @classmethod
     def quick(cls, fit=("mu",), starts=None) -> "JobSettings":
@@ -119,9 +121,18 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
             bar.close()
 
     best_rec = min(records, key=lambda r: min(r.loss))
-    u_best = best_rec.u[best_rec.best]
-    ev = best_rec.best_evaluation  # computed by the loop; not run again
-    jac_fd, jac_fd_se = fitting.fd_jacobian(model, u_best)
+    u_iterate = best_rec.u[best_rec.best]
+    ev_iterate = best_rec.best_evaluation  # computed by the loop; not run again
+    sec = fitting.secant(model, u_iterate)
+    jac_fd, jac_fd_se = sec.jac, sec.se
+    scale_iterate = np.sqrt(ref.sigma**2 + np.nan_to_num(ev_iterate.sem) ** 2)
+    loss_iterate, _ = fitting.chi2(ev_iterate.mean, ref, scale_iterate)
+    if settings.polish:  # the final estimate from the secant's response surface
+        u_best = fitting.polish(sec, ev_iterate.mean, ref, scale_iterate)
+        ev = model.predict(u_best)
+        log(f"polish: {_fmt(space.to_physical(u_iterate))} -> {_fmt(space.to_physical(u_best))}")
+    else:
+        u_best, ev = u_iterate, ev_iterate
     scale_best = np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem) ** 2)
     loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
     # Gauss-Newton covariance, inflated by the reduced chi-square when the model does not fit
@@ -152,7 +163,13 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         "loss": loss_best, "loss_definition": "1/2 sum ((nu - nu_ref) / s)^2, s^2 = sigma_ref^2 + sem^2",
         "reduced_chi2": chi2_red,
         "sigma_note": "Gauss-Newton from the finite-difference Jacobian, times sqrt(reduced_chi2) when that exceeds 1",
-        "jacobian_ad": ev.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(), "jacobian_fd_se": jac_fd_se.tolist(),
+        "best_iterate": {"values": {k: float(v) for k, v in space.to_physical(u_iterate).items()}, "loss": loss_iterate},
+        "polished": bool(settings.polish),
+        "estimate_note": ("one Gauss-Newton step from the lowest-loss iterate on the response surface of the "
+                          "finite-difference evaluations around it (calibration.fit.polish)") if settings.polish
+                         else "the lowest-loss iterate",
+        "jacobian_ad_at_best_iterate": ev_iterate.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
+        "jacobian_fd_se": jac_fd_se.tolist(),
         "iterations": int(sum(len(r.loss) for r in records)),
         "starts": [{"start": r.start, "best_loss": float(min(r.loss)), "iterations": len(r.loss),
                     "best": {k: float(v) for k, v in space.to_physical(r.u[r.best]).items()},
@@ -218,6 +235,9 @@ def summary(result: dict) -> str:
     lines = ["fitted:"]
     for n, fv in result["fitted"].items():
         lines.append(f"  {n} = {fv['value']:.3f} +- {fv['sigma']:.3f}")
+    if result.get("polished"):
+        it = result["best_iterate"]
+        lines.append(f"  (polished from the lowest-loss iterate {_fmt(it['values'])}, loss {it['loss']:.3g})")
     ref = result["reference"]
     lines.append("normal force [N]   nu reference      nu model")
     for i, load in enumerate(ref["normal_force_N"]):

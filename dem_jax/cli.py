@@ -50,6 +50,8 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2)")
     cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
     cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
+    cal.add_argument("--no-polish", action="store_true",
+                     help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
     plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.trajectory)")
     plo.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
@@ -125,7 +127,7 @@ def _calibrate(args) -> int:
             if set(s) != set(fit):
                 raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
         settings = job.JobSettings.quick(fit, args.start) if args.quick else job.JobSettings.full(fit, args.start)
-        changes = {"seed": args.seed}
+        changes = {"seed": args.seed, "polish": not args.no_polish}
         if args.members is not None:
             if args.members < 2:
                 raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")

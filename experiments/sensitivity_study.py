@@ -28,7 +28,6 @@ import pathlib
 import time
 
 import jax
-import numpy as np
 
 from calibration.sensitivity import normalised_sensitivities, plot_sensitivities
 from dem_jax import plot

@@ -71,3 +71,19 @@ def test_fd_jacobian_and_covariance_are_the_analytic_ones():
     assert rows[0]["sigma_alone"] == pytest.approx(np.sqrt(cov[0, 0]))
     flat = fitting.sensitivity_report(np.full((3, 1), 1e-4), np.full((3, 1), 1e-3), ["eps"], {"eps": 0.5}, scale)
     assert not flat[0]["significant"] and not flat[0]["identifiable"]
+
+
+def test_polish_steps_to_the_least_squares_optimum_of_the_response_surface():
+    model = LinearModel(A, B, OFFSETS)
+    space, ref, scale = model.space, reference(0.7), np.full(3, 0.01)
+    u_near = space.to_unconstrained({"mu": 0.76})
+    sec = fitting.secant(model, u_near, step=0.15)
+    u = fitting.polish(sec, model.predict(u_near).mean, ref, scale)
+    # nu is linear in mu, so one step on the secant's surface in u leaves only its curvature error
+    assert float(space.to_physical(u)["mu"]) == pytest.approx(0.7, abs=2e-3)
+    assert np.all(np.abs(u - u_near) <= 0.15 + 1e-12)
+    # far away the step is clipped to the surface's extent, towards the optimum
+    u_far = space.to_unconstrained({"mu": 1.5})
+    sec = fitting.secant(model, u_far, step=0.15)
+    u = fitting.polish(sec, model.predict(u_far).mean, ref, scale)
+    np.testing.assert_allclose(u, u_far - 0.15, rtol=0, atol=1e-12)
