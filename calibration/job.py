@@ -4,8 +4,8 @@ Steps: read the reference; prepare an ensemble of samples (particle sets from ke
 fit with Adam from each start (multi-start), keep the lowest-loss iterate; around it take
 central differences of the ensemble mean and polish the estimate by one Gauss-Newton step on
 the response surface they define (calibration.fit.polish; ``--no-polish`` keeps the iterate);
-take the Gauss-Newton covariance from the finite-difference Jacobian (unbiased; the AD one has a finite memory),
-and write a sensitivity report over every tester parameter. Outputs in ``out``:
+take the Gauss-Newton covariance from that finite-difference Jacobian (unbiased; the AD one
+has a finite memory), and write a sensitivity report over every tester parameter. Outputs in ``out``:
 result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
 temporary name and renamed, result.json last, so an interrupted run leaves no result file.
 """
