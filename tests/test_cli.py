@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from calibration import fit as fitting
+from calibration.transforms import ParameterSpace
 from dem_jax import cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -28,6 +29,12 @@ def test_quick_job_writes_every_file(quick_run, capsys):
     assert result["iterations"] >= 1 and result["simulator_calls"] > result["iterations"]
     assert result["wall_time_s"] > 0
     assert len(result["model_nu"]) == len(result["reference"]["nu"]) == 4
+    # the estimate is the polish of the lowest-loss iterate, within the secant's reach of it
+    best_start = min(result["starts"], key=lambda r: r["best_loss"])
+    assert result["polished"] and result["best_iterate"]["values"] == best_start["best"]
+    space = ParameterSpace.of(["mu"])
+    du = space.to_unconstrained({"mu": mu["value"]}) - space.to_unconstrained(result["best_iterate"]["values"])
+    assert np.all(np.abs(du) <= 0.15 + 1e-6)
     with h5py.File(out / "history.h5", "r") as f:
         loss = f["start_0/loss"][()]
         assert len(loss) == result["starts"][0]["iterations"]
