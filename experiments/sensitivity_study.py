@@ -1,15 +1,15 @@
 """Sensitivity studies with calibration.sensitivity (issue 7): normalised sensitivities
 d ln y / d ln theta with 95 % Student-t bands over an ensemble of particle sets.
 
-    python experiments/sensitivity_study.py mill      # power draw vs speed (seed Fig. 6a), ~15 min
-    python experiments/sensitivity_study.py tumbler   # gamma and T vs mu (seed Fig. 22a), ~25 min
+    python experiments/sensitivity_study.py mill --members 6   # power vs speed (seed Fig. 6a), 18 min
+    python experiments/sensitivity_study.py tumbler            # gamma and T vs mu (seed Fig. 22a), 13 min
     python experiments/sensitivity_study.py mill --speeds 0.8 --members 2   # a quick look
 
 Each member's sensitivity is a central difference theta (1 +- h) on the same particle set
 (common random numbers); h = 0.3 by default, a secant over +-30 %, because the runs are
 chaotic and a small step drowns in their noise (the mill's power moves by a few per cent over
 the seed's whole eps range). Writes results/sensitivity/{mill,tumbler}.json (after every
-point) and one figure per outcome.
+point) and one figure per outcome. (Times measured on 2 cores shared with another study.)
 
 Scalings, stated with the results:
 - mill: a 0.25 m mill (the seed's 5 m / 20) with the seed's ball sizes / 10 (20, 10, 7.5 mm;
