@@ -3,7 +3,9 @@
 Steps: read the reference; prepare an ensemble of samples (particle sets from keys 0..M-1);
 fit with Adam from each start (multi-start), keep the lowest-loss iterate; around it take
 central differences of the ensemble mean and polish the estimate by one Gauss-Newton step on
-the response surface they define (calibration.fit.polish; ``--no-polish`` keeps the iterate);
+the response surface they define (calibration.fit.polish; ``--no-polish`` keeps the iterate),
+with a larger ensemble for these last evaluations when ``refine_members`` is set (the loop's
+few samples find the neighbourhood, the many fix the estimate: their count sets its precision);
 take the Gauss-Newton covariance from that finite-difference Jacobian (unbiased; the AD one
 has a finite memory), and write a sensitivity report over every tester parameter. Outputs in ``out``:
 result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
@@ -46,6 +48,7 @@ class JobSettings:
     seed: int = 0
     sensitivity: bool = True
     polish: bool = True  # final Gauss-Newton step on the secant's response surface (fit.polish)
+    refine_members: int = 0  # > members: the secant, polish and covariance use this larger ensemble
 
     @classmethod
     def quick(cls, fit=("mu",), starts=None) -> "JobSettings":
@@ -85,13 +88,15 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         space.to_unconstrained(s)  # names and ranges checked before any simulation
     if settings.members < 2:
         raise ValueError(f"members={settings.members}: need at least 2 samples for an uncertainty")
+    if settings.refine_members and settings.refine_members <= settings.members:
+        raise ValueError(f"refine_members={settings.refine_members}: must exceed members={settings.members} "
+                         "(or be 0 for no refinement)")
     tester = _stage_loads(settings.tester, ref)
     log(f"reference {ref.path}: {len(ref.loads)} load states {list(ref.loads)} N")
     log(f"preparing {settings.members} samples of {tester.n_particles} discs "
         f"({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)")
-    keys = [jax.random.key(settings.seed + i) for i in range(settings.members)]
     fixed = {"eps": tester.eps} if "eps" not in space.names else {}
-    model = ShearModel(tester, keys, space, fixed=fixed, progress=progress)
+    model = ShearModel(tester, _keys(settings.seed, settings.members), space, fixed=fixed, progress=progress)
 
     bar = None
     total = settings.fit_settings.max_iterations * len(settings.starts)
@@ -122,14 +127,20 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
 
     best_rec = min(records, key=lambda r: min(r.loss))
     u_iterate = best_rec.u[best_rec.best]
-    ev_iterate = best_rec.best_evaluation  # computed by the loop; not run again
-    sec = fitting.secant(model, u_iterate)
+    ev_loop = ev_iterate = best_rec.best_evaluation  # computed by the loop; not run again
+    final = model  # the ensemble of the estimate and its uncertainty
+    if settings.refine_members:
+        log(f"refine: preparing {settings.refine_members} samples for the secant, polish and uncertainty")
+        final = ShearModel(tester, _keys(settings.seed, settings.refine_members), space, fixed=fixed,
+                           progress=progress)
+        ev_iterate = final.predict(u_iterate)
+    sec = fitting.secant(final, u_iterate)
     jac_fd, jac_fd_se = sec.jac, sec.se
     scale_iterate = np.sqrt(ref.sigma**2 + np.nan_to_num(ev_iterate.sem) ** 2)
     loss_iterate, _ = fitting.chi2(ev_iterate.mean, ref, scale_iterate)
     if settings.polish:  # the final estimate from the secant's response surface
         u_best = fitting.polish(sec, ev_iterate.mean, ref, scale_iterate)
-        ev = model.predict(u_best)
+        ev = final.predict(u_best)
         log(f"polish: {_fmt(space.to_physical(u_iterate))} -> {_fmt(space.to_physical(u_best))}")
     else:
         u_best, ev = u_iterate, ev_iterate
@@ -168,16 +179,20 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         "estimate_note": ("one Gauss-Newton step from the lowest-loss iterate on the response surface of the "
                           "finite-difference evaluations around it (calibration.fit.polish)") if settings.polish
                          else "the lowest-loss iterate",
-        "jacobian_ad_at_best_iterate": ev_iterate.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
+        "jacobian_ad_at_best_iterate": ev_loop.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
         "jacobian_fd_se": jac_fd_se.tolist(),
         "iterations": int(sum(len(r.loss) for r in records)),
         "starts": [{"start": r.start, "best_loss": float(min(r.loss)), "iterations": len(r.loss),
                     "best": {k: float(v) for k, v in space.to_physical(r.u[r.best]).items()},
                     "stop_reason": r.stop_reason} for r in records],
-        "simulator_calls": model.n_calls,
-        "adaptations": list(model.adaptations),
+        "simulator_calls": model.n_calls + (final.n_calls if final is not model else 0),
+        "adaptations": list(model.adaptations) + (list(final.adaptations) if final is not model else []),
         "wall_time_s": None,  # set once the figures are written
         "members": settings.members,
+        "refine_members": settings.refine_members or None,
+        "members_note": ("the fit loop and the sensitivity report use `members` samples; the secant, polish, "
+                         "model_nu and uncertainty use `refine_members`") if settings.refine_members
+                        else "every stage uses `members` samples",
         "gradient": {"mode": "forward (jacfwd)", "gradient_memory_steps": model.gradient_memory},
         "tester": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(tester).items()},
         "units": "forces in N on discs of length tester.depth; nu dimensionless",
@@ -187,6 +202,12 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     result["wall_time_s"] = time.perf_counter() - t0
     write_json(out / "result.json", result)
     return result
+
+
+def _keys(seed: int, n: int) -> list:
+    """The particle sets of an ensemble of n: keys seed .. seed + n - 1 (a larger ensemble
+    contains a smaller one's samples)."""
+    return [jax.random.key(seed + i) for i in range(n)]
 
 
 def _sensitivity(model: ShearModel, values: dict, scale) -> list:

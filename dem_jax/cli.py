@@ -1,7 +1,7 @@
 """The ``dem-jax`` command.
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
-                                 [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--iterations N]
+                                 [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
@@ -48,6 +48,9 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--start", type=_parse_start, action="append",
                      help="a start point, e.g. mu=0.4 (repeat for multi-start; default: two starts)")
     cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2)")
+    cal.add_argument("--refine-members", type=_positive_int,
+                     help="a larger ensemble (> --members) for the final secant, polish and uncertainty: "
+                          "their precision grows like its square root (default: none)")
     cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
     cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
     cal.add_argument("--no-polish", action="store_true",
@@ -132,6 +135,8 @@ def _calibrate(args) -> int:
             if args.members < 2:
                 raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")
             changes["members"] = args.members
+        if args.refine_members is not None:
+            changes["refine_members"] = args.refine_members
         if args.iterations is not None:
             changes["fit_settings"] = dataclasses.replace(settings.fit_settings, max_iterations=args.iterations)
         settings = dataclasses.replace(settings, **changes)

@@ -52,6 +52,7 @@ def test_quick_job_writes_every_file(quick_run, capsys):
         (["--fit", "eps", "--start", "eps=0.5"], "mu must be among the fitted parameters"),
         (["--reference", "missing.csv"], "no such file"),
         (["--members", "1"], "--members must be >= 2"),
+        (["--refine-members", "2"], "refine_members=2: must exceed members=2"),
         (["--start", "mu=-1"], "mu: value -1.0"),
         (["--start", "mu_wall=0.5"], "give a value for each fitted parameter"),
     ],
@@ -61,6 +62,21 @@ def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
     assert rc == 2
     assert needle in capsys.readouterr().err
     assert not (tmp_path / "result.json").exists()
+
+
+def test_refine_members_make_the_final_evaluations(tmp_path, capsys):
+    """--refine-members: the loop runs the small ensemble, the secant, polish and final
+    prediction the large one (counted run by run), and the model's sem comes from it."""
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--iterations", "2", "--refine-members", "3",
+                   "--out", str(tmp_path), "--no-progress"])
+    assert rc == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["members"] == 2 and result["refine_members"] == 3
+    iterations = result["iterations"]
+    # loop: 2 members for the start scale and per iteration, trace: 1 run;
+    # refine: 3 members at the iterate, at +-step and at the polished point
+    assert result["simulator_calls"] == 2 * (1 + iterations) + 1 + 3 * 4
+    assert np.isfinite(result["model_nu_sem"]).all() and result["fitted"]["mu"]["sigma"] > 0
 
 
 def test_argparse_refuses_nonsense(capsys):
