@@ -161,10 +161,72 @@ def polish(sec: Secant, centre_nu, ref: ReferenceData, scale) -> np.ndarray:
     return sec.u + np.clip(du, -sec.step, sec.step)
 
 
+def scale_of(ev: Evaluation, ref: ReferenceData) -> np.ndarray:
+    """s_k = sqrt(sigma_ref_k^2 + sem_k^2), the loss's per-point scale at an evaluation."""
+    return np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem, nan=0.0) ** 2)
+
+
+@dataclasses.dataclass
+class Polished:
+    """The outcome of :func:`polish_until_inside`: the estimate u and its evaluation ev, the
+    last secant (its Jacobian is taken within step / 3 of u), and the path of centres."""
+
+    u: np.ndarray
+    ev: Evaluation
+    secant: Secant
+    path: list
+
+
+def polish_until_inside(model, u, ev: Evaluation, ref: ReferenceData, max_steps: int = 3,
+                        step: float = 0.15) -> Polished:
+    """Repeat :func:`polish` from (u, ev), a secant around each new centre, until a step stays
+    well inside the surface (every |du| < step / 3) or after ``max_steps``. One step from a
+    centre 0.09 above the truth fell 0.05 short on the tester (nu(mu) is convex there, so the
+    secant's slope is steeper than the slope between the centre and the optimum); the next
+    steps, on surfaces around the new centres, close that. Cost: 2 P + 1 ensemble runs a step."""
+    path = [np.asarray(u, float)]
+    for _ in range(max_steps):
+        sec = secant(model, u, step)
+        u_new = polish(sec, ev.mean, ref, scale_of(ev, ref))
+        moved = float(np.max(np.abs(u_new - u)))
+        u, ev = u_new, model.predict(u_new)
+        path.append(u)
+        if moved < step / 3:
+            break
+    return Polished(u, ev, sec, path)
+
+
 def covariance(jac, scale) -> np.ndarray:
-    """Gauss-Newton covariance (J^T W J)^-1, W = diag(1 / scale^2); pinv when singular."""
+    """Gauss-Newton covariance (J^T W J)^-1, W = diag(1 / scale^2); pinv when singular.
+    Right when the errors of the load states are independent with variances scale^2."""
     a = jac / scale[:, None]
     return np.linalg.pinv(a.T @ a)
+
+
+def error_covariance(members_nu, ref_sigma) -> np.ndarray:
+    """(L, L) covariance of nu_model - nu_ref: the ensemble mean's (the members' sample
+    covariance / M) plus the reference's, sigma_ref with the members' correlation between
+    load states. One sample carries its packing from load state to state, so its nu are
+    correlated (measured: 6 - 96 samples of the tester); the reference file gives sigmas only,
+    and a physical test runs its load states on one sample too, so it gets the same
+    correlation. members_nu (M, L), M >= 2; ref_sigma (L,)."""
+    x = np.asarray(members_nu, float)
+    c_model = np.atleast_2d(np.cov(x, rowvar=False)) / x.shape[0]
+    sd = np.sqrt(np.diag(c_model))
+    corr = np.where(np.outer(sd, sd) > 0, c_model / np.where(sd > 0, np.outer(sd, sd), 1.0), 0.0)
+    np.fill_diagonal(corr, 1.0)
+    sigma = np.asarray(ref_sigma, float)
+    return c_model + corr * np.outer(sigma, sigma)
+
+
+def sandwich_covariance(jac, scale, error_cov) -> np.ndarray:
+    """Covariance of the weighted least-squares estimate (weights 1 / scale^2, Jacobian jac
+    (L, P)) when the errors have covariance error_cov (L, L): G C G^T with
+    G = (J^T W J)^-1 J^T W. Equals :func:`covariance` when error_cov = diag(scale^2); with
+    positively correlated load states it is larger (the states do not average out)."""
+    w = 1.0 / np.asarray(scale, float) ** 2
+    g = covariance(jac, scale) @ (np.asarray(jac).T * w)
+    return g @ np.asarray(error_cov) @ g.T
 
 
 def sensitivity_report(jac_phys, se_phys, names, values, scale) -> list:
@@ -218,9 +280,9 @@ def write_history(path, records: Sequence[StartRecord], names, ref: ReferenceDat
 def start_scale(model, ref: ReferenceData, u) -> np.ndarray:
     """s_k = sqrt(sigma_ref^2 + sem_k^2) from one forward evaluation at u."""
     ev = model.predict(u)
-    sem = np.nan_to_num(ev.sem, nan=0.0)
-    return np.sqrt(ref.sigma**2 + sem**2), ev
+    return scale_of(ev, ref), ev
 
 
-__all__ = ["FitSettings", "StartRecord", "fit_one", "Secant", "secant", "fd_jacobian", "polish", "covariance", "sensitivity_report",
-           "write_history", "start_scale", "chi2", "loss_gradient", "members_mean"]
+__all__ = ["FitSettings", "StartRecord", "fit_one", "Secant", "secant", "fd_jacobian", "polish", "Polished",
+           "polish_until_inside", "scale_of", "covariance", "error_covariance", "sandwich_covariance",
+           "sensitivity_report", "write_history", "start_scale", "chi2", "loss_gradient", "members_mean"]

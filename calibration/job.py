@@ -2,12 +2,13 @@
 
 Steps: read the reference; prepare an ensemble of samples (particle sets from keys 0..M-1);
 fit with Adam from each start (multi-start), keep the lowest-loss iterate; around it take
-central differences of the ensemble mean and polish the estimate by one Gauss-Newton step on
-the response surface they define (calibration.fit.polish; ``--no-polish`` keeps the iterate),
-with a larger ensemble for these last evaluations when ``refine_members`` is set (the loop's
-few samples find the neighbourhood, the many fix the estimate: their count sets its precision);
-take the Gauss-Newton covariance from that finite-difference Jacobian (unbiased; the AD one
-has a finite memory), and write a sensitivity report over every tester parameter. Outputs in ``out``:
+central differences of the ensemble mean and polish the estimate by Gauss-Newton steps on
+the response surfaces they define, until a step stays well inside its surface
+(calibration.fit.polish_until_inside; ``--no-polish`` keeps the iterate), with a larger
+ensemble for these last evaluations when ``refine_members`` is set (the loop's few samples
+find the neighbourhood, the many fix the estimate: their count sets its precision); take
+the sandwich covariance from the last finite-difference Jacobian (unbiased; the AD one has a
+finite memory) and the load states' correlated errors, and write a sensitivity report over every tester parameter. Outputs in ``out``:
 result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
 temporary name and renamed, result.json last, so an interrupted run leaves no result file.
 """
@@ -47,7 +48,8 @@ class JobSettings:
     tester: st.ShearTester = st.ShearTester()
     seed: int = 0
     sensitivity: bool = True
-    polish: bool = True  # final Gauss-Newton step on the secant's response surface (fit.polish)
+    polish: bool = True  # final Gauss-Newton steps on the secants' response surfaces (fit.polish_until_inside)
+    polish_steps: int = 3  # at most
     refine_members: int = 0  # > members: the secant, polish and covariance use this larger ensemble
 
     @classmethod
@@ -88,6 +90,8 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         space.to_unconstrained(s)  # names and ranges checked before any simulation
     if settings.members < 2:
         raise ValueError(f"members={settings.members}: need at least 2 samples for an uncertainty")
+    if settings.polish_steps < 1:
+        raise ValueError(f"polish_steps={settings.polish_steps}: must be >= 1 (or polish=False)")
     if settings.refine_members and settings.refine_members <= settings.members:
         raise ValueError(f"refine_members={settings.refine_members}: must exceed members={settings.members} "
                          "(or be 0 for no refinement)")
@@ -134,27 +138,32 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         final = ShearModel(tester, _keys(settings.seed, settings.refine_members), space, fixed=fixed,
                            progress=progress)
         ev_iterate = final.predict(u_iterate)
-    sec = fitting.secant(final, u_iterate)
-    jac_fd, jac_fd_se = sec.jac, sec.se
-    scale_iterate = np.sqrt(ref.sigma**2 + np.nan_to_num(ev_iterate.sem) ** 2)
+    scale_iterate = fitting.scale_of(ev_iterate, ref)
     loss_iterate, _ = fitting.chi2(ev_iterate.mean, ref, scale_iterate)
-    if settings.polish:  # the final estimate from the secant's response surface
-        u_best = fitting.polish(sec, ev_iterate.mean, ref, scale_iterate)
-        ev = final.predict(u_best)
-        log(f"polish: {_fmt(space.to_physical(u_iterate))} -> {_fmt(space.to_physical(u_best))}")
+    if settings.polish:  # the final estimate from the secants' response surfaces
+        pol = fitting.polish_until_inside(final, u_iterate, ev_iterate, ref, max_steps=settings.polish_steps)
+        u_best, ev, sec, path = pol.u, pol.ev, pol.secant, pol.path
+        log("polish: " + " -> ".join(_fmt(space.to_physical(u)) for u in path))
     else:
-        u_best, ev = u_iterate, ev_iterate
-    scale_best = np.sqrt(ref.sigma**2 + np.nan_to_num(ev.sem) ** 2)
+        sec = fitting.secant(final, u_iterate)
+        u_best, ev, path = u_iterate, ev_iterate, [u_iterate]
+    jac_fd, jac_fd_se = sec.jac, sec.se
+    scale_best = fitting.scale_of(ev, ref)
     loss_best, _ = fitting.chi2(ev.mean, ref, scale_best)
-    # Gauss-Newton covariance, inflated by the reduced chi-square when the model does not fit
+    # Sandwich covariance of the estimate from the load states' correlated errors (model
+    # ensemble and reference), inflated by the reduced chi-square when the model does not fit
     # the data within their uncertainties (Birge ratio)
     dof = max(1, len(ref.loads) - len(space))
     chi2_red = 2 * loss_best / dof
-    cov_u = fitting.covariance(jac_fd, scale_best) * max(1.0, chi2_red)
+    cov_u = fitting.sandwich_covariance(jac_fd, scale_best, fitting.error_covariance(ev.nu, ref.sigma))
+    cov_u = cov_u * max(1.0, chi2_red)
+    cov_u_independent = fitting.covariance(jac_fd, scale_best) * max(1.0, chi2_red)
     dpdu = space.jacobian_diag(u_best)
     cov_p = cov_u * np.outer(dpdu, dpdu)
     values = {k: float(v) for k, v in space.to_physical(u_best).items()}
     sigmas = {n: float(math.sqrt(max(cov_p[i, i], 0.0))) for i, n in enumerate(space.names)}
+    sigmas_independent = {n: float(math.sqrt(max(cov_u_independent[i, i], 0.0)) * abs(dpdu[i]))
+                          for i, n in enumerate(space.names)}
 
     sensitivity = None
     if settings.sensitivity:
@@ -173,11 +182,17 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
         "model_nu": ev.mean.tolist(), "model_nu_sem": ev.sem.tolist(),
         "loss": loss_best, "loss_definition": "1/2 sum ((nu - nu_ref) / s)^2, s^2 = sigma_ref^2 + sem^2",
         "reduced_chi2": chi2_red,
-        "sigma_note": "Gauss-Newton from the finite-difference Jacobian, times sqrt(reduced_chi2) when that exceeds 1",
+        "sigma_note": ("sandwich covariance of the weighted least-squares estimate from the finite-difference "
+                       "Jacobian and the load states' error covariance (calibration.fit.error_covariance: the "
+                       "ensemble's, with its correlation between load states, plus the reference's), times "
+                       "sqrt(reduced_chi2) when that exceeds 1"),
+        "sigma_if_independent": sigmas_independent,
         "best_iterate": {"values": {k: float(v) for k, v in space.to_physical(u_iterate).items()}, "loss": loss_iterate},
         "polished": bool(settings.polish),
-        "estimate_note": ("one Gauss-Newton step from the lowest-loss iterate on the response surface of the "
-                          "finite-difference evaluations around it (calibration.fit.polish)") if settings.polish
+        "polish_path": [{k: float(v) for k, v in space.to_physical(u).items()} for u in path],
+        "estimate_note": ("Gauss-Newton steps from the lowest-loss iterate, each on the response surface of the "
+                          "finite-difference evaluations around the current centre, until a step stays within a "
+                          "third of the surface (calibration.fit.polish_until_inside)") if settings.polish
                          else "the lowest-loss iterate",
         "jacobian_ad_at_best_iterate": ev_loop.jac_mean.tolist(), "jacobian_fd": jac_fd.tolist(),
         "jacobian_fd_se": jac_fd_se.tolist(),
@@ -258,7 +273,9 @@ def summary(result: dict) -> str:
         lines.append(f"  {n} = {fv['value']:.3f} +- {fv['sigma']:.3f}")
     if result.get("polished"):
         it = result["best_iterate"]
-        lines.append(f"  (polished from the lowest-loss iterate {_fmt(it['values'])}, loss {it['loss']:.3g})")
+        steps = len(result.get("polish_path", [None, None])) - 1
+        lines.append(f"  (polished in {steps} Gauss-Newton step{'s' if steps != 1 else ''} from the lowest-loss "
+                     f"iterate {_fmt(it['values'])}, loss {it['loss']:.3g})")
     ref = result["reference"]
     lines.append("normal force [N]   nu reference      nu model")
     for i, load in enumerate(ref["normal_force_N"]):

@@ -1,8 +1,8 @@
 """Make the synthetic shear-tester reference: our own simulator at known parameters, with
 particle sets (keys 1000 ...) other than those the calibration simulates (keys 0 ...).
 
-    python experiments/make_shear_reference.py            # 24 samples, ~3 min on 2 cores
-    python experiments/make_shear_reference.py --mu 0.7 --members 24 --out calibration/data/shear_synthetic.csv
+    python experiments/make_shear_reference.py            # the shipped file: 96 samples, 8 min on 2 cores
+    python experiments/make_shear_reference.py --mu 0.9 --members 24 --out my_reference.csv
 
 nu_sigma is the standard error of the ensemble mean over the samples.
 """
@@ -26,9 +26,9 @@ from dem_jax.scenarios import shear_tester as st
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--mu", type=float, default=0.7, help="true friction (particle and wall, tied)")
-    ap.add_argument("--members", type=int, default=24)
+    ap.add_argument("--members", type=int, default=96)
     ap.add_argument("--first-key", type=int, default=1000)
-    ap.add_argument("--batch", type=int, default=8, help="samples per vmapped batch")
+    ap.add_argument("--batch", type=int, default=24, help="samples per vmapped batch")
     ap.add_argument("--out", default=str(SYNTHETIC_REFERENCE))
     args = ap.parse_args()
     tester = st.ShearTester()

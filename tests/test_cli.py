@@ -29,12 +29,15 @@ def test_quick_job_writes_every_file(quick_run, capsys):
     assert result["iterations"] >= 1 and result["simulator_calls"] > result["iterations"]
     assert result["wall_time_s"] > 0
     assert len(result["model_nu"]) == len(result["reference"]["nu"]) == 4
-    # the estimate is the polish of the lowest-loss iterate, within the secant's reach of it
+    # the estimate is the polish of the lowest-loss iterate: each step within the secant's reach
     best_start = min(result["starts"], key=lambda r: r["best_loss"])
     assert result["polished"] and result["best_iterate"]["values"] == best_start["best"]
+    path = result["polish_path"]
+    assert path[0] == best_start["best"] and path[-1]["mu"] == pytest.approx(mu["value"]) and 2 <= len(path) <= 4
     space = ParameterSpace.of(["mu"])
-    du = space.to_unconstrained({"mu": mu["value"]}) - space.to_unconstrained(result["best_iterate"]["values"])
-    assert np.all(np.abs(du) <= 0.15 + 1e-6)
+    u = np.array([space.to_unconstrained(p) for p in path])
+    assert np.all(np.abs(np.diff(u, axis=0)) <= 0.15 + 1e-6)
+    assert result["sigma_if_independent"]["mu"] > 0
     with h5py.File(out / "history.h5", "r") as f:
         loss = f["start_0/loss"][()]
         assert len(loss) == result["starts"][0]["iterations"]
@@ -74,8 +77,9 @@ def test_refine_members_make_the_final_evaluations(tmp_path, capsys):
     assert result["members"] == 2 and result["refine_members"] == 3
     iterations = result["iterations"]
     # loop: 2 members for the start scale and per iteration, trace: 1 run;
-    # refine: 3 members at the iterate, at +-step and at the polished point
-    assert result["simulator_calls"] == 2 * (1 + iterations) + 1 + 3 * 4
+    # refine: 3 members at the iterate, then at +-step and the new centre per polish step
+    steps = len(result["polish_path"]) - 1
+    assert result["simulator_calls"] == 2 * (1 + iterations) + 1 + 3 * (1 + 3 * steps)
     assert np.isfinite(result["model_nu_sem"]).all() and result["fitted"]["mu"]["sigma"] > 0
 
 

@@ -87,3 +87,58 @@ def test_polish_steps_to_the_least_squares_optimum_of_the_response_surface():
     sec = fitting.secant(model, u_far, step=0.15)
     u = fitting.polish(sec, model.predict(u_far).mean, ref, scale)
     np.testing.assert_allclose(u, u_far - 0.15, rtol=0, atol=1e-12)
+
+
+def test_sandwich_covariance_is_the_gauss_newton_one_for_independent_errors():
+    scale = np.array([0.01, 0.02, 0.04])
+    jac = np.stack([B, A], axis=1)
+    np.testing.assert_allclose(fitting.sandwich_covariance(jac, scale, np.diag(scale**2)),
+                               fitting.covariance(jac, scale), rtol=1e-10)
+
+
+def test_sandwich_sigma_is_the_spread_of_estimates_with_correlated_load_states():
+    """An error that a sample carries through all its load states does not average out over
+    them: over many synthetic calibrations of the linear model (the model's ensemble and the
+    reference both with correlation 0.8 between load states) the spread of the weighted
+    least-squares estimate is the sandwich sigma; the independent-errors sigma is too small."""
+    rng = np.random.default_rng(0)
+    mu_true, m, rho = 0.7, 8, 0.8
+    sd = np.array([0.05, 0.08, 0.1])
+    corr = rho + (1 - rho) * np.eye(3)
+    sigma_ref = sd / np.sqrt(24)
+    estimates, sandwich, independent = [], [], []
+    for _ in range(400):
+        members = A + B * mu_true + rng.multivariate_normal(np.zeros(3), corr * np.outer(sd, sd), m)
+        ref_nu = A + B * mu_true + rng.multivariate_normal(np.zeros(3), corr * np.outer(sigma_ref, sigma_ref))
+        scale = np.sqrt(sigma_ref**2 + members.var(0, ddof=1) / m)
+        # the model is nu(mu) = members.mean(0) + B (mu - mu_true): one least-squares step
+        estimates.append(mu_true + np.linalg.lstsq((B / scale)[:, None], (ref_nu - members.mean(0)) / scale,
+                                                   rcond=None)[0][0])
+        c = fitting.error_covariance(members, sigma_ref)
+        sandwich.append(fitting.sandwich_covariance(B[:, None], scale, c)[0, 0])
+        independent.append(fitting.covariance(B[:, None], scale)[0, 0])
+    spread = np.std(estimates)
+    assert np.sqrt(np.mean(sandwich)) == pytest.approx(spread, rel=0.15)
+    assert np.sqrt(np.mean(independent)) < 0.75 * spread
+
+
+def test_polish_until_inside_walks_a_convex_response_to_its_optimum():
+    """nu convex in mu: one secant step from above falls short; the repeated steps arrive."""
+
+    class Convex(LinearModel):
+        def _nu(self, u):
+            mu = float(self.space.to_physical(np.asarray(u))["mu"])
+            return self.a + self.b * mu + 2.0 * (mu - 0.5) ** 2 + self.offsets[:, None], mu
+
+    model = Convex(A, B, OFFSETS)
+    space = model.space
+    truth = A + B * 0.7 + 2.0 * 0.2**2
+    ref = ReferenceData((300.0, 200.0, 100.0), truth, np.full(3, 0.01), {})
+    u0 = space.to_unconstrained({"mu": 0.85})
+    one = fitting.polish(fitting.secant(model, u0), model.predict(u0).mean, ref, np.full(3, 0.01))
+    pol = fitting.polish_until_inside(model, u0, model.predict(u0), ref, max_steps=5)
+    err_one = abs(float(space.to_physical(one)["mu"]) - 0.7)
+    err = abs(float(space.to_physical(pol.u)["mu"]) - 0.7)
+    assert err_one > 0.01 and err < 0.2 * err_one
+    assert 2 < len(pol.path) <= 6 and np.allclose(pol.path[0], u0) and np.allclose(pol.path[-1], pol.u)
+    assert np.allclose(pol.secant.u, pol.path[-2])  # the Jacobian of the last surface
