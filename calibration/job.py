@@ -8,7 +8,8 @@ the response surfaces they define, until a step stays well inside its surface
 ensemble for these last evaluations when ``refine_members`` is set (the loop's few samples
 find the neighbourhood, the many fix the estimate: their count sets its precision); take
 the sandwich covariance from the last finite-difference Jacobian (unbiased; the AD one has a
-finite memory) and the load states' correlated errors, and write a sensitivity report over every tester parameter. Outputs in ``out``:
+finite memory) and the load states' correlated errors, and write a sensitivity report over
+every tester parameter. Outputs in ``out``:
 result.json, history.h5, fit.png, convergence.png, shear_trace.png; each is written to a
 temporary name and renamed, result.json last, so an interrupted run leaves no result file.
 """
@@ -155,15 +156,15 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     # the data within their uncertainties (Birge ratio)
     dof = max(1, len(ref.loads) - len(space))
     chi2_red = 2 * loss_best / dof
-    cov_u = fitting.sandwich_covariance(jac_fd, scale_best, fitting.error_covariance(ev.nu, ref.sigma))
-    cov_u = cov_u * max(1.0, chi2_red)
-    cov_u_independent = fitting.covariance(jac_fd, scale_best) * max(1.0, chi2_red)
     dpdu = space.jacobian_diag(u_best)
-    cov_p = cov_u * np.outer(dpdu, dpdu)
+
+    def sigmas_of(cov_u):  # physical 1-sigma per parameter
+        cov_p = cov_u * max(1.0, chi2_red) * np.outer(dpdu, dpdu)
+        return {n: float(math.sqrt(max(cov_p[i, i], 0.0))) for i, n in enumerate(space.names)}
+
+    sigmas = sigmas_of(fitting.sandwich_covariance(jac_fd, scale_best, fitting.error_covariance(ev.nu, ref.sigma)))
+    sigmas_independent = sigmas_of(fitting.covariance(jac_fd, scale_best))
     values = {k: float(v) for k, v in space.to_physical(u_best).items()}
-    sigmas = {n: float(math.sqrt(max(cov_p[i, i], 0.0))) for i, n in enumerate(space.names)}
-    sigmas_independent = {n: float(math.sqrt(max(cov_u_independent[i, i], 0.0)) * abs(dpdu[i]))
-                          for i, n in enumerate(space.names)}
 
     sensitivity = None
     if settings.sensitivity:
