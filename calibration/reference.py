@@ -33,7 +33,8 @@ from dem_jax.io import atomic_path
 COLUMNS = {"normal_force": {"N": 1.0, "kN": 1000.0}, "nu": {"-": 1.0, "1": 1.0}, "nu_sigma": {"-": 1.0, "1": 1.0}}
 DATA_DIR = Path(__file__).parent / "data"
 SEED_REFERENCE = DATA_DIR / "shear_seed.csv"
-SYNTHETIC_REFERENCE = DATA_DIR / "shear_synthetic.csv"
+SYNTHETIC_REFERENCE = DATA_DIR / "shear_synthetic.csv"  # mu = 0.7, 96 particle sets
+SYNTHETIC_REFERENCE_MU09 = DATA_DIR / "shear_synthetic_mu09.csv"  # mu = 0.9, 144 sets: nu is steeper there
 
 
 class ReferenceError(ValueError):

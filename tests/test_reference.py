@@ -6,6 +6,7 @@ import pytest
 from calibration.reference import (
     SEED_REFERENCE,
     SYNTHETIC_REFERENCE,
+    SYNTHETIC_REFERENCE_MU09,
     ReferenceData,
     ReferenceError,
     load_reference,
@@ -25,9 +26,10 @@ def test_shipped_references_load():
     seed = load_reference(SEED_REFERENCE)
     assert seed.loads == (400.0, 300.0, 200.0, 100.0)
     np.testing.assert_allclose(seed.nu, [0.51, 0.54, 0.73, 0.78])
-    synth = load_reference(SYNTHETIC_REFERENCE)
-    assert "true_mu" in synth.meta and len(synth.loads) == 4
-    assert np.all(synth.sigma > 0)
+    for path, mu in ((SYNTHETIC_REFERENCE, 0.7), (SYNTHETIC_REFERENCE_MU09, 0.9)):
+        synth = load_reference(path)
+        assert float(synth.meta["true_mu"]) == mu and synth.loads == seed.loads
+        assert np.all(synth.sigma > 0)
 
 
 def test_units_are_converted_and_metadata_read(tmp_path):
