@@ -1,5 +1,6 @@
 """Fitting loops: Adam (optax) in the unconstrained space, stopping rules, multi-start,
-an HDF5 history, uncertainty from the Gauss-Newton covariance, and a sensitivity report.
+an HDF5 history, the secant polish of the estimate, its uncertainty (Gauss-Newton, or the
+sandwich covariance for correlated load states), and a sensitivity report.
 
 Loss (chi-square with per-point uncertainties):
   L(u) = 1/2 sum_k ((nu_k(u) - nu_ref_k) / s_k)^2,  s_k^2 = sigma_ref_k^2 + sem_k^2
@@ -207,7 +208,8 @@ def error_covariance(members_nu, ref_sigma) -> np.ndarray:
     """(L, L) covariance of nu_model - nu_ref: the ensemble mean's (the members' sample
     covariance / M) plus the reference's, sigma_ref with the members' correlation between
     load states. One sample carries its packing from load state to state, so its nu are
-    correlated (measured: 6 - 96 samples of the tester); the reference file gives sigmas only,
+    correlated (mean pairwise correlation 0.2 - 0.4 over 24 samples of the tester,
+    experiments/shear_nu_scan.py); the reference file gives sigmas only,
     and a physical test runs its load states on one sample too, so it gets the same
     correlation. members_nu (M, L), M >= 2; ref_sigma (L,)."""
     x = np.asarray(members_nu, float)
