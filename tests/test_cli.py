@@ -68,8 +68,8 @@ def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
 
 
 def test_refine_members_make_the_final_evaluations(tmp_path, capsys):
-    """--refine-members: the loop runs the small ensemble, the secant, polish and final
-    prediction the large one (counted run by run), and the model's sem comes from it."""
+    """--refine-members: the loop runs the small ensemble, the secants, polish steps and
+    final prediction the large one (counted run by run)."""
     rc = cli.main(["calibrate", "shear-tester", "--quick", "--iterations", "2", "--refine-members", "3",
                    "--out", str(tmp_path), "--no-progress"])
     assert rc == 0
