@@ -10,7 +10,7 @@ each side (calibration.fit.sandwich_covariance), so that a fit with M_loop model
 against a reference of M_ref samples reaches sigma_1 * sqrt(1 / M_loop + 1 / M_ref).
 Writes results/shear_nu_scan.{json,png}.
 
-    python experiments/shear_nu_scan.py            # 24 sets, mu 0.4 .. 1.2, ~7 min on 2 cores
+    python experiments/shear_nu_scan.py            # 24 sets, mu 0.4 .. 1.2, 8.7 min on 2 cores (shared)
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def precision(mus, nus, i):
     slope = (nus[i + 1].mean(0) - nus[i - 1].mean(0)) / (mus[i + 1] - mus[i - 1])
     cov1 = np.cov(nus[i], rowvar=False)  # one sample's covariance
     sd = np.sqrt(np.diag(cov1))
-    corr = cov1 / np.outer(sd, sd)
+    corr = np.corrcoef(nus[i], rowvar=False)
     # the estimate's variance is sigma_1^2 (1 / M_loop + 1 / M_ref), sigma_1^2 = g cov1 g^T
     # (weights 1 / var, as the calibration's loss; the sandwich does not depend on their scale)
     var = fitting.sandwich_covariance(slope[:, None], sd, cov1)[0, 0]
