@@ -93,13 +93,40 @@ def _adaptive_step(state, params, config):
 
 
 def _steps(state, params, config, n, keep=None):
-    """n steps; with ``keep`` (see :func:`forget`) the derivatives forget before each step."""
+    """n steps; with ``keep`` (see :func:`forget`) the derivatives forget before each step.
+
+    Each step is rematerialised (``jax.checkpoint``): reverse mode keeps only the step's
+    input state and recomputes the step's intermediates when it transposes it. Storing
+    those intermediates instead (~1.4 MB a step at N = 1000, against ~0.14 MB for the
+    state) made the forward pass of ``jax.vjp`` 4.5x slower than a plain forward run and
+    the gradient ~2x slower (N = 1000, float64, 2-core CPU); forward and jvp runs are
+    unaffected.
+    """
     step = _adaptive_step if config.rebuild == "adaptive" else verlet_step
+    step = jax.checkpoint(step, static_argnums=(2,), prevent_cse=False)  # inside a scan: no CSE to prevent
+    restore = _unchanging(state, config)
 
     def body(s, _):
-        return step(forget(s, keep), params, config), None
+        return step(restore(forget(s, keep)), params, config), None
 
     return jax.lax.scan(body, state, None, length=n)[0]
+
+
+def _unchanging(state, config):
+    """``restore(s)``: s with the fields that no step between two rebuilds changes taken from
+    ``state`` (the particles' radius, mass, inertia, material; with rebuild="fixed" also the
+    slot lists and the rebuild's reference poses).
+
+    Read from the scan's closure instead of its carry, reverse mode keeps them once instead of
+    once a step (they are ~35 % of the state at K = 8); values are unchanged.
+    """
+    p, c = state.particles, state.contacts
+    fixed_p = dict(radius=p.radius, mass=p.mass, inertia=p.inertia, material=p.material)
+    fixed_c = {}
+    if config.rebuild == "fixed":
+        fixed_c = dict(nbr_idx=c.nbr_idx, wall_pid=c.wall_pid, wall_sid=c.wall_sid, ref_pos=c.ref_pos,
+                       body_ref=c.body_ref, body_angle=c.body_angle)
+    return lambda s: s.replace(particles=s.particles.replace(**fixed_p), contacts=s.contacts.replace(**fixed_c))
 
 
 def forget(state, keep):
@@ -129,23 +156,24 @@ def _keep(steps: int, memory):
     return None if memory is None else math.exp(-steps / float(memory))
 
 
-def _scan_units(unit, state, n_units: int, checkpoint: bool):
-    """Apply ``unit(s) -> (s, y)`` n_units times; stack the y.
+def _scan_units(unit, state, n_units: int, checkpoint: bool, unit_steps: int):
+    """Apply ``unit(s) -> (s, y)`` n_units times; stack the y. A unit is ``unit_steps`` steps.
 
-    With ``checkpoint``, two levels of ``jax.checkpoint``: ~sqrt(n_units) groups, each saving
-    only its input state, of checkpointed units. Reverse mode then holds about
-    (groups + units per group) states plus the residuals of one unit: memory grows like
-    sqrt(T) instead of T, for one extra forward pass.
+    Reverse mode keeps the input state of every step (:func:`_steps`). With ``checkpoint``,
+    the units are scanned in groups under ``jax.checkpoint``: the forward pass keeps only each
+    group's input state, and the backward pass recomputes one group at a time, keeping its
+    steps' states. With g units a group that is n_units / g + g * unit_steps states; g near
+    sqrt(n_units / unit_steps) makes it ~2 sqrt(T) states: memory grows like sqrt(T), for
+    one extra forward pass.
     """
     if not checkpoint:
         return jax.lax.scan(lambda s, _: unit(s), state, None, length=n_units)
-    groups = _divisor_near_sqrt(n_units)
-    per_group = n_units // groups
-    unit_ck = jax.checkpoint(unit)
+    per_group = _divisor_near(n_units, math.sqrt(n_units / unit_steps))
+    groups = n_units // per_group
 
     @jax.checkpoint
     def group(s):
-        return jax.lax.scan(lambda c, _: unit_ck(c), s, None, length=per_group)
+        return jax.lax.scan(lambda c, _: unit(c), s, None, length=per_group)
 
     state, ys = jax.lax.scan(lambda s, _: group(s), state, None, length=groups)
     return state, jax.tree_util.tree_map(lambda a: a.reshape((n_units,) + a.shape[2:]), ys)
@@ -169,8 +197,10 @@ def rollout(
       observe: ``observe(state, params) -> pytree`` recorded every ``record_every`` steps
         (which must divide n_steps and, with rebuild="fixed", divide or be a multiple of
         ``rebuild_every``). Default record_every: 1 (adaptive) or rebuild_every (fixed).
-      checkpoint: nested ``jax.checkpoint`` so that reverse-mode memory grows like sqrt(T)
-        (see :func:`_scan_units`); forward results are identical.
+      checkpoint: ``jax.checkpoint`` over groups of steps so that reverse-mode memory grows
+        like sqrt(T) (see :func:`_scan_units`), for one extra forward pass; forward results
+        are identical. Without it reverse mode keeps every step's state (~0.2 MB a step
+        at N = 1000, float64).
       gradient_memory: [steps] None (default): exact derivatives of the whole run. A number
         tau: derivatives (jvp, grad) forget the state's dependence on the parameters with an
         e-folding time of tau steps (see :func:`forget`), applied before every step
@@ -197,7 +227,7 @@ def rollout(
             s = _steps(s, params, config, m, keep)
             return s, obs(s, params)
 
-        return _scan_units(unit, state, n_steps // m, checkpoint)
+        return _scan_units(unit, state, n_steps // m, checkpoint, m)
 
     ns = config.rebuild_every
     if n_steps % ns:
@@ -216,7 +246,7 @@ def rollout(
             s = jax.lax.scan(lambda c, _: (block(c), None), s, None, length=m // ns)[0]
             return s, obs(s, params)
 
-        return _scan_units(unit, state, n_steps // m, checkpoint)
+        return _scan_units(unit, state, n_steps // m, checkpoint, m)
     if ns % m == 0:  # several records inside each rebuild block
         def unit(s):
             s = rebuild_state(forget(s, keep), config)
@@ -227,13 +257,19 @@ def rollout(
 
             return jax.lax.scan(sub, s, None, length=ns // m)
 
-        state, rec = _scan_units(unit, state, n_steps // ns, checkpoint)
+        state, rec = _scan_units(unit, state, n_steps // ns, checkpoint, ns)
         return state, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), rec)
     raise ValueError(f"record_every={m} must divide or be a multiple of SimConfig.rebuild_every={ns}")
 
 
+def _divisor_near(n: int, target: float) -> int:
+    """The divisor of n closest to ``target`` (in ratio); at least 1."""
+    divisors = [d for d in range(1, n + 1) if n % d == 0]
+    return min(divisors, key=lambda d: abs(math.log(d / max(target, 1.0))))
+
+
 def _divisor_near_sqrt(n: int) -> int:
-    """The divisor of n closest to sqrt(n) (checkpoint segments of ~sqrt(T) steps)."""
+    """The divisor of n closest to sqrt(n) from below (record segments of ~sqrt(T) steps)."""
     best = 1
     for d in range(1, int(math.isqrt(n)) + 1):
         if n % d == 0:
