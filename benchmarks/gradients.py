@@ -1,8 +1,10 @@
 """Cost of gradients through whole runs (issue 3 benchmark).
 
 For each N and horizon T: time of the forward run, time(jacfwd over 2 parameters) / time(forward),
-time(grad, checkpointed reverse mode) / time(forward), and the peak memory of each program
-(XLA's compiled memory analysis: arguments + outputs + temporaries), float64.
+time(one jvp, 1 parameter) / time(forward), time(grad, checkpointed reverse mode) / time(forward),
+and the peak memory of each program (XLA's compiled memory analysis: arguments + outputs +
+temporaries), float64. The programs are compiled first and then timed in interleaved rounds
+(best of each), so that the ratios compare runs made side by side on a shared machine.
 
     python benchmarks/gradients.py                       # N = 1000, 4000; T = 1e3, 1e4, 1e5
     python benchmarks/gradients.py --n 1000 --steps 1000 10000 --json
@@ -42,22 +44,12 @@ def setup(n):
     return state, params, cfg
 
 
-def timed(compiled, *args, repeat=2):
-    jax.block_until_ready(compiled(*args))
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def peak(compiled):
     m = compiled.memory_analysis()
     return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes) if m else None
 
 
-def bench(n, steps):
+def bench(n, steps, rounds=3):
     state, params, cfg = setup(n)
 
     def outcome(theta):
@@ -68,14 +60,28 @@ def bench(n, steps):
 
     theta = jnp.array([0.5, 0.5])
     row = {"n": n, "steps": steps}
-    for name, fn in [("forward", outcome), ("jacfwd", jax.jacfwd(outcome)), ("grad", jax.grad(outcome))]:
+    programs = [("forward", outcome), ("jacfwd", jax.jacfwd(outcome)),
+                ("jvp", lambda t: jax.jvp(outcome, (t,), (jnp.array([1.0, 0.0]),))[1]), ("grad", jax.grad(outcome))]
+    compiled = {}
+    for name, fn in programs:
         t0 = time.perf_counter()
-        compiled = jax.jit(fn).lower(theta).compile()
+        compiled[name] = jax.jit(fn).lower(theta).compile()
         row[f"{name}_compile_s"] = round(time.perf_counter() - t0, 2)
-        row[f"{name}_peak_bytes"] = peak(compiled)
-        row[f"{name}_s"] = timed(compiled, theta, repeat=1 if n * steps >= 1e8 else 2)
-    row["jacfwd_over_forward"] = row["jacfwd_s"] / row["forward_s"]
-    row["grad_over_forward"] = row["grad_s"] / row["forward_s"]
+        row[f"{name}_peak_bytes"] = peak(compiled[name])
+    long_run = n * steps >= 1e8  # minutes a program: one timed call each, no warm-up
+    if not long_run:
+        for c in compiled.values():
+            jax.block_until_ready(c(theta))
+    best = dict.fromkeys(compiled, float("inf"))
+    for _ in range(rounds if not long_run else 1):
+        for name, c in compiled.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(c(theta))
+            best[name] = min(best[name], time.perf_counter() - t0)
+    for name in compiled:
+        row[f"{name}_s"] = best[name]
+    for name in ("jacfwd", "jvp", "grad"):
+        row[f"{name}_over_forward"] = best[name] / best["forward"]
     return row
 
 
@@ -86,13 +92,13 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     rows = []
-    print(f"{'N':>6} {'T':>7} {'fwd s':>8} {'jacfwd/fwd':>10} {'grad/fwd':>9} {'fwd MB':>8} {'jacfwd MB':>9} {'grad MB':>8}")
+    print(f"{'N':>6} {'T':>7} {'fwd s':>8} {'jacfwd/fwd':>10} {'jvp/fwd':>8} {'grad/fwd':>9} {'fwd MB':>8} {'jacfwd MB':>9} {'grad MB':>8}")
     for n in args.n:
         for t in args.steps:
             r = bench(n, t)
             rows.append(r)
             mb = lambda k: r[k] / 1e6 if r[k] else float("nan")
-            print(f"{n:>6} {t:>7} {r['forward_s']:>8.3f} {r['jacfwd_over_forward']:>10.2f} {r['grad_over_forward']:>9.2f} "
+            print(f"{n:>6} {t:>7} {r['forward_s']:>8.3f} {r['jacfwd_over_forward']:>10.2f} {r['jvp_over_forward']:>8.2f} {r['grad_over_forward']:>9.2f} "
                   f"{mb('forward_peak_bytes'):>8.1f} {mb('jacfwd_peak_bytes'):>9.1f} {mb('grad_peak_bytes'):>8.1f}", flush=True)
     if args.json:
         print(json.dumps({"benchmark": "gradients", "device": str(jax.devices()[0]), "rows": rows}))

@@ -97,7 +97,7 @@ def _steps(state, params, config, n, keep=None):
 
     Each step is rematerialised (``jax.checkpoint``): reverse mode keeps only the step's
     input state and recomputes the step's intermediates when it transposes it. Storing
-    those intermediates instead (~1.4 MB a step at N = 1000, against ~0.14 MB for the
+    those intermediates instead (~1.4 MB a step at N = 1000, against ~0.13 MB for the
     state) made the forward pass of ``jax.vjp`` 4.5x slower than a plain forward run and
     the gradient ~2x slower (N = 1000, float64, 2-core CPU); forward and jvp runs are
     unaffected.
@@ -114,19 +114,28 @@ def _steps(state, params, config, n, keep=None):
 
 def _unchanging(state, config):
     """``restore(s)``: s with the fields that no step between two rebuilds changes taken from
-    ``state`` (the particles' radius, mass, inertia, material; with rebuild="fixed" also the
-    slot lists and the rebuild's reference poses).
+    ``state``: the particles' radius, mass, inertia, material (and ``active`` without an
+    outflow), the walls when no body moves them, and with rebuild="fixed" the slot lists and
+    the rebuild's reference poses.
 
     Read from the scan's closure instead of its carry, reverse mode keeps them once instead of
-    once a step (they are ~35 % of the state at K = 8); values are unchanged.
+    once a step (they are ~35 % of the state at K = 8) and spends no per-step work on them;
+    values are unchanged.
     """
     p, c = state.particles, state.contacts
     fixed_p = dict(radius=p.radius, mass=p.mass, inertia=p.inertia, material=p.material)
+    if config.outflow_y is None:
+        fixed_p["active"] = p.active
     fixed_c = {}
     if config.rebuild == "fixed":
         fixed_c = dict(nbr_idx=c.nbr_idx, wall_pid=c.wall_pid, wall_sid=c.wall_sid, ref_pos=c.ref_pos,
                        body_ref=c.body_ref, body_angle=c.body_angle)
-    return lambda s: s.replace(particles=s.particles.replace(**fixed_p), contacts=s.contacts.replace(**fixed_c))
+    fixed = dict(walls=state.walls) if state.bodies.n == 0 else {}
+
+    def restore(s):
+        return s.replace(particles=s.particles.replace(**fixed_p), contacts=s.contacts.replace(**fixed_c), **fixed)
+
+    return restore
 
 
 def forget(state, keep):
@@ -199,7 +208,7 @@ def rollout(
         ``rebuild_every``). Default record_every: 1 (adaptive) or rebuild_every (fixed).
       checkpoint: ``jax.checkpoint`` over groups of steps so that reverse-mode memory grows
         like sqrt(T) (see :func:`_scan_units`), for one extra forward pass; forward results
-        are identical. Without it reverse mode keeps every step's state (~0.2 MB a step
+        are identical. Without it reverse mode keeps every step's state (~0.13 MB a step
         at N = 1000, float64).
       gradient_memory: [steps] None (default): exact derivatives of the whole run. A number
         tau: derivatives (jvp, grad) forget the state's dependence on the parameters with an

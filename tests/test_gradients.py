@@ -127,6 +127,29 @@ def test_checkpointed_reverse_mode_equals_plain():
     np.testing.assert_allclose(ckpt, plain, rtol=1e-9)  # recomputation fuses differently: round-off only
 
 
+def _grad_peak_bytes(n_steps, checkpoint):
+    """Peak bytes (XLA's compiled memory analysis) of the gradient of the shear force."""
+    state, cfg = settled_bed()
+
+    def f(theta):
+        params = to_params(theta, dj.make_params(kn=1e4))
+        _, rec = dj.rollout(state, params, cfg, n_steps, observe=lambda s, p: s.wall_force[3, 1], record_every=10, checkpoint=checkpoint)
+        return jnp.mean(rec)
+
+    m = jax.jit(jax.grad(f)).lower(jnp.asarray(THETA0)).compile().memory_analysis()
+    return m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+
+
+def test_checkpointed_reverse_memory_grows_like_sqrt_T():
+    """10x the horizon: checkpointed reverse mode needs < 4x the memory (sqrt(10) = 3.2); plain
+    reverse mode, which keeps every step's state, needs > 8x (this is what the test tells apart)."""
+    ck = [_grad_peak_bytes(t, True) for t in (2_000, 20_000)]
+    plain = [_grad_peak_bytes(t, False) for t in (2_000, 20_000)]
+    assert ck[1] < 4 * ck[0], ck
+    assert plain[1] > 8 * plain[0], plain
+    assert ck[1] < plain[1] / 4, (ck, plain)
+
+
 def test_gradient_is_finite_after_1e5_steps():
     """Forward mode (O(1) memory) through 10^5 steps of the sheared bed."""
     f = functools.partial(shear_force, n_steps=100_000)
