@@ -40,14 +40,14 @@ def to_params(theta, like):
     return like.replace(mu=full(mu), eps=full(eps), kn=kn, kt=kt, mu_wall=full(mu_w), eps_wall=full(eps_w))
 
 
-def shear_force(theta, n_steps=800):
+def shear_force(theta, n_steps=800, checkpoint=False):
     """Mean shear force [N] on the left wall while the floor slides at theta[6] m/s."""
     state, cfg = settled_bed()
     params = to_params(theta, dj.make_params(kn=1e4))
     floor = 0  # box_walls: segment 0 is the floor
     walls = state.walls.replace(vel=state.walls.vel.at[floor, 0].set(theta[6]))
     s0 = state.replace(walls=walls)
-    _, rec = dj.rollout(s0, params, cfg, n_steps, observe=lambda s, p: s.wall_force[3, 1], record_every=10)
+    _, rec = dj.rollout(s0, params, cfg, n_steps, observe=lambda s, p: s.wall_force[3, 1], record_every=10, checkpoint=checkpoint)
     return jnp.mean(rec)
 
 
@@ -129,13 +129,7 @@ def test_checkpointed_reverse_mode_equals_plain():
 
 def _grad_peak_bytes(n_steps, checkpoint):
     """Peak bytes (XLA's compiled memory analysis) of the gradient of the shear force."""
-    state, cfg = settled_bed()
-
-    def f(theta):
-        params = to_params(theta, dj.make_params(kn=1e4))
-        _, rec = dj.rollout(state, params, cfg, n_steps, observe=lambda s, p: s.wall_force[3, 1], record_every=10, checkpoint=checkpoint)
-        return jnp.mean(rec)
-
+    f = functools.partial(shear_force, n_steps=n_steps, checkpoint=checkpoint)
     m = jax.jit(jax.grad(f)).lower(jnp.asarray(THETA0)).compile().memory_analysis()
     return m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
 
