@@ -55,8 +55,12 @@ def pair_forces(nx, ny, overlap, touching, vx, vy, spin, m_eff, xi, kn, kt, gamm
     xi = jnp.where(touching, xi + vt * dt, 0.0)  # incremental spring of eq. (3)
     trial = kt * xi + ct * vt
     limit = mu * jnp.abs(fn)
-    ft = jnp.clip(trial, -limit, limit)  # Coulomb limit of eq. (3)
-    sliding = jnp.abs(trial) > limit
+    sliding = touching & (jnp.abs(trial) > limit)
+    # The Coulomb limit of eq. (3), as selects rather than a clip: the derivative is then the
+    # sticking one at |trial| = limit and exactly zero off contact. (A clip averages the sides
+    # at ties, and every slot off contact at rest, trial = limit = 0, is one: it gave padding
+    # and separated slots a tangential force tangent.)
+    ft = jnp.where(sliding, jnp.sign(trial) * limit, jnp.where(touching, trial, 0.0))
     # Reset the spring to the limit while sliding; guard the division for kt = 0.
     safe_kt = jnp.where(kt > 0, kt, 1.0)
     xi = jnp.where(sliding & (kt > 0), (ft - ct * vt) / safe_kt, xi)

@@ -174,6 +174,38 @@ def test_gradient_hygiene_at_degenerate_points():
         assert np.all(np.isfinite(g)), theta
 
 
+def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
+    """Discs at rest: every slot off contact (a separated neighbour, padding, a wall within the
+    skin) has trial = limit = 0, a tie of the Coulomb limit. The jvp of the contact forces with
+    respect to the velocities must equal central differences there (the forces are linear in
+    the velocities while all contacts stick), i.e. those slots add nothing to the derivative."""
+    from dem_jax.integrate import compute_forces
+
+    r = 1e-3
+    pos = [[0.004, 0.95 * r], [0.004 + 1.9 * r, 0.95 * r], [0.004 + 4.3 * r, 0.95 * r], [0.004 + 1.9 * r, 3.1 * r]]
+    parts = dj.make_discs(pos, r)  # 0-1 overlap; 1-2 and 1-3 apart within the skin; 0, 1, 2 on the floor
+    walls = dj.box_walls((0.0, 0.0), (0.012, 0.01))
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.5)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-0.001, -0.001), (0.013, 0.011), skin=0.5 * r, walls=walls)
+    state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
+    c = state.contacts
+    assert int(jnp.sum(c.nbr_idx < parts.n)) > 2  # separated neighbours in the list
+    assert int(jnp.sum(c.nbr_idx == parts.n)) > 0  # and padding slots
+
+    def loads(vel, omega):
+        force, torque, _, wall_force, _ = compute_forces(state.particles.pos, vel, omega, state.particles, state.walls, c, params, cfg, cfg.dt)
+        return jnp.concatenate([force.ravel(), torque, wall_force.ravel()])
+
+    p = state.particles
+    keys = jax.random.split(jax.random.PRNGKey(4), 2)
+    dv, dw = jax.random.normal(keys[0], p.vel.shape), jax.random.normal(keys[1], p.omega.shape) * 1e3
+    _, ad = jax.jvp(loads, (p.vel, p.omega), (dv, dw))
+    h = 1e-7
+    fd = (loads(p.vel + h * dv, p.omega + h * dw) - loads(p.vel - h * dv, p.omega - h * dw)) / (2 * h)
+    assert np.abs(np.asarray(ad)).max() > 0
+    np.testing.assert_allclose(np.asarray(ad), np.asarray(fd), rtol=1e-6, atol=1e-9 * np.abs(np.asarray(fd)).max())
+
+
 @pytest.mark.parametrize("rebuild", ["adaptive", "fixed"])
 def test_gradient_memory_forgets_before_every_step_or_block(rebuild):
     """A block sliding down an incline: once it slides, the exact tangent dv/dmu gains the same
