@@ -22,6 +22,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import dem_jax as dj  # noqa: E402
+from dem_jax.compile_options import jit_forward  # noqa: E402
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from packing import KN, settled_packing  # noqa: E402
@@ -51,7 +52,7 @@ def setup(n, dtype, rebuild_every):
 def bench(n, dtype, rebuild_every, steps):
     state, params, cfg = setup(n, dtype, rebuild_every)
     steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
-    fn = jax.jit(lambda s, p: dj.rollout(s, p, cfg, steps)[0])
+    fn = jit_forward(lambda s, p: dj.rollout(s, p, cfg, steps)[0])  # compiled as dj.run compiles
     t0 = time.perf_counter()
     compiled = fn.lower(state, params).compile()
     compile_s = time.perf_counter() - t0

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dem_jax.compile_options import jit_forward
 from dem_jax.io import atomic_path
 
 from .shear import Evaluation
@@ -261,7 +262,7 @@ class VibratedBedModel:
 
             return jax.vmap(one)(self.states)
 
-        self._members = jax.jit(members)
+        self._members = jit_forward(members)
 
     def predict(self, u) -> Evaluation:
         from dem_jax.errors import ErrorCode, SimulationError

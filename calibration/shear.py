@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dem_jax.compile_options import jit_forward
 from dem_jax.ensemble import stack_members
 from dem_jax.errors import CAPACITY_FIELDS, ErrorCode, SimulationError, describe
 from dem_jax.scenarios import shear_tester as st
@@ -99,7 +100,7 @@ class ShearModel:
     def _setup(self):
         self.n_calls = 0  # simulator runs (one per member per evaluation)
         self.adaptations = getattr(self, "adaptations", [])  # config changes made after failed runs
-        self._predict = jax.jit(self._members)
+        self._predict = jit_forward(self._members)
         self._jacobian = jax.jit(jax.jacfwd(lambda u: _value_and_aux(self._members(u)), has_aux=True))
 
     def with_space(self, space: ParameterSpace, fixed: Optional[Mapping[str, float]] = None) -> "ShearModel":

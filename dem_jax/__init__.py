@@ -8,7 +8,7 @@ try:
 except PackageNotFoundError:  # a source tree that was not installed
     __version__ = "unknown"
 
-from . import bodies, checkpoint, ensemble, fits, generate, geometry, measure, shapes, stats, trajectory
+from . import bodies, checkpoint, compile_options, ensemble, fits, generate, geometry, measure, shapes, stats, trajectory
 from .bodies import Bodies, make_bodies, no_bodies
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .params import ContactParams, damping_ratio, make_params
@@ -30,7 +30,7 @@ from .timestep import collision_time, shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
-    "bodies", "checkpoint", "ensemble", "fits", "generate", "geometry", "measure", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
+    "bodies", "checkpoint", "compile_options", "ensemble", "fits", "generate", "geometry", "measure", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",

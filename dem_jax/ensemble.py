@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .compile_options import jit_forward
 from .errors import ErrorCode, SimulationError, describe
 from .simulate import resize, rollout
 from .state import Particles, SimConfig, SimState
@@ -97,7 +98,7 @@ def _compiled(config: SimConfig, n_steps: int, observe, record_every, batched_pa
     def one(state, p):
         return rollout(state, p, config, n_steps, observe=observe, record_every=record_every)
 
-    return jax.jit(jax.vmap(one, in_axes=(0, 0 if batched_params else None)))
+    return jit_forward(jax.vmap(one, in_axes=(0, 0 if batched_params else None)))
 
 
 def run_ensemble(states: SimState, params, config: SimConfig, n_steps: int, observe: Optional[Callable] = None,

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .compile_options import jit_forward
 from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
 from .integrate import compute_forces, update_bodies
@@ -291,7 +292,7 @@ def _compiled_chunk(config: SimConfig, n_steps: int, observe, record_every):
     def chunk(state, params):
         return rollout(state, params, config, n_steps, observe, record_every)
 
-    return jax.jit(chunk)
+    return jit_forward(chunk)
 
 
 @functools.lru_cache(maxsize=64)
