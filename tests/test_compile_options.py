@@ -27,7 +27,7 @@ def test_run_compiles_with_the_forward_options_and_matches_the_defaults():
     lowered = chunk.lower(state, params)
     opts = compile_options.forward_options()
     # the run's programme is the one compiled with the options (not the default one)
-    assert chunk.lower(state, params).compile().as_text() == lowered.compile(compiler_options=opts).as_text()
+    assert lowered.compile().as_text() == lowered.compile(compiler_options=opts).as_text()
     if jax.default_backend() == "cpu":
         assert opts == compile_options.FORWARD_CPU_OPTIONS  # this XLA knows the option
     fast, _ = chunk(state, params)

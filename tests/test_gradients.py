@@ -182,8 +182,10 @@ def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     from dem_jax.integrate import compute_forces
 
     r = 1e-3
-    pos = [[0.004, 0.95 * r], [0.004 + 1.9 * r, 0.95 * r], [0.004 + 4.3 * r, 0.95 * r], [0.004 + 1.9 * r, 3.1 * r]]
-    parts = dj.make_discs(pos, r)  # 0-1 overlap; 1-2 and 1-3 apart within the skin; 0, 1, 2 on the floor
+    pos = [[0.004, 0.95 * r], [0.004 + 1.9 * r, 0.95 * r], [0.004 + 4.3 * r, 0.95 * r], [0.004 + 1.9 * r, 3.1 * r],
+           [0.012 - 1.3 * r, 5 * r]]
+    # 0-1 overlap; 1-2 and 1-3 apart within the skin; 0, 1, 2 on the floor; 4 near the right wall
+    parts = dj.make_discs(pos, r)
     walls = dj.box_walls((0.0, 0.0), (0.012, 0.01))
     params = dj.make_params(kn=1e4, mu=0.5, eps=0.5)
     cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-0.001, -0.001), (0.013, 0.011), skin=0.5 * r, walls=walls)
@@ -191,6 +193,7 @@ def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     c = state.contacts
     assert int(jnp.sum(c.nbr_idx < parts.n)) > 2  # separated neighbours in the list
     assert int(jnp.sum(c.nbr_idx == parts.n)) > 0  # and padding slots
+    assert int(jnp.sum(c.wall_pid < parts.n)) > 3  # and a wall slot off contact
 
     def loads(vel, omega):
         force, torque, _, wall_force, _ = compute_forces(state.particles.pos, vel, omega, state.particles, state.walls, c, params, cfg, cfg.dt)
