@@ -7,10 +7,11 @@ term instead of fusing them with the force law. With YNNPACK kept to dots only
 ``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-reduce``), forward runs measured 1.2-1.6x
 the particle-steps per second at N >= 4000 and the same within noise at N = 1000
 (``benchmarks/throughput.py``, README "Performance"). Reverse mode measured slower with it
-(grad 1.4-1.7x the time), so only forward programs get it:
-:func:`jit_forward` is ``jax.jit`` with these options, used by ``run``, ``run_ensemble`` and
-the calibration's forward evaluations. Programs you jit yourself (``jax.grad`` of ``rollout``)
-keep XLA's defaults.
+(grad 1.4-1.7x the time), so only forward programs get it: :func:`jit_forward` is ``jax.jit``
+with these options, used by ``run``, ``run_ensemble``, the calibration's forward evaluations
+and its forward-mode Jacobian (batched over the members, whose (M, N, K) tangent sums
+YNNPACK would take materialised: 1.17x faster with the options). Programs you jit yourself
+(``jax.grad`` of ``rollout``) keep XLA's defaults.
 
 Set ``DEM_JAX_XLA_DEFAULTS=1`` to compile every program with XLA's defaults. On other backends,
 or with an XLA that does not know the option, the options are empty.

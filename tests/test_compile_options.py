@@ -2,7 +2,6 @@
 as XLA's defaults, and off on request."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import dem_jax as dj
