@@ -54,8 +54,10 @@ def main(argv=None):
             t0 = time.perf_counter()
             compiled[name, label] = jax.jit(fn, compiler_options=opts).lower(u).compile()
             row[f"{name} compile s ({label})"] = round(time.perf_counter() - t0, 1)
-    for c in compiled.values():
-        jax.block_until_ready(c(u))  # warm-up
+    for (name, label), c in compiled.items():  # warm-up; a failed run would time nothing useful
+        diag = c(u)[1] if name == "predict" else c(u)[1][1]
+        if int(jnp.bitwise_or.reduce(diag.flags.ravel())):
+            raise SystemExit(f"{name} ({label}): the runs set error flags {diag.flags}; the job would adapt its config")
     best = dict.fromkeys(compiled, float("inf"))
     for _ in range(args.rounds):
         for key, c in compiled.items():

@@ -40,10 +40,14 @@ def programmes(state, params, cfg, steps):
     """{name: theta -> value} for the forward run and the two arrangements of its jacobian."""
     ns = cfg.rebuild_every
     leaves, treedef = jax.tree_util.tree_flatten(state)
-    inexact = [jnp.issubdtype(x.dtype, jnp.inexact) for x in leaves]
+    # what no step changes carries no tangent (as rollout reads it from its closure): the
+    # discs' radius, mass, inertia and the walls (their motion is their velocity)
+    p = state.particles
+    constant = {id(x) for x in [p.radius, p.mass, p.inertia, *jax.tree_util.tree_leaves(state.walls)]}
+    inexact = [jnp.issubdtype(x.dtype, jnp.inexact) and id(x) not in constant for x in leaves]
     wall_force_leaf = sum(inexact[:next(i for i, x in enumerate(leaves) if x is state.wall_force)])
 
-    def split(s):  # (differentiable leaves, the rest)
+    def split(s):  # (leaves with a tangent, the rest)
         ls = jax.tree_util.tree_leaves(s)
         return [x for x, f in zip(ls, inexact) if f], [x for x, f in zip(ls, inexact) if not f]
 
