@@ -27,6 +27,7 @@ from calibration.reference import SEED_REFERENCE, load_reference
 from calibration.shear import ShearModel, _value_and_aux
 from calibration.transforms import ParameterSpace
 from dem_jax.compile_options import forward_options
+from timing import best_of
 
 START = {"mu": 0.7, "mu_wall": 0.7, "eps": 0.5, "eps_wall": 0.5, "kn": 1e6}
 
@@ -58,12 +59,7 @@ def main(argv=None):
         diag = c(u)[1] if name == "predict" else c(u)[1][1]
         if int(jnp.bitwise_or.reduce(diag.flags.ravel())):
             raise SystemExit(f"{name} ({label}): the runs set error flags {diag.flags}; the job would adapt its config")
-    best = dict.fromkeys(compiled, float("inf"))
-    for _ in range(args.rounds):
-        for key, c in compiled.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(c(u))
-            best[key] = min(best[key], time.perf_counter() - t0)
+    best = best_of(compiled, (u,), args.rounds)
     work = settings.members * tester.n_particles * tester.n_steps
     print(f"{settings.members} members x {tester.n_particles} discs x {tester.n_steps} steps, fit {args.fit}, {'float64' if args.float64 else 'float32'}")
     print(f"{'options':>16} {'predict s':>10} {'M p-steps/s':>12} {'jacobian s':>11} {'jac/predict':>12}")

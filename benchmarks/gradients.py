@@ -28,6 +28,7 @@ import dem_jax as dj  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from packing import KN, settled_packing  # noqa: E402
+from timing import best_of  # noqa: E402
 
 
 def setup(n):
@@ -72,12 +73,7 @@ def bench(n, steps, rounds=3):
     if not long_run:
         for c in compiled.values():
             jax.block_until_ready(c(theta))
-    best = dict.fromkeys(compiled, float("inf"))
-    for _ in range(rounds if not long_run else 1):
-        for name, c in compiled.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(c(theta))
-            best[name] = min(best[name], time.perf_counter() - t0)
+    best = best_of(compiled, (theta,), rounds if not long_run else 1)
     for name in compiled:
         row[f"{name}_s"] = best[name]
     for name in ("jacfwd", "jvp", "grad"):

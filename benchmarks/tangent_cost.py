@@ -19,7 +19,6 @@ import argparse
 import json
 import pathlib
 import sys
-import time
 
 import jax
 
@@ -34,6 +33,7 @@ from dem_jax.simulate import rebuild_state  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from gradients import setup  # noqa: E402
+from timing import best_of  # noqa: E402
 
 
 def programmes(state, params, cfg, steps):
@@ -111,12 +111,7 @@ def main(argv=None):
     values = {k: jax.block_until_ready(c(theta)) for k, c in compiled.items()}
     ref = values["jacfwd", "defaults"]
     worst = max(float(jnp.max(jnp.abs(v - ref)) / jnp.max(jnp.abs(ref))) for k, v in values.items() if k[0] != "forward")
-    best = dict.fromkeys(compiled, float("inf"))
-    for _ in range(args.rounds):
-        for key, c in compiled.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(c(theta))
-            best[key] = min(best[key], time.perf_counter() - t0)
+    best = best_of(compiled, (theta,), args.rounds)
     f_def, f_opt = best["forward", "defaults"], best["forward", "options"]
     print(f"N = {args.n}, T = {args.steps}, float64, {jax.devices()[0]}; the jacobians agree to {worst:.1e} (relative)")
     print(f"{'programme':>12} {'options':>9} {'s':>8} {'/ fwd defaults':>15} {'/ fwd options':>14}")

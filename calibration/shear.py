@@ -101,7 +101,7 @@ class ShearModel:
         self.n_calls = 0  # simulator runs (one per member per evaluation)
         self.adaptations = getattr(self, "adaptations", [])  # config changes made after failed runs
         self._predict = jit_forward(self._members)
-        # forward mode batched over the members: the options help it too (1.33x, benchmarks/calibration_cost.py)
+        # forward mode batched over the members: the options help it too (1.1-1.3x, benchmarks/calibration_cost.py)
         self._jacobian = jit_forward(jax.jacfwd(lambda u: _value_and_aux(self._members(u)), has_aux=True))
 
     def with_space(self, space: ParameterSpace, fixed: Optional[Mapping[str, float]] = None) -> "ShearModel":

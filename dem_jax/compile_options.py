@@ -10,7 +10,7 @@ the particle-steps per second at N >= 4000 and the same within noise at N = 1000
 (grad 1.4-1.7x the time), so only forward programs get it: :func:`jit_forward` is ``jax.jit``
 with these options, used by ``run``, ``run_ensemble``, the calibration's forward evaluations
 and its forward-mode Jacobian (batched over the members, whose (M, N, K) tangent sums
-YNNPACK would take materialised: 1.33x faster with the options in float32, 1.17x in
+YNNPACK would take materialised: 1.1-1.3x faster with the options in float32, 1.17x in
 float64, ``benchmarks/calibration_cost.py``). Programs you jit yourself
 (``jax.grad`` of ``rollout``) keep XLA's defaults.
 
