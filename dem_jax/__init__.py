@@ -8,10 +8,10 @@ try:
 except PackageNotFoundError:  # a source tree that was not installed
     __version__ = "unknown"
 
-from . import bodies, checkpoint, compile_options, ensemble, fits, generate, geometry, measure, shapes, stats, trajectory
+from . import bodies, checkpoint, compile_options, contact, ensemble, fits, forces, generate, geometry, measure, particles, shapes, stats, trajectory
 from .bodies import Bodies, make_bodies, no_bodies
 from .errors import Diagnostics, ErrorCode, SimulationError
-from .params import ContactParams, damping_ratio, make_params
+from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,
@@ -26,11 +26,11 @@ from .state import (
     make_walls,
     no_walls,
 )
-from .timestep import collision_time, shortest_collision_time, stable_timestep
+from .timestep import shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
-    "bodies", "checkpoint", "compile_options", "ensemble", "fits", "generate", "geometry", "measure", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
+    "bodies", "checkpoint", "compile_options", "contact", "ensemble", "fits", "forces", "generate", "geometry", "measure", "particles", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",

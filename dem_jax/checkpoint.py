@@ -23,7 +23,7 @@ import numpy as np
 from .bodies import Bodies
 from .errors import Diagnostics
 from .io import atomic_path
-from .params import ContactParams
+from .contact import ContactParams
 from .state import Contacts, Particles, SimConfig, SimState, Walls
 
 FORMAT, VERSION = "dem-jax checkpoint", 1

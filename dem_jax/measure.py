@@ -15,10 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .geometry import wall_pair_points
-from .integrate import particle_contact_forces, wall_pair_forces, wall_velocity_at
-from .neighbors import minimum_image_dx
-from .params import ContactParams
+from .contact import get_model
+from .forces import particle_pairs, wall_pairs, wall_velocity_at
+from .particles import pair_geometry, wall_geometry
 from .state import SimConfig, SimState
 
 
@@ -29,50 +28,63 @@ def kinetic_energy(state: SimState):
     return jnp.sum(jnp.where(p.active, e, 0.0))
 
 
-def pair_overlaps(state: SimState, config: SimConfig):
-    """(N, K) overlap [m] of every neighbour slot (0 for empty slots and gaps)."""
+def _slot_geometry(state: SimState, config: SimConfig):
     p, c = state.particles, state.contacts
     n = p.n
-    j = jnp.minimum(c.nbr_idx, n - 1)
-    dx = minimum_image_dx(p.pos[j, 0] - p.pos[:, None, 0], config)
-    dy = p.pos[j, 1] - p.pos[:, None, 1]
-    d = jnp.sqrt(dx * dx + dy * dy)
-    ov = p.radius[:, None] + p.radius[j] - d
-    return jnp.where((c.nbr_idx < n) & (ov > 0), ov, 0.0)
+    return pair_geometry(p.pos, p, jnp.minimum(c.nbr_idx, n - 1), c.nbr_idx < n, config)
+
+
+def pair_overlaps(state: SimState, config: SimConfig):
+    """(N, K) overlap [m] of every neighbour slot (0 for empty slots and gaps)."""
+    g = _slot_geometry(state, config)
+    return jnp.where(g.touching, g.overlap, 0.0)
 
 
 def wall_overlaps(state: SimState):
-    """(Mw,) overlap [m] of every particle-wall pair slot."""
+    """(Mw,) overlap [m] of every particle-wall pair slot (0 for empty, shadowed and open slots)."""
     p, c, w = state.particles, state.contacts, state.walls
     if w.n == 0:
         return jnp.zeros(c.wall_xi.shape, p.pos.dtype)
-    i, _, px, py, qx, qy, live = wall_pair_points(p.pos, w, c.wall_pid, c.wall_sid)
-    ov = p.radius[i] - jnp.sqrt((qx - px) ** 2 + (qy - py) ** 2)
-    return jnp.where(live & (ov > 0), ov, 0.0)
+    g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)[3]
+    return jnp.where(g.touching, g.overlap, 0.0)
 
 
-def elastic_energy(state: SimState, params: ContactParams, config: SimConfig):
-    """Energy [J] stored in normal and tangential springs (pairs are listed twice: halved)."""
-    c = state.contacts
-    pp = 0.5 * jnp.sum(0.5 * params.kn * pair_overlaps(state, config) ** 2 + 0.5 * params.kt * c.nbr_xi**2)
-    pw = jnp.sum(0.5 * params.kn * wall_overlaps(state) ** 2 + 0.5 * params.kt * c.wall_xi**2)
-    return pp + pw
-
-
-def contact_dissipation(state: SimState, params: ContactParams, config: SimConfig):
-    """Power [W] dissipated in all contacts at this state (dem_jax.contact.pair_forces:
-    dashpots, and friction while sliding), evaluated with the state's velocities and springs.
-    In steady forcing its time average equals the power the boundary objects deliver."""
+def elastic_energy(state: SimState, params, config: SimConfig):
+    """Energy [J] stored in the contacts, as the contact model counts it (pairs are listed
+    twice: halved)."""
+    model = get_model(config.contact_model)
     p, c, w = state.particles, state.contacts, state.walls
-    dt = config.dt
-    _, _, _, pp = particle_contact_forces(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, dt)
-    total = 0.5 * jnp.sum(pp)  # each pair sits in both rows
+    n = p.n
+    j = jnp.minimum(c.nbr_idx, n - 1)
+    values = model.pair_values(params, p.material[:, None], p.material[j])
+    total = 0.5 * jnp.sum(model.elastic_energy(values, _slot_geometry(state, config), c.nbr_xi))
     if w.n:
-        total = total + jnp.sum(wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, dt).loss)
+        i, seg, _, g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)
+        total = total + jnp.sum(model.elastic_energy(model.wall_values(params, p.material[i], w.material[seg]), g, c.wall_xi))
     return total
 
 
-def potential_energy(state: SimState, params: ContactParams):
+def _pairs(state: SimState, params, config: SimConfig):
+    """The force path's contacts at this state (its velocities and springs): particle slots,
+    and wall slots (None without walls)."""
+    p, c, w = state.particles, state.contacts, state.walls
+    pp = particle_pairs(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
+    pw = wall_pairs(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config, config.dt) if w.n else None
+    return pp, pw
+
+
+def contact_dissipation(state: SimState, params, config: SimConfig):
+    """Power [W] dissipated in all contacts at this state (the contact model's dissipation:
+    dashpots, and friction while sliding), evaluated with the state's velocities and springs.
+    In steady forcing its time average equals the power the boundary objects deliver."""
+    pp, pw = _pairs(state, params, config)
+    total = 0.5 * jnp.sum(pp.response.dissipation)  # each pair sits in both rows
+    if pw is not None:
+        total = total + jnp.sum(pw.response.dissipation)
+    return total
+
+
+def potential_energy(state: SimState, params):
     """Gravitational potential energy [J], -sum m g . x."""
     p = state.particles
     return -jnp.sum(jnp.where(p.active, p.mass * (p.pos @ params.gravity), 0.0))
@@ -155,7 +167,7 @@ def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 
 # --- the seed's measurement toolkit (section 3) -------------------------------------------
 
 
-def surface_bins(state: SimState, params: ContactParams, config: SimConfig, bin_size: float, max_bins: int):
+def surface_bins(state: SimState, params, config: SimConfig, bin_size: float, max_bins: int):
     """Contact forces collected in bins along every wall segment (seed, section 3: "the
     surfaces of each object are subdivided into sequences of equal sized bins").
 
@@ -170,20 +182,18 @@ def surface_bins(state: SimState, params: ContactParams, config: SimConfig, bin_
     if w.n == 0:
         z = jnp.zeros((0, max_bins), p.pos.dtype)
         return z, z
-    pair = wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config.dt)
-    seg = pair.seg
+    pair = _pairs(state, params, config)[1]
+    seg, touching, qx, qy = pair.seg, pair.geometry.touching, pair.geometry.cx, pair.geometry.cy
     fx, fy = -pair.fx, -pair.fy  # on the wall
     ax, ay = w.a[seg, 0], w.a[seg, 1]
     ex, ey = w.b[seg, 0] - ax, w.b[seg, 1] - ay
     length = jnp.sqrt(ex * ex + ey * ey)
-    nx, ny = p.pos[pair.p, 0] - pair.qx, p.pos[pair.p, 1] - pair.qy  # from the wall to the particle
-    nd = jnp.sqrt(jnp.where(pair.touching, nx * nx + ny * ny, 1.0))
-    normal = -(fx * nx + fy * ny) / nd
+    normal = fx * pair.geometry.nx + fy * pair.geometry.ny  # n points from the particle into the wall
     along = (fx * ex + fy * ey) / length
-    s = ((pair.qx - ax) * ex + (pair.qy - ay) * ey) / length
+    s = ((qx - ax) * ex + (qy - ay) * ey) / length
     k = jnp.clip(jnp.floor(s / bin_size).astype(jnp.int32), 0, max_bins - 1)
-    flat = jnp.where(pair.touching, seg * max_bins + k, w.n * max_bins)
-    bins = lambda v: jax.ops.segment_sum(jnp.where(pair.touching, v, 0.0), flat, w.n * max_bins + 1)[:-1].reshape(w.n, max_bins)
+    flat = jnp.where(touching, seg * max_bins + k, w.n * max_bins)
+    bins = lambda v: jax.ops.segment_sum(jnp.where(touching, v, 0.0), flat, w.n * max_bins + 1)[:-1].reshape(w.n, max_bins)
     return bins(normal), bins(along)
 
 
@@ -337,42 +347,31 @@ def wall_impacts(before: SimState, after: SimState):
     (qx, qy))."""
     p0, p1, w = before.particles, after.particles, after.walls
     c = after.contacts
-    _, seg, px1, py1, qx1, qy1, live = wall_pair_points(p1.pos, w, c.wall_pid, c.wall_sid)
-    i, _, px0, py0, qx0, qy0, _ = wall_pair_points(p0.pos, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n))
-    r = p1.radius[i]
-    touching_now = live & ((qx1 - px1) ** 2 + (qy1 - py1) ** 2 < r * r)
-    touching_before = (qx0 - px0) ** 2 + (qy0 - py0) ** 2 < r * r
-    new = touching_now & ~touching_before
+    i, seg, _, g1 = wall_geometry(p1.pos, p1, w, c.wall_pid, c.wall_sid)
+    g0 = wall_geometry(p0.pos, p0, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n))[3]
+    new = g1.touching & ~(g0.overlap > 0)  # touching now, not within reach of the segment before
+    qx1, qy1 = g1.cx, g1.cy
     rel = p0.vel[i] - jnp.stack(wall_velocity_at(w, seg, qx1, qy1), axis=1)
-    nx, ny = qx1 - px1, qy1 - py1  # towards the wall
-    nd = jnp.sqrt(jnp.where(new, nx * nx + ny * ny, 1.0))
     speed = jnp.sqrt(jnp.sum(rel * rel, axis=1))
-    vn = (rel[:, 0] * nx + rel[:, 1] * ny) / nd
+    vn = rel[:, 0] * g1.nx + rel[:, 1] * g1.ny  # towards the wall
     angle = jnp.arcsin(jnp.clip(vn / jnp.where(speed > 0, speed, 1.0), -1.0, 1.0))
     return new, speed, angle, seg, qx1, qy1
 
 
-def collision_intensity(state: SimState, params: ContactParams, config: SimConfig, lo, hi, bin_size: float, body=None):
+def collision_intensity(state: SimState, params, config: SimConfig, lo, hi, bin_size: float, body=None):
     """Collision intensity [W/m^2, per metre of depth]: the power dissipated in contacts
     (dashpots and sliding friction, as :func:`contact_dissipation`) per unit area, in square
     bins over lo..hi (in ``body``'s frame when given: bins moving with the object), each
     contact's loss placed at its contact point. (nx, ny); its sum times the bin area is the
     dissipation inside the region. Record it with ``observe`` and average over time for the
     seed's Figure 9a."""
-    p, c, w = state.particles, state.contacts, state.walls
-    n = p.n
-    j = jnp.minimum(c.nbr_idx, n - 1)
-    _, _, _, loss = particle_contact_forces(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
-    dx = minimum_image_dx(p.pos[j, 0] - p.pos[:, None, 0], config)
-    dy = p.pos[j, 1] - p.pos[:, None, 1]
-    share = p.radius[:, None] / (p.radius[:, None] + p.radius[j])  # the contact point divides the centres so
-    points = [jnp.stack([p.pos[:, None, 0] + share * dx, p.pos[:, None, 1] + share * dy], axis=-1)]
-    losses, masks = [0.5 * loss], [c.nbr_idx < n]  # each pair sits in both rows
-    if w.n:
-        wp = wall_pair_forces(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config.dt)
-        points.append(jnp.stack([wp.qx, wp.qy], axis=-1))
-        losses.append(wp.loss)
-        masks.append(wp.live)
+    pp, pw = _pairs(state, params, config)
+    points = [jnp.stack([pp.geometry.cx, pp.geometry.cy], axis=-1)]
+    losses, masks = [0.5 * pp.response.dissipation], [state.contacts.nbr_idx < state.particles.n]  # each pair in both rows
+    if pw is not None:
+        points.append(jnp.stack([pw.geometry.cx, pw.geometry.cy], axis=-1))
+        losses.append(pw.response.dissipation)
+        masks.append(pw.live)
     total = 0.0
     for q, l, m in zip(points, losses, masks):
         q = q if body is None else to_body_frame(state, q, body)

@@ -13,8 +13,8 @@ recorded. Wall segments are searched by brute force over particles x segments at
 rebuild; the pairs within reach go into one global list of ``max_wall_contacts`` slots, so
 the per-step wall work scales with the particles near walls, not with N.
 
-After a rebuild the tangential spring of every pair that persists is carried over from its
-old slot (matched by partner id); new pairs start at zero.
+After a rebuild the history (the tangential spring) of every pair that persists is carried
+over from its old slot (matched by partner id); new pairs start at zero.
 """
 
 from __future__ import annotations
@@ -24,15 +24,8 @@ import numpy as np
 
 from .errors import Diagnostics, ErrorCode
 from .geometry import closest_point
+from .space import minimum_image_dx
 from .state import Contacts, Particles, SimConfig, Walls
-
-
-def minimum_image_dx(dx, config: SimConfig):
-    """x-displacements folded into [-L/2, L/2) in a periodic domain; unchanged otherwise."""
-    if not config.periodic_x:
-        return dx
-    period = config.period_x
-    return dx - period * jnp.round(dx / period)
 
 
 def compact(candidates, keep, capacity: int, fill: int):
@@ -143,14 +136,15 @@ def carry_wall_history(pid, sid, old_pid, old_sid, old_xi, n_walls: int):
     old_key = old_pid * width + old_sid  # ascending (empty slots last, largest key)
     at = jnp.clip(jnp.searchsorted(old_key, new_key), 0, old_key.shape[0] - 1)
     hit = (old_key[at] == new_key) & (sid < n_walls)
-    return jnp.where(hit, old_xi[at], 0.0)
+    return jnp.where(hit.reshape(hit.shape + (1,) * (old_xi.ndim - 1)), old_xi[at], 0.0)
 
 
 def carry_history(new_idx, old_idx, old_xi, fill: int):
-    """Tangential spring of each new slot, taken from the old slot with the same partner
+    """History (N, K, *H) of each new slot, taken from the old slot with the same partner
     (zero for new pairs)."""
     match = (new_idx[:, :, None] == old_idx[:, None, :]) & (new_idx[:, :, None] != fill)
-    return jnp.sum(jnp.where(match, old_xi[:, None, :], 0.0), axis=2)
+    extra = (1,) * (old_xi.ndim - 2)
+    return jnp.sum(jnp.where(match.reshape(match.shape + extra), old_xi[:, None], 0.0), axis=2)
 
 
 def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimConfig, bodies=None):

@@ -28,10 +28,12 @@ import numpy as np
 from .compile_options import jit_forward
 from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
-from .integrate import compute_forces, update_bodies
+from .contact import ContactParams, get_model
+from .forces import compute_forces
 from .integrate import step as verlet_step
-from .neighbors import minimum_image_dx, rebuild
-from .params import ContactParams
+from .integrate import update_bodies
+from .neighbors import rebuild
+from .space import minimum_image_dx
 from .state import Particles, SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
@@ -41,7 +43,8 @@ def init_state(particles: Particles, walls: Walls, params: ContactParams, config
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
     walls, bodies = place(walls, bodies, t0)
-    contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n)
+    contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n,
+                              get_model(config.contact_model).history_shape)
     contacts, diag = rebuild(particles, walls, contacts, config, bodies)
     force, torque, _, wall_force, wall_moment = compute_forces(
         particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0

@@ -20,76 +20,8 @@ import numpy as np
 from . import geometry
 from .bodies import Bodies
 from .errors import Diagnostics
+from .particles import Particles, make_discs  # noqa: F401  (the state's particle representation)
 from .struct import pytree_dataclass
-
-
-@pytree_dataclass
-class Particles:
-    """Per-particle arrays.
-
-    pos: (N, 2) [m] centre positions.
-    vel: (N, 2) [m/s] velocities.
-    angle: (N,) [rad] orientation.
-    omega: (N,) [rad/s] spin (counter-clockwise positive).
-    radius: (N,) [m].
-    mass: (N,) [kg] (per unit depth unless a depth was given at creation).
-    inertia: (N,) [kg m^2] moment of inertia about the centre.
-    material: (N,) int32 index into the material tables of ContactParams.
-    active: (N,) bool; False marks a padding row.
-    """
-
-    pos: jnp.ndarray
-    vel: jnp.ndarray
-    angle: jnp.ndarray
-    omega: jnp.ndarray
-    radius: jnp.ndarray
-    mass: jnp.ndarray
-    inertia: jnp.ndarray
-    material: jnp.ndarray
-    active: jnp.ndarray
-
-    @property
-    def n(self) -> int:
-        return self.pos.shape[0]
-
-
-def make_discs(
-    pos,
-    radius,
-    density: float = 2500.0,
-    vel=None,
-    omega=None,
-    material=None,
-    active=None,
-    depth: float = 1.0,
-    dtype=None,
-) -> Particles:
-    """Build a :class:`Particles` of uniform-density discs.
-
-    Args:
-      pos: (N, 2) [m]. radius: (N,) or scalar [m]. density: scalar or (N,) [kg/m^3].
-      vel: (N, 2) [m/s], default zero. omega: (N,) [rad/s], default zero.
-      material: (N,) int, default 0. active: (N,) bool, default all True.
-      depth: [m] out-of-plane thickness used for the mass (default 1 m: per unit depth).
-      dtype: float dtype; default float64 if x64 is enabled else float32.
-    """
-    dtype = dtype or jnp.zeros(()).dtype
-    pos = np.asarray(pos, dtype=np.float64)
-    n = pos.shape[0]
-    radius = np.broadcast_to(np.asarray(radius, np.float64), (n,))
-    density = np.broadcast_to(np.asarray(density, np.float64), (n,))
-    mass = density * np.pi * radius**2 * depth
-    return Particles(
-        pos=jnp.asarray(pos, dtype),
-        vel=jnp.asarray(np.zeros((n, 2)) if vel is None else vel, dtype),
-        angle=jnp.zeros((n,), dtype),
-        omega=jnp.asarray(np.zeros(n) if omega is None else omega, dtype),
-        radius=jnp.asarray(radius, dtype),
-        mass=jnp.asarray(mass, dtype),
-        inertia=jnp.asarray(0.5 * mass * radius**2, dtype),
-        material=jnp.asarray(np.zeros(n) if material is None else material, jnp.int32),
-        active=jnp.asarray(np.ones(n, bool) if active is None else active, bool),
-    )
 
 
 @pytree_dataclass
@@ -204,12 +136,13 @@ class Contacts:
     """Fixed-capacity contact slots with tangential spring history.
 
     nbr_idx: (N, K) int32 partner index, N for an empty slot.
-    nbr_xi: (N, K) [m] tangential spring elongation of each slot (scalar along the contact
-      tangent t = (-n_y, n_x), n pointing from the row particle to its partner; the same
-      value sits in both rows of a pair).
+    nbr_xi: (N, K, *H) the contact model's history of each slot (H = its ``history_shape``;
+      for "linear" (N, K) [m], the tangential spring elongation along the contact tangent
+      t = (-n_y, n_x), n pointing from the row particle to its partner; the same value sits in
+      both rows of a pair).
     wall_pid: (Mw,) int32 particle of each particle-wall pair slot, N for an empty slot.
     wall_sid: (Mw,) int32 segment of each pair slot, S for an empty slot.
-    wall_xi: (Mw,) [m] tangential spring of each pair slot.
+    wall_xi: (Mw, *H) the history of each pair slot.
     ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
     body_ref: (B, 2) [m] and body_angle: (B,) [rad] body poses at the last rebuild (moving
       walls count toward the skin check too).
@@ -275,6 +208,8 @@ class SimConfig:
       height leaves the run (it turns inactive, at rest, parked two cells below the domain, so
       its contacts end at once); ``measure.outflow`` counts what left. Without it a falling
       particle sets ESCAPED at the domain's floor.
+    contact_model: the name of the contact law (dem_jax.contact; default "linear", the seed's
+      eqs. 2-3); the run's params must be that model's parameter pytree.
     """
 
     dt: float
@@ -289,6 +224,7 @@ class SimConfig:
     max_wall_contacts: int = 256
     periodic_x: bool = False
     outflow_y: Optional[float] = None
+    contact_model: str = "linear"
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -360,14 +296,16 @@ def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
 
 
-def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0) -> Contacts:
+def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0, history_shape: tuple = ()) -> Contacts:
+    """Empty slots: N neighbour slots of width K, Mw wall slots, histories of trailing shape
+    ``history_shape`` (the contact model's) at zero."""
     dtype = pos.dtype
     return Contacts(
         nbr_idx=jnp.full((n, k), n, jnp.int32),
-        nbr_xi=jnp.zeros((n, k), dtype),
+        nbr_xi=jnp.zeros((n, k) + tuple(history_shape), dtype),
         wall_pid=jnp.full((mw,), n, jnp.int32),
         wall_sid=jnp.full((mw,), n_walls, jnp.int32),
-        wall_xi=jnp.zeros((mw,), dtype),
+        wall_xi=jnp.zeros((mw,) + tuple(history_shape), dtype),
         ref_pos=pos,
         body_ref=jnp.zeros((n_bodies, 2), dtype),
         body_angle=jnp.zeros((n_bodies,), dtype),

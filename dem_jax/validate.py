@@ -8,6 +8,8 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+from .contact import check_model, model_of
+from .particles import max_initial_overlap
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
 
 
@@ -22,30 +24,13 @@ def _finite(name, x):
         raise ValueError(f"{name} must be finite; found {x[tuple(bad)]} at index {tuple(bad.tolist())}")
 
 
-def validate_params(params) -> None:
-    leaves = [params.kn, params.kt, params.ct_ratio, params.mu, params.eps, params.mu_wall, params.eps_wall, params.gravity]
-    if not all(_concrete(v) for v in leaves):
+def validate_params(params, config=None) -> None:
+    """The contact model's own checks of concrete parameters (and, with ``config``, that the
+    parameters belong to the model ``config.contact_model`` names)."""
+    model = check_model(params, config) if config is not None else model_of(params)
+    if not all(_concrete(v) for v in jax.tree_util.tree_leaves(params)):
         return  # traced (inside grad/jit): validated by the caller with concrete values
-    for name in ("kn", "kt", "ct_ratio", "mu", "eps", "mu_wall", "eps_wall", "gravity"):
-        _finite(f"ContactParams.{name}", getattr(params, name))
-    if not float(params.kn) > 0:
-        raise ValueError(f"ContactParams.kn must be > 0 [N/m]; got {float(params.kn)}")
-    if not float(params.kt) >= 0:
-        raise ValueError(f"ContactParams.kt must be >= 0 [N/m]; got {float(params.kt)}")
-    if not float(params.ct_ratio) >= 0:
-        raise ValueError(f"ContactParams.ct_ratio must be >= 0; got {float(params.ct_ratio)}")
-    for name in ("eps", "eps_wall"):
-        v = np.asarray(getattr(params, name))
-        if np.any(v <= 0) or np.any(v > 1):
-            raise ValueError(f"ContactParams.{name} must lie in (0, 1]; got min {v.min()}, max {v.max()}")
-    for name in ("mu", "mu_wall"):
-        v = np.asarray(getattr(params, name))
-        if np.any(v < 0):
-            raise ValueError(f"ContactParams.{name} must be >= 0; got min {v.min()}")
-    for name in ("mu", "eps"):
-        v = np.asarray(getattr(params, name))
-        if not np.allclose(v, v.T):
-            raise ValueError(f"ContactParams.{name} must be a symmetric (M, M) table")
+    model.validate(params)
 
 
 def validate_particles(particles, config, params=None, max_overlap: float = 0.05) -> None:
@@ -82,11 +67,11 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
                 f"SimConfig.cell_size={config.cell_size} must be >= 2 * max radius + skin = "
                 f"{2 * r.max() + config.skin}"
             )
-    if params is not None and _concrete(params.mu):
+    if params is not None:
         mat = np.asarray(particles.material)[act]
         if mat.min() < 0 or mat.max() >= params.n_materials:
             raise ValueError(
-                f"Particles.material must be in [0, {params.n_materials}) (the size of ContactParams.mu); "
+                f"Particles.material must be in [0, {params.n_materials}) (the size of the contact model's material tables); "
                 f"got {mat.min()}..{mat.max()}"
             )
     worst = max_initial_overlap(particles)
@@ -95,29 +80,6 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
             f"Particles.pos: initial overlap {worst:.3g} of the smaller radius exceeds "
             f"max_overlap={max_overlap}; relax the packing or raise max_overlap"
         )
-
-
-def max_initial_overlap(particles) -> float:
-    """Largest pair overlap / smaller radius over active particles (O(N) via a cell grid)."""
-    act = np.asarray(particles.active)
-    pos, r = np.asarray(particles.pos, np.float64)[act], np.asarray(particles.radius, np.float64)[act]
-    if len(r) < 2:
-        return 0.0
-    cell = 2 * r.max()
-    keys = np.floor((pos - pos.min(0)) / cell).astype(np.int64)
-    buckets: dict = {}
-    for i, k in enumerate(map(tuple, keys)):
-        buckets.setdefault(k, []).append(i)
-    worst = 0.0
-    for (cx, cy), members in buckets.items():
-        a = np.array(members)
-        near = [buckets.get((cx + dx, cy + dy), []) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
-        b = np.array([j for group in near for j in group])
-        d = np.linalg.norm(pos[a, None] - pos[None, b], axis=2)
-        ov = (r[a, None] + r[None, b] - d) / np.minimum(r[a, None], r[None, b])
-        ov[a[:, None] == b[None, :]] = 0
-        worst = max(worst, float(ov.max()))
-    return worst
 
 
 MAX_BULGE = 100.0  # tan(theta / 4): theta = 358.9 degrees
@@ -137,11 +99,11 @@ def validate_walls(walls, params=None) -> None:
     length = np.linalg.norm(np.asarray(walls.b) - np.asarray(walls.a), axis=1)
     if np.any(length <= 0):
         raise ValueError(f"Walls: segment {int(np.argmax(length <= 0))} has zero length (a == b)")
-    if params is not None and _concrete(params.mu_wall):
+    if params is not None:
         mat = np.asarray(walls.material)
         if mat.min() < 0 or mat.max() >= params.n_wall_materials:
             raise ValueError(
-                f"Walls.material must be in [0, {params.n_wall_materials}) (columns of ContactParams.mu_wall); "
+                f"Walls.material must be in [0, {params.n_wall_materials}) (the wall-material columns of the contact model's tables); "
                 f"got {mat.min()}..{mat.max()}"
             )
 
@@ -167,14 +129,14 @@ def validate_config(config) -> None:
 
 def validate_timestep(particles, params, config, allow_large_dt: bool = False) -> None:
     """dt must resolve the shortest collision with >= 20 steps (unless explicitly allowed)."""
-    if allow_large_dt or not _concrete(params.kn):
+    if allow_large_dt or not all(_concrete(v) for v in jax.tree_util.tree_leaves(params)):
         return
     t_c = shortest_collision_time(particles, params)
     limit = t_c / MIN_STEPS_PER_COLLISION
     if config.dt > limit * (1 + 1e-9):
         raise ValueError(
             f"SimConfig.dt={config.dt:.4g} s exceeds the stable limit t_c/{MIN_STEPS_PER_COLLISION} = "
-            f"{limit:.4g} s (t_c = {t_c:.4g} s for the lightest pair at kn={float(params.kn):.4g} N/m); "
+            f"{limit:.4g} s (t_c = {t_c:.4g} s for the lightest pair, {config.contact_model!r} contact model); "
             "use dem_jax.stable_timestep(...) or pass allow_large_dt=True"
         )
     speed = np.linalg.norm(np.asarray(particles.vel), axis=1)[np.asarray(particles.active)].max()
@@ -201,7 +163,7 @@ def validate_bodies(bodies, walls) -> None:
 
 def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05, bodies=None) -> None:
     validate_config(config)
-    validate_params(params)
+    validate_params(params, config)
     validate_walls(walls, params)
     validate_bodies(bodies, walls)
     validate_particles(particles, config, params, max_overlap=max_overlap)

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from dem_jax.params import with_mu_eps
+from dem_jax.contact import with_mu_eps
 from dem_jax.scenarios import ball_mill as bm
 
 SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,

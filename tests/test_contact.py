@@ -4,20 +4,28 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dem_jax.contact import pair_forces
-from dem_jax.params import damping_ratio
+from dem_jax.contact import damping_ratio, pair_forces
+
+
+def kernel(nx, ny, overlap, touching, vx, vy, spin, m_eff, xi, kn, kt, gamma, ct_ratio, mu, dt):
+    """The kernel seen from particle i as the force path uses it: (fx, fy, ft, fn, xi, loss)
+    for a partner moving at (vx, vy) relative to i, spin = omega_i r_i + omega_j r_j."""
+    tx, ty = -ny, nx
+    vn, vt = -(vx * nx + vy * ny), vx * tx + vy * ty - spin
+    fn, ft, xi, loss = pair_forces(vn, vt, overlap, touching, m_eff, xi, kn, kt, gamma, ct_ratio, mu, dt)
+    return -fn * nx + ft * tx, -fn * ny + ft * ty, ft, fn, xi, loss
 
 
 def call(overlap=1e-5, vx=0.0, vy=0.0, spin=0.0, xi=0.0, kn=1e5, kt=3e4, eps=0.5, ct_ratio=0.5, mu=0.5, dt=1e-6, nx=1.0, ny=0.0):
     a = lambda v: jnp.asarray(v, jnp.float64)
-    return pair_forces(a(nx), a(ny), a(overlap), a(overlap) > 0, a(vx), a(vy), a(spin), a(1e-3), a(xi),
-                       a(kn), a(kt), damping_ratio(a(eps)), a(ct_ratio), a(mu), dt)[:5]
+    return kernel(a(nx), a(ny), a(overlap), a(overlap) > 0, a(vx), a(vy), a(spin), a(1e-3), a(xi),
+                  a(kn), a(kt), damping_ratio(a(eps)), a(ct_ratio), a(mu), dt)[:5]
 
 
 def loss(**kw):
     a = lambda v: jnp.asarray(v, jnp.float64)
     kw = {**dict(overlap=1e-5, vx=0.0, vy=0.0, spin=0.0, xi=0.0, kn=1e5, kt=3e4, eps=0.5, ct_ratio=0.5, mu=0.5), **kw}
-    out = pair_forces(a(1.0), a(0.0), a(kw["overlap"]), a(kw["overlap"]) > 0, a(kw["vx"]), a(kw["vy"]), a(kw["spin"]),
+    out = kernel(a(1.0), a(0.0), a(kw["overlap"]), a(kw["overlap"]) > 0, a(kw["vx"]), a(kw["vy"]), a(kw["spin"]),
                       a(1e-3), a(kw["xi"]), a(kw["kn"]), a(kw["kt"]), damping_ratio(a(kw["eps"])), a(kw["ct_ratio"]),
                       a(kw["mu"]), 1e-6)
     return out[2], out[3], out[5]

@@ -179,7 +179,7 @@ def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     skin) has trial = limit = 0, a tie of the Coulomb limit. The jvp of the contact forces with
     respect to the velocities must equal central differences there (the forces are linear in
     the velocities while all contacts stick), i.e. those slots add nothing to the derivative."""
-    from dem_jax.integrate import compute_forces
+    from dem_jax.forces import compute_forces
 
     r = 1e-3
     pos = [[0.004, 0.95 * r], [0.004 + 1.9 * r, 0.95 * r], [0.004 + 4.3 * r, 0.95 * r], [0.004 + 1.9 * r, 3.1 * r],

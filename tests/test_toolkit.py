@@ -145,9 +145,9 @@ def test_collision_intensity_puts_each_contact_loss_at_its_contact_point():
     moved, _, _ = _shifted_body_state(np.pi / 2, (0.004, 0.0051))
     mb = np.asarray(measure.collision_intensity(moved, params, cfg, (-0.001, -0.001), (0.001, 0.001), 0.001,
                                                 body=0))
-    pair = 0.5 * float(jnp.sum(dj.integrate.particle_contact_forces(
+    pair = 0.5 * float(jnp.sum(dj.forces.particle_pairs(
         state.particles.pos, state.particles.vel, state.particles.omega, state.particles, state.contacts.nbr_idx,
-        state.contacts.nbr_xi, params, cfg, cfg.dt)[3]))
+        state.contacts.nbr_xi, params, cfg, cfg.dt).response.dissipation))
     np.testing.assert_allclose(mb.sum() * 1e-6, pair, rtol=1e-12)  # only the pair lies in the small region
 
 

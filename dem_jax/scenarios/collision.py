@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..params import make_params
+from ..contact import make_params
 from ..simulate import run
 from ..state import make_config, make_discs, make_walls
-from ..timestep import collision_time
+from ..contact import collision_time
 
 
 def _pos_vel(state, params):

@@ -50,10 +50,10 @@ import numpy as np
 from .. import generate
 from ..bodies import make_bodies
 from ..ensemble import stack_members
-from ..params import ContactParams, make_params
+from ..contact import ContactParams, make_params
 from ..simulate import resize, rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
-from ..timestep import collision_time
+from ..contact import collision_time
 
 PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1
 

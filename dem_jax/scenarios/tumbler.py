@@ -32,10 +32,10 @@ import numpy as np
 
 from .. import fits, generate, measure, shapes
 from ..bodies import make_bodies
-from ..params import ContactParams, make_params, with_mu_eps
+from ..contact import ContactParams, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
-from ..timestep import collision_time
+from ..contact import collision_time
 
 
 @dataclasses.dataclass(frozen=True)
