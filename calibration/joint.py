@@ -258,20 +258,16 @@ class VibratedBedModel:
             def one(state):
                 final, rec = rollout(state, params, self.config, bed.n_steps, observe=vb.observe,
                                      record_every=bed.record_every)
-                return vb.outcomes(bed, rec), final.diag.flags
+                return vb.outcomes(bed, rec), final.diag
 
             return jax.vmap(one)(self.states)
 
         self._members = jit_forward(members)
 
     def predict(self, u) -> Evaluation:
-        from dem_jax.errors import ErrorCode, SimulationError
+        from dem_jax.errors import raise_failed
 
-        h, flags = self._members(jnp.asarray(u, self.states.particles.pos.dtype))
+        h, diag = self._members(jnp.asarray(u, self.states.particles.pos.dtype))
         self.n_calls += self.n_members
-        flags = np.asarray(flags)
-        if np.any(flags):
-            bad = np.flatnonzero(flags)
-            raise SimulationError(f"vibrated bed at {self.space.to_physical(np.asarray(u))}: members {bad.tolist()} "
-                                  f"set {ErrorCode(int(np.bitwise_or.reduce(flags)))!r}", int(np.bitwise_or.reduce(flags)))
+        raise_failed(diag, self.config, f"vibrated bed at {self.space.to_physical(np.asarray(u))}")
         return Evaluation(np.asarray(u, float), np.asarray(h, float))

@@ -31,9 +31,9 @@ import numpy as np
 
 from dem_jax.compile_options import jit_forward
 from dem_jax.ensemble import stack_members
-from dem_jax.errors import CAPACITY_FIELDS, ErrorCode, SimulationError, describe
+from dem_jax.errors import adapted_config, merged_flags, raise_failed, worst
 from dem_jax.scenarios import shear_tester as st
-from dem_jax.simulate import grown_config, resize
+from dem_jax.simulate import resize
 
 from .transforms import ParameterSpace
 
@@ -119,9 +119,7 @@ class ShearModel:
         state = jax.tree_util.tree_map(lambda a: a[member], self.states)
         final, rec = jax.jit(lambda s, p: st.shear_run(self.tester, s, p, self.config))(state, params)
         self.n_calls += 1
-        if int(final.diag.flags):
-            message, needed = describe(final.diag, self.config, (0, self.tester.n_steps))
-            raise SimulationError(f"shear tester trace: {message}", final.diag.flags, needed)
+        raise_failed(final.diag, self.config, "shear tester trace", (0, self.tester.n_steps))
         rec = {k: np.asarray(v) for k, v in rec.items()}
         t = (np.arange(rec["shear"].shape[0]) + 1) * self.tester.record_every * self.tester.dt
         stage = np.minimum((t / (self.tester.steps_per_stage * self.tester.dt)).astype(int), len(self.tester.loads) - 1)
@@ -151,13 +149,9 @@ class ShearModel:
         """After a failed run: adapt the config so that the same run can succeed (a capacity
         that overflowed grows, a skin that was exceeded gets rebuilds twice as often) and
         return True; False when nothing can be adapted (NaN, escape without a skin breach)."""
-        flags, (_, needed) = self._diagnose(diag)
-        config = self.config
-        if flags & ErrorCode(sum(CAPACITY_FIELDS)):
-            config = grown_config(config, {k: v for k, v in needed.items() if k in CAPACITY_FIELDS.values()})
-        elif flags & ErrorCode.SKIN_EXCEEDED and config.rebuild_every % 2 == 0 and config.rebuild_every > 2:
-            config = config.replace(rebuild_every=config.rebuild_every // 2)
-        else:
+        flags = merged_flags(diag.flags)
+        config = adapted_config(self.config, worst(diag), skin=True)
+        if config is None:
             return False
         fields = ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts")
         changed = ", ".join(f"{k}={getattr(config, k)}" for k in fields if getattr(config, k) != getattr(self.config, k))
@@ -169,24 +163,17 @@ class ShearModel:
         self.n_calls = n_calls
         return True
 
-    def _diagnose(self, diag):
-        """(flags over all members, (message, needed) of the worst member values)."""
-        flags = ErrorCode(int(np.bitwise_or.reduce(np.asarray(diag.flags).ravel())))
-        worst = jax.tree_util.tree_map(lambda a: np.max(np.asarray(a)), diag).replace(flags=np.int32(flags))
-        return flags, describe(worst, self.config, (0, self.tester.n_steps))
-
     def _call(self, which: str, u):
         """Run ``_predict`` or ``_jacobian`` at u; on a failed run adapt and retry (up to 3 times)."""
         for _ in range(4):
             out = getattr(self, which)(jnp.asarray(u))
             diag = out[1] if which == "_predict" else out[1][1]
             self.n_calls += self.n_members
-            if not int(np.bitwise_or.reduce(np.asarray(diag.flags).ravel())):
+            if not merged_flags(diag.flags):
                 return out
             if not self._safer(diag):
                 break
-        flags, (message, needed) = self._diagnose(diag)
-        raise SimulationError(f"shear tester at {self.physical(np.asarray(u))}: {message}", flags, needed)
+        raise_failed(diag, self.config, f"shear tester at {self.physical(np.asarray(u))}", (0, self.tester.n_steps))
 
     def predict(self, u) -> Evaluation:
         nu, _ = self._call("_predict", u)

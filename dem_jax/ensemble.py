@@ -13,7 +13,6 @@ the same program, the same numbers, M / D members per device. Multi-host: call
 from __future__ import annotations
 
 import functools
-import math
 from typing import Callable, Optional
 
 import jax
@@ -21,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .compile_options import jit_forward
-from .errors import ErrorCode, SimulationError, describe
+from .errors import adapted_config, raise_failed, worst
 from .simulate import resize, rollout
 from .state import Particles, SimConfig, SimState
 
@@ -67,14 +66,9 @@ def stack(states, config: SimConfig):
     if config.rebuild != "fixed":
         raise ValueError('stack: an ensemble runs with SimConfig.rebuild="fixed" (a batch-wide rebuild schedule)')
     resized = [resize(s, config) for s in states]
-    need = {}
-    for s in resized:
-        if int(s.diag.flags):
-            _, needed = describe(s.diag, config)
-            for k, v in needed.items():
-                need[k] = max(need.get(k, 0), v)
-    if need:
-        config = config.replace(**{k: int(math.ceil(1.25 * v)) for k, v in need.items()})
+    grown = adapted_config(config, worst(stack_members([s.diag for s in resized])))
+    if grown is not None:
+        config = grown
         resized = [resize(s, config) for s in states]
     return stack_members(resized), config
 
@@ -123,11 +117,6 @@ def run_ensemble(states: SimState, params, config: SimConfig, n_steps: int, obse
             params = jax.device_put(params, sharding)
 
     final, records = _compiled(config, n_steps, observe, record_every, batched_params)(states, params)
-    flags = np.asarray(final.diag.flags)
-    if check and np.any(flags):
-        bad = np.flatnonzero(flags)
-        first = jax.tree_util.tree_map(lambda a: a[bad[0]], final.diag)
-        message, needed = describe(first, config)
-        raise SimulationError(f"ensemble members {bad.tolist()} failed; member {bad[0]}: {message}",
-                              ErrorCode(int(np.bitwise_or.reduce(flags))), needed)
-    return final, records, flags
+    if check:
+        raise_failed(final.diag, config)
+    return final, records, np.asarray(final.diag.flags)

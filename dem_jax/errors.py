@@ -119,3 +119,67 @@ def describe(diag, config, step_range=None) -> tuple[str, dict]:
             f"hi={config.domain_hi}; enlarge the domain or close the geometry."
         )
     return "simulation error" + where + ":\n  " + "\n  ".join(lines), needed
+
+
+# --- the host drivers' one policy for failed runs ------------------------------------------
+
+CAPACITY_BITS = ErrorCode(sum(CAPACITY_FIELDS))
+
+
+def merged_flags(flags) -> ErrorCode:
+    """The OR of error flags of any shape (one run, or every member of an ensemble)."""
+    return ErrorCode(int(np.bitwise_or.reduce(np.asarray(flags, np.int64).ravel(), initial=0)))
+
+
+def worst(diag) -> Diagnostics:
+    """One host Diagnostics from a batched one (leading member axes): each value the largest
+    over the members, the flags OR-ed."""
+    out = Diagnostics(*(np.max(np.asarray(v)) for v in (diag.flags, diag.max_neighbors, diag.max_cell_occupancy,
+                                                        diag.max_wall_contacts, diag.max_displacement, diag.n_rebuilds)))
+    return out.replace(flags=np.int32(merged_flags(diag.flags)))
+
+
+def grown_config(config, needed: dict):
+    """``config`` with each capacity in ``needed`` ({field: value needed}) raised to 1.25 x the need."""
+    changes = {}
+    for field, value in needed.items():
+        current = getattr(config, field)
+        changes[field] = max(int(np.ceil(value * 1.25)), current + 1)
+    return config.replace(**changes)
+
+
+def adapted_config(config, diag, skin: bool = False):
+    """The config with which a run that ended with ``diag`` (one run's, or :func:`worst` of an
+    ensemble's) can succeed, or None when nothing can be adapted.
+
+    A capacity that overflowed grows to 1.25 x the need (an overflow drops contacts, which can
+    set other flags as a consequence, so it is adapted first). With ``skin``, a skin breach
+    halves ``rebuild_every`` (while it stays even and > 2). NaN and escapes are not adapted.
+    """
+    flags = merged_flags(diag.flags)
+    if flags & CAPACITY_BITS:
+        needed = describe(diag, config)[1]
+        return grown_config(config, {k: v for k, v in needed.items() if k in CAPACITY_FIELDS.values()})
+    if skin and flags & ErrorCode.SKIN_EXCEEDED and config.rebuild_every % 2 == 0 and config.rebuild_every > 2:
+        return config.replace(rebuild_every=config.rebuild_every // 2)
+    return None
+
+
+def raise_failed(diag, config, context: str = "", step_range=None) -> None:
+    """Raise :class:`SimulationError` for a run (or an ensemble: the failed members are named)
+    whose ``diag`` set a flag; return quietly otherwise."""
+    flags = np.asarray(diag.flags)
+    if not merged_flags(flags):
+        return
+    prefix = f"{context}: " if context else ""
+    member = None
+    if flags.ndim:
+        bad = np.flatnonzero(flags.ravel())
+        member = int(bad[0])
+        one = Diagnostics(*(np.asarray(v).ravel()[member] for v in (diag.flags, diag.max_neighbors,
+                          diag.max_cell_occupancy, diag.max_wall_contacts, diag.max_displacement, diag.n_rebuilds)))
+        message, needed = describe(one, config, step_range)
+        prefix += f"ensemble members {bad.tolist()} failed; member {member}: "
+    else:
+        message, needed = describe(diag, config, step_range)
+    raise SimulationError(prefix + message, merged_flags(flags), needed, member)

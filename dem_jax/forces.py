@@ -38,12 +38,13 @@ class PairContacts:
     live: jnp.ndarray = None
 
 
-def _assemble(model, values, g: PairGeometry, vx, vy, w_i, w_j, w_rel, m_eff, history, dt):
+def _assemble(model, values, g: PairGeometry, vx, vy, spin, w_rel, m_eff, history, dt):
     """Kinematics from the relative velocity (vx, vy) [m/s] of the partner's centre (or wall
-    point), the model's response, and the force on i as a vector."""
+    point) and the spins' part of the surface velocity ``spin`` [m/s], the model's response,
+    and the force on i as a vector."""
     tx, ty = -g.ny, g.nx
     vn = -(vx * g.nx + vy * g.ny)
-    vt = vx * tx + vy * ty - (w_i * g.arm_i + w_j * g.arm_j)
+    vt = vx * tx + vy * ty - spin
     r = model.response(values, g, Kinematics(vn=vn, vt=vt, w_rel=w_rel, m_eff=m_eff), history, dt)
     return -r.fn * g.nx + r.ft * tx, -r.fn * g.ny + r.ft * ty, r
 
@@ -59,7 +60,8 @@ def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     mi, mj = m[:, None], m[j]
     values = model.pair_values(params, particles.material[:, None], particles.material[j])
     fx, fy, r = _assemble(model, values, g, vel[j, 0] - vel[:, None, 0], vel[j, 1] - vel[:, None, 1],
-                          omega[:, None], omega[j], omega[j] - omega[:, None], mi * mj / (mi + mj), history, dt)
+                          omega[:, None] * g.arm_i + omega[j] * g.arm_j, omega[j] - omega[:, None],
+                          mi * mj / (mi + mj), history, dt)
     return PairContacts(geometry=g, fx=fx, fy=fy, response=r)
 
 
@@ -78,8 +80,7 @@ def wall_pairs(pos, vel, omega, particles, walls, pid, sid, history, params, con
     p, seg, live, g = wall_geometry(pos, particles, walls, pid, sid)
     wvx, wvy = wall_velocity_at(walls, seg, g.cx, g.cy)
     values = model.wall_values(params, particles.material[p], walls.material[seg])
-    zero = jnp.zeros_like(g.overlap)
-    fx, fy, r = _assemble(model, values, g, wvx - vel[p, 0], wvy - vel[p, 1], omega[p], zero,
+    fx, fy, r = _assemble(model, values, g, wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * g.arm_i,
                           walls.omega[seg] - omega[p], particles.mass[p], history, dt)
     return PairContacts(geometry=g, fx=fx, fy=fy, response=r, p=p, seg=seg, live=live)
 
@@ -97,7 +98,14 @@ def particle_contact_forces(pos, vel, omega, particles, idx, history, params, co
     """
     c = particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     force = jnp.stack([c.fx.sum(1), c.fy.sum(1)], axis=1)
-    return force, _spin_torque(c).sum(1), c.response.history
+    arm = c.geometry.arm_i
+    if arm.shape[-1] == 1:  # one lever arm per row (discs): it factors out of the row's sum
+        torque = arm[:, 0] * c.response.ft.sum(1)
+        if c.response.torque is not None:
+            torque = torque + c.response.torque.sum(1)
+    else:
+        torque = _spin_torque(c).sum(1)
+    return force, torque, c.response.history
 
 
 def wall_contact_forces(pos, vel, omega, particles, walls, pid, sid, history, params, config, dt):

@@ -178,7 +178,7 @@ def surface_bins(state: SimState, params, config: SimConfig, bin_size: float, ma
     max_bins)) [N]: the component into the wall (> 0 pushing) and the one along a -> b.
     Contacts past ``max_bins`` land in the last bin.
     """
-    p, w, c = state.particles, state.walls, state.contacts
+    p, w = state.particles, state.walls
     if w.n == 0:
         z = jnp.zeros((0, max_bins), p.pos.dtype)
         return z, z
@@ -348,7 +348,7 @@ def wall_impacts(before: SimState, after: SimState):
     p0, p1, w = before.particles, after.particles, after.walls
     c = after.contacts
     i, seg, _, g1 = wall_geometry(p1.pos, p1, w, c.wall_pid, c.wall_sid)
-    g0 = wall_geometry(p0.pos, p0, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n))[3]
+    g0 = wall_geometry(p0.pos, p0, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n), shadowed=True)[3]
     new = g1.touching & ~(g0.overlap > 0)  # touching now, not within reach of the segment before
     qx1, qy1 = g1.cx, g1.cy
     rel = p0.vel[i] - jnp.stack(wall_velocity_at(w, seg, qx1, qy1), axis=1)

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .compile_options import jit_forward
-from .errors import CAPACITY_FIELDS, Diagnostics, ErrorCode, SimulationError, describe
+from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
 from .contact import ContactParams, get_model
 from .forces import compute_forces
@@ -340,15 +340,6 @@ class RunResult:
     wall_time: float
 
 
-def grown_config(config: SimConfig, needed: dict) -> SimConfig:
-    """``config`` with each capacity in ``needed`` ({field: value needed}) raised to 1.25 x the need."""
-    changes = {}
-    for field, value in needed.items():
-        current = getattr(config, field)
-        changes[field] = max(int(math.ceil(value * 1.25)), current + 1)
-    return config.replace(**changes)
-
-
 def run(
     particles_or_state,
     params: ContactParams,
@@ -422,16 +413,14 @@ def run(
             n = min(chunk_steps, n_steps - done)
             start_step = int(state.step)
             new_state, rec = _compiled_chunk(config, n, observe, record_every)(state, params)
-            flags = ErrorCode(int(new_state.diag.flags))
-            if flags:
-                message, needed = describe(new_state.diag, config, (start_step, start_step + n))
+            if merged_flags(new_state.diag.flags):
                 # A capacity overflow drops contacts, which can set other flags as a
                 # consequence (skin, NaN): grow and replay; a flag that persists then raises.
-                if grow and flags & ErrorCode(sum(CAPACITY_FIELDS)):
-                    config = grown_config(config, needed)
+                if grow and merged_flags(new_state.diag.flags) & CAPACITY_BITS:
+                    config = adapted_config(config, new_state.diag)
                     state = resize(state, config)
                     continue
-                raise SimulationError(message, flags, needed)
+                raise_failed(new_state.diag, config, step_range=(start_step, start_step + n))
             state = new_state
             if callback is not None:
                 callback(state)
@@ -454,12 +443,9 @@ def run(
 
 def _check_init(state, config, grow):
     """Capacity flags from the very first build: grow or raise before any step."""
-    while True:
-        flags = ErrorCode(int(state.diag.flags))
-        if not flags:
-            return state, config
-        message, needed = describe(state.diag, config, (0, 0))
+    while merged_flags(state.diag.flags):
         if not grow:
-            raise SimulationError(message, flags, needed)
-        config = grown_config(config, needed)
+            raise_failed(state.diag, config, step_range=(0, 0))
+        config = adapted_config(config, state.diag)
         state = resize(state, config)
+    return state, config

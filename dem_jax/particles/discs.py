@@ -97,6 +97,8 @@ class PairGeometry:
     touching: bool, a real (live) slot with overlap > 0.
     arm_i, arm_j: [m] lever arms of the tangential force about each centre; the spin's part
       of the tangential surface velocity is omega_i arm_i + omega_j arm_j (a wall: arm_j = 0).
+      For the (N, K) slots of discs arm_i is (N, 1): one arm per row, which the reduction
+      factors out of the row's sum.
     r_eff: [m] effective radius r_i r_j / (r_i + r_j) (a wall: r_i).
     cx, cy: [m] contact point (the point of the wall for a wall pair).
     """
@@ -130,21 +132,22 @@ def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
     share = ri / (ri + rj)  # the contact point divides the centres so
     return PairGeometry(
         nx=nx, ny=ny, overlap=overlap, touching=mask & (overlap > 0),
-        arm_i=jnp.broadcast_to(ri, overlap.shape), arm_j=rj, r_eff=ri * rj / (ri + rj),
+        arm_i=ri, arm_j=rj, r_eff=ri * rj / (ri + rj),
         cx=x[:, None] + share * dx, cy=y[:, None] + share * dy,
     )
 
 
-def wall_geometry(pos, particles: Particles, walls, pid, sid):
+def wall_geometry(pos, particles: Particles, walls, pid, sid, shadowed: bool = False):
     """Geometry of the (Mw,) particle-wall slots (pid, sid).
 
     Returns (p, seg, live, PairGeometry): clamped particle and segment indices, ``live`` = a
-    real slot whose contact is not handed to a joined segment. The overlap of every real slot
-    (live or shadowed) is its true one, so ``overlap > 0`` tells whether the disc reaches the
+    real slot whose contact is not handed to a joined segment. The geometry of the other slots
+    is a placeholder (overlap = r), unless ``shadowed``: then every real slot, live or
+    shadowed, has its true overlap, and ``overlap > 0`` tells whether the disc reaches the
     segment at all.
     """
     p, seg, px, py, qx, qy, live = wall_pair_points(pos, walls, pid, sid)  # a joint counts once
-    nx, ny, d = safe_unit(qx - px, qy - py, sid < walls.n)
+    nx, ny, d = safe_unit(qx - px, qy - py, (sid < walls.n) if shadowed else live)
     r = particles.radius[p]
     overlap = r - d
     zero = jnp.zeros_like(r)

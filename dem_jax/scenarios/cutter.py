@@ -351,8 +351,8 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
     import time
 
     from ..ensemble import stack_members
-    from ..errors import CAPACITY_FIELDS, ErrorCode, describe
-    from ..simulate import grown_config, init_state
+    from ..errors import CAPACITY_BITS, adapted_config, describe, merged_flags, worst
+    from ..simulate import init_state
 
     t0 = time.perf_counter()
     dtype = streams[0].pos.dtype
@@ -364,14 +364,13 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
     for _ in range(4):  # a capacity that overflowed in any member grows, and the ensemble runs again
         out = _run_schedule(cutter, initial, params, cfg, devices, progress)
         state, records, flags, done, cfg = out
-        capacity = ErrorCode(int(np.bitwise_or.reduce(flags))) & ErrorCode(sum(CAPACITY_FIELDS))
+        capacity = merged_flags(flags) & CAPACITY_BITS
         if not capacity:
             break
-        worst = jax.tree_util.tree_map(lambda a: np.max(np.asarray(a)), state.diag).replace(flags=np.int32(capacity))
-        needed = describe(worst, cfg)[1]
-        cfg = grown_config(cfg, needed)
+        cfg = adapted_config(cfg, worst(state.diag))
         if progress:
-            print(f"  cutter {cutter.design}: {capacity!r}; again with room for {needed}", flush=True)
+            print(f"  cutter {cutter.design}: {capacity!r}; again with max_neighbors={cfg.max_neighbors}, "
+                  f"cell_capacity={cfg.cell_capacity}, max_wall_contacts={cfg.max_wall_contacts}", flush=True)
     rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
     scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_members(streams)), np.float64)
     failed = {}

@@ -49,11 +49,11 @@ import numpy as np
 
 from .. import generate
 from ..bodies import make_bodies
-from ..ensemble import stack_members
-from ..contact import ContactParams, make_params
-from ..simulate import resize, rollout, run
+from ..contact import ContactParams, collision_time, make_params
+from ..ensemble import stack
+from ..errors import CAPACITY_FIELDS
+from ..simulate import rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
-from ..contact import collision_time
 
 PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1
 
@@ -227,14 +227,8 @@ def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple
     if not keys:
         raise ValueError("prepare_ensemble: give at least one key")
     preps = [prepare(tester, k) for k in (_progress(keys, "prepare samples") if progress else keys)]
-    config = preps[0][1]
-    config = config.replace(
-        max_neighbors=max(c.max_neighbors for _, c in preps),
-        cell_capacity=max(c.cell_capacity for _, c in preps),
-        max_wall_contacts=max(c.max_wall_contacts for _, c in preps),
-    )
-    states = [resize(s, config) for s, _ in preps]
-    return stack_members(states), config
+    config = preps[0][1].replace(**{f: max(getattr(c, f) for _, c in preps) for f in CAPACITY_FIELDS.values()})
+    return stack([s for s, _ in preps], config)
 
 
 def _progress(keys, desc):
