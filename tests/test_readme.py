@@ -8,7 +8,7 @@ import numpy as np
 
 def test_quickstart_runs_and_the_floor_carries_the_weight(capsys):
     readme = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
-    code = re.search(r"## Python API\n\n```python\n(.*?)```", readme, re.S).group(1)
+    code = re.search(r"## Quick start\n\n```python\n(.*?)```", readme, re.S).group(1)
     code = code.replace("progress=True", "progress=False")
     ns = {}
     exec(compile(code, "README.md", "exec"), ns)
