@@ -21,13 +21,13 @@ import time
 
 import jax
 import jax.numpy as jnp
+from timing import best_of
 
 from calibration.job import JobSettings, _keys, _stage_loads
 from calibration.reference import SEED_REFERENCE, load_reference
 from calibration.shear import ShearModel, _value_and_aux
 from calibration.transforms import ParameterSpace
 from dem_jax.compile_options import forward_options
-from timing import best_of
 
 START = {"mu": 0.7, "mu_wall": 0.7, "eps": 0.5, "eps_wall": 0.5, "kn": 1e6}
 

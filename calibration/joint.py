@@ -235,8 +235,8 @@ class VibratedBedModel:
 
     def __init__(self, bed, keys: Sequence, space: ParameterSpace, fixed: Optional[Mapping[str, float]] = None,
                  dtype=None):
-        from dem_jax.ensemble import stack
         from dem_jax.contact import with_mu_eps
+        from dem_jax.ensemble import stack
         from dem_jax.scenarios import vibrated_bed as vb
         from dem_jax.simulate import init_state, rollout
 

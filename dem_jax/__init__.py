@@ -8,10 +8,25 @@ try:
 except PackageNotFoundError:  # a source tree that was not installed
     __version__ = "unknown"
 
-from . import bodies, checkpoint, compile_options, contact, ensemble, fits, forces, generate, geometry, measure, particles, shapes, stats, trajectory
+from . import (
+    bodies,
+    checkpoint,
+    compile_options,
+    contact,
+    ensemble,
+    fits,
+    forces,
+    generate,
+    geometry,
+    measure,
+    particles,
+    shapes,
+    stats,
+    trajectory,
+)
 from .bodies import Bodies, make_bodies, no_bodies
-from .errors import Diagnostics, ErrorCode, SimulationError
 from .contact import ContactParams, collision_time, damping_ratio, make_params
+from .errors import Diagnostics, ErrorCode, SimulationError
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,

@@ -21,9 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .bodies import Bodies
+from .contact import ContactParams
 from .errors import Diagnostics
 from .io import atomic_path
-from .contact import ContactParams
 from .state import Contacts, Particles, SimConfig, SimState, Walls
 
 FORMAT, VERSION = "dem-jax checkpoint", 1

@@ -373,8 +373,8 @@ def collision_intensity(state: SimState, params, config: SimConfig, lo, hi, bin_
         losses.append(pw.response.dissipation)
         masks.append(pw.live)
     total = 0.0
-    for q, l, m in zip(points, losses, masks):
+    for q, loss, m in zip(points, losses, masks):
         q = q if body is None else to_body_frame(state, q, body)
         cell, shape = bin_index(q, m, lo, hi, bin_size)
-        total = total + grid_sum(jnp.where(m, l, 0.0), cell, shape)
+        total = total + grid_sum(jnp.where(m, loss, 0.0), cell, shape)
     return total / bin_size**2

@@ -25,10 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .compile_options import jit_forward
-from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
+from .compile_options import jit_forward
 from .contact import ContactParams, get_model
+from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
 from .forces import compute_forces
 from .integrate import step as verlet_step
 from .integrate import update_bodies

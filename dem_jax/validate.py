@@ -124,7 +124,7 @@ def validate_config(config) -> None:
     if config.outflow_y is not None and not lo[1] < config.outflow_y < hi[1]:
         raise ValueError(f"SimConfig.outflow_y={config.outflow_y} must lie inside the domain's height "
                          f"({config.domain_lo[1]}, {config.domain_hi[1]})")
-    config.grid_shape  # raises for a too-narrow periodic domain
+    _ = config.grid_shape  # raises for a too-narrow periodic domain
 
 
 def validate_timestep(particles, params, config, allow_large_dt: bool = False) -> None:

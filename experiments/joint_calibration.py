@@ -26,8 +26,8 @@ import time
 
 import jax
 
-from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint, write_history
 from calibration.job import JobSettings
+from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint, write_history
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import plot

@@ -30,6 +30,7 @@ def lid_obs(state, params):
             "fixed_walls": jnp.sum(jnp.where(fixed[:, None], state.wall_force, 0.0), axis=0)}
 
 
+@pytest.mark.slow
 def test_force_controlled_lid_reaches_equilibrium():
     parts, params = bed()
     top = float(np.max(parts.pos[:, 1] + parts.radius))

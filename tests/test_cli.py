@@ -20,6 +20,7 @@ def quick_run(tmp_path_factory):
     return rc, out
 
 
+@pytest.mark.slow
 def test_quick_job_writes_every_file(quick_run, capsys):
     rc, out = quick_run
     assert rc == 0
@@ -67,6 +68,7 @@ def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
     assert not (tmp_path / "result.json").exists()
 
 
+@pytest.mark.slow
 def test_refine_members_make_the_final_evaluations(tmp_path, capsys):
     """--refine-members: the loop runs the small ensemble, the secants, polish steps and
     final prediction the large one (counted run by run)."""
@@ -89,6 +91,7 @@ def test_argparse_refuses_nonsense(capsys):
     assert "must be >= 1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_interrupted_run_leaves_no_result(tmp_path, monkeypatch, capsys):
     real = fitting.fit_one
 

@@ -8,7 +8,6 @@ The phase tests below cover what holds.
 """
 
 import pytest
-
 from helpers import two_disc_collision, wall_collision
 
 EPS = [0.1, 0.3, 0.5, 0.8, 0.95]

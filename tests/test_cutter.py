@@ -76,6 +76,7 @@ def test_blade_geometry(design, tip):
     assert area > 0  # counter-clockwise
 
 
+@pytest.mark.slow
 def test_score_is_100_for_a_perfect_sample():
     c = tiny()
     (p,), _ = ct.member_streams(c, [jax.random.PRNGKey(3)])
@@ -101,6 +102,7 @@ def test_bad_cutters_are_named():
         ct.Cutter(aperture=0.015)
 
 
+@pytest.mark.slow
 def test_ensemble_equals_separate_runs_and_accounts_for_every_particle():
     c = tiny()
     keys = jax.random.split(jax.random.PRNGKey(0), 3)

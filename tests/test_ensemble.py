@@ -35,6 +35,7 @@ def obs(state, params):
     return dj.measure.kinetic_energy(state)
 
 
+@pytest.mark.slow
 def test_vmapped_ensemble_equals_separate_runs():
     state, cfg, params, singles = members()
     final, rec, flags = ensemble.run_ensemble(state, params, cfg, 400, observe=obs, record_every=100)
@@ -58,6 +59,7 @@ def test_failed_members_are_named_by_index():
     assert flags[2] != 0 and np.all(flags[[0, 1, 3]] == 0)
 
 
+@pytest.mark.slow
 def test_sharded_over_four_devices_gives_the_same_numbers(tmp_path):
     code = textwrap.dedent(f"""
         import os, sys

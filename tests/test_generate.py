@@ -70,6 +70,7 @@ def test_polygon_fill_to_area_fraction_and_its_limit():
         gen.fill_polygon(KEY, square, [gen.Subgroup(gen.constant(1e-3), 0.5)], count=10)
 
 
+@pytest.mark.slow
 def test_settle_relaxes_a_loose_fill_under_gravity():
     W, H = 0.01, 0.02
     poly = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])

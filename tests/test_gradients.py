@@ -90,6 +90,7 @@ def test_forward_and_reverse_mode_agree(ad_grad):
     np.testing.assert_allclose(jac, ad_grad, rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_vmap_of_gradients_equals_a_loop():
     thetas = jnp.asarray(THETA0) * jnp.linspace(0.9, 1.1, 8)[:, None]
     g = jax.jit(jax.grad(functools.partial(shear_force, n_steps=200)))
@@ -98,6 +99,7 @@ def test_vmap_of_gradients_equals_a_loop():
     np.testing.assert_allclose(batched, looped, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_adaptive_policy_is_differentiable():
     """The adaptive rebuild (a lax.cond) differentiates like the fixed schedule."""
     state, cfg = settled_bed()
@@ -114,6 +116,7 @@ def test_adaptive_policy_is_differentiable():
     np.testing.assert_allclose(ga, gf, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_checkpointed_reverse_mode_equals_plain():
     state, cfg = settled_bed()
 
@@ -134,6 +137,7 @@ def _grad_peak_bytes(n_steps, checkpoint):
     return m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
 
 
+@pytest.mark.slow
 def test_checkpointed_reverse_memory_grows_like_sqrt_T():
     """10x the horizon: checkpointed reverse mode needs < 4x the memory (sqrt(10) = 3.2); plain
     reverse mode, which keeps every step's state, needs > 8x (this is what the test tells apart)."""
@@ -209,6 +213,7 @@ def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     np.testing.assert_allclose(np.asarray(ad), np.asarray(fd), rtol=1e-6, atol=1e-9 * np.abs(np.asarray(fd)).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rebuild", ["adaptive", "fixed"])
 def test_gradient_memory_forgets_before_every_step_or_block(rebuild):
     """A block sliding down an incline: once it slides, the exact tangent dv/dmu gains the same

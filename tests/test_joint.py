@@ -70,6 +70,7 @@ def test_bad_targets_are_named():
         fit_joint([wrong], SPACE, {"mu": 0.5, "eps": 0.5})
 
 
+@pytest.mark.slow
 def test_vibrated_bed_outcomes_rise_with_restitution():
     bed = vb.VibratedBed(spin_up_cycles=4, measure_cycles=8)
     model = VibratedBedModel(bed, [jax.random.PRNGKey(k) for k in range(3)], SPACE)

@@ -86,6 +86,7 @@ def settle_obs(state, params):
     return {"pos": state.particles.pos, "wall_force": state.wall_force}
 
 
+@pytest.mark.slow
 def test_growth_gives_the_same_result_as_ample_capacity():
     # A loose cluster that compacts under gravity: the neighbour count grows during the run.
     rng = np.random.default_rng(5)
@@ -142,6 +143,7 @@ def pair_springs(state):
     return {(i, int(j)): float(x) for i in range(n) for j, x in zip(idx[i], xi[i]) if j < n}
 
 
+@pytest.mark.slow
 def test_adaptive_rebuild_follows_the_motion():
     """A falling, compacting bed: the fixed schedule misses contacts (flagged), the adaptive
     policy rebuilds when needed, and equals a rebuild every step to round-off."""
@@ -162,6 +164,7 @@ def test_adaptive_rebuild_follows_the_motion():
     assert 10 < n_rebuilds < 4000 / 4  # it rebuilt, but far less often than every step
 
 
+@pytest.mark.slow
 def test_continuing_a_grown_state_under_another_config():
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(6), 64, (0.0, 0.0), 0.01, 1.2e-3, 1.2e-3, gap=0.0)
     params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)

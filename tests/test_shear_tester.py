@@ -83,6 +83,7 @@ def test_smooth_window_converges_to_the_plain_one():
     np.testing.assert_allclose(w.sum(1), 1.0, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_gradient_memory_keeps_the_forward_run_and_bounds_the_tangent(prepared):
     states, config = prepared
     state = jax.tree_util.tree_map(lambda a: a[0], states)

@@ -82,6 +82,7 @@ def test_surface_bins_carry_each_resting_disc_weight_under_it():
     np.testing.assert_allclose(normal.sum(), -float(state.wall_force[0, 1]), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_finnie_wear_of_single_impacts_against_the_closed_form():
     """A disc shot at a floor at angle alpha (no gravity): the impact found from consecutive
     states has the launch speed and angle, and its wear is Finnie's closed form; the model's
@@ -165,6 +166,7 @@ def test_bins_moving_with_a_body_see_the_body_frame():
     np.testing.assert_allclose(both, [[0.1**2 / 2]], rtol=1e-12)  # one bin holding both: <|dv|^2>/2
 
 
+@pytest.mark.slow
 def test_chain_bins_follow_a_polyline_through_its_joints():
     """Discs resting on a flat floor of three joined segments, the middle one drawn from right
     to left: the chain's sequence has each disc's weight at its distance along the floor."""

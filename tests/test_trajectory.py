@@ -4,10 +4,10 @@ file with every frame it completed."""
 
 import os
 import signal
-import time
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pyh5md
@@ -75,6 +75,7 @@ WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_killed_writer_leaves_all_completed_frames(tmp_path):
     path = tmp_path / "killed.h5"
     code = WRITER.format(tests=os.path.dirname(__file__), path=str(path))

@@ -18,6 +18,7 @@ def half_turn():
     return bed, tb.simulate(SMALL, bed, cfg)
 
 
+@pytest.mark.slow
 def test_bed_is_coloured_by_side_and_mixes_as_the_drum_turns():
     bed, out = half_turn()
     x, mat = np.asarray(bed.pos[:, 0]), np.asarray(bed.material)

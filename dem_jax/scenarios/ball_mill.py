@@ -34,10 +34,9 @@ import numpy as np
 
 from .. import generate, shapes
 from ..bodies import make_bodies
-from ..contact import ContactParams, make_params, with_mu_eps
+from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
-from ..contact import collision_time
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 

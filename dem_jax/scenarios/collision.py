@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..contact import make_params
+from ..contact import collision_time, make_params
 from ..simulate import run
 from ..state import make_config, make_discs, make_walls
-from ..contact import collision_time
 
 
 def _pos_vel(state, params):

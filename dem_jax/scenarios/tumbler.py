@@ -32,10 +32,9 @@ import numpy as np
 
 from .. import fits, generate, measure, shapes
 from ..bodies import make_bodies
-from ..contact import ContactParams, make_params, with_mu_eps
+from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
-from ..contact import collision_time
 
 
 @dataclasses.dataclass(frozen=True)

@@ -33,9 +33,8 @@ import jax.numpy as jnp
 
 from .. import generate, measure
 from ..bodies import make_bodies
-from ..contact import ContactParams, make_params
+from ..contact import ContactParams, collision_time, make_params
 from ..state import SimConfig, SimState, box_walls, make_config
-from ..contact import collision_time
 
 G = 9.81
 
