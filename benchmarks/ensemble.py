@@ -1,4 +1,4 @@
-"""Ensemble throughput (issue 8, must-show 2): M members of N particles in one vmapped program,
+"""Ensemble throughput: M members of N particles in one vmapped program,
 against one run of M x N particles and against the M members run one after another.
 
 Each member is the same settled bed (the cached N-disc packing of benchmarks/packing.py) with

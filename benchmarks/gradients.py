@@ -1,4 +1,4 @@
-"""Cost of gradients through whole runs (issue 3 benchmark).
+"""Cost of gradients through whole runs.
 
 For each N and horizon T: time of the forward run, time(jacfwd over 2 parameters) / time(forward),
 time(one jvp, 1 parameter) / time(forward), time(grad, checkpointed reverse mode) / time(forward),

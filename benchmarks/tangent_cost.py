@@ -1,4 +1,4 @@
-"""What two forward-mode tangent directions cost, arranged two ways (issue 3's jacfwd target).
+"""What two forward-mode tangent directions cost, arranged two ways.
 
 The sheared bed and outcome of ``benchmarks/gradients.py`` (mean shear load on a wall, float64,
 rebuild every 50 steps), d outcome / d (mu, eps) by

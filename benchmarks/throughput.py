@@ -1,4 +1,4 @@
-"""Throughput of the engine on dense settled packings (issue 2 benchmark).
+"""Throughput of the engine on dense settled packings.
 
 For each N: compile time, particle-steps per second in float32 and float64, and peak memory
 (XLA's compiled memory analysis: arguments + outputs + temporaries of one chunk).

@@ -20,8 +20,8 @@ import optax
 
 from dem_jax.io import atomic_path
 
+from .model import Evaluation, members_mean
 from .reference import ReferenceData
-from .shear import Evaluation, members_mean
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """Sensitivity studies: normalised sensitivities d ln y / d ln theta of any outcome at
-operating points, with confidence bands from an ensemble (issue 7; the seed's Figures 6 and 22
+operating points, with confidence bands from an ensemble (the seed's Figures 6 and 22
 are such studies, one parameter at a time).
 
 For each member (a particle set) and each parameter, a central difference of ln y in ln theta

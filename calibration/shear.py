@@ -1,28 +1,16 @@
 """The shear tester as a calibration model: an ensemble of prepared samples, the effective
 friction nu per load state as a function of the fitted parameters, and its Jacobian.
 
-Gradients, measured with ``experiments/shear_gradient.py`` (6 samples, d nu / d mu per load
-state 400, 300, 200, 100 N; FD = central differences of the ensemble mean, h = 0.1):
-
-  mu = 0.6  FD                      0.22 +- 0.03  -0.02 +- 0.10  -0.25 +- 0.20  -0.32 +- 0.29
-            AD, memory 100 steps    0.09 +- 0.02   0.09 +- 0.04   0.11 +- 0.04   0.11 +- 0.03
-  mu = 1.0  FD                      0.46 +- 0.19   1.16 +- 0.47   2.8  +- 1.3    7.2  +- 3.8
-            AD, memory 100 steps    0.04 +- 0.01   0.08 +- 0.04   0.15 +- 0.08   0.23 +- 0.18
-
-Exact derivatives of a whole 21 200-step run reached 1e2 .. 1e22 (chaos; measured on the
-first version of the tester, with a 0.2 mm gap under the side walls). With a finite
-gradient memory (:func:`dem_jax.simulate.rollout`) the forward-mode derivative is finite and
-positive wherever FD is clearly positive, but 2.5 to 30 times smaller: it misses the slow
-rearrangement of the force network. So it serves the fit as a descent direction (Adam
-normalises the step size), and uncertainties use the finite-difference Jacobian of the
-ensemble mean (:func:`calibration.fit.fd_jacobian`). Forward mode (``jax.jacfwd``) costs O(1)
-memory for the few fitted parameters.
+The Jacobian is forward mode (``jax.jacfwd``, O(1) memory for the few fitted parameters)
+through runs with a finite gradient memory (:func:`dem_jax.simulate.rollout`): exact
+derivatives of a whole chaotic run grow without bound, and the truncated one is finite but
+biased low (docs/calibration.md, ``experiments/shear_gradient.py``). So it serves the fit as
+a descent direction (Adam normalises the step size), and uncertainties use the
+finite-difference Jacobian of the ensemble mean (:func:`calibration.fit.fd_jacobian`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from typing import Mapping, Optional, Sequence
 
 import jax
@@ -35,38 +23,10 @@ from dem_jax.errors import adapted_config, merged_flags, raise_failed, worst
 from dem_jax.scenarios import shear_tester as st
 from dem_jax.simulate import resize
 
+from .model import Evaluation
 from .transforms import ParameterSpace
 
 GRADIENT_MEMORY = 100.0  # [steps], see the module docstring
-
-
-def members_mean(x) -> tuple:
-    """(mean, standard error of the mean) over the leading (member) axis, host numpy."""
-    x = np.asarray(x, float)
-    n = x.shape[0]
-    sem = x.std(0, ddof=1) / math.sqrt(n) if n > 1 else np.full(x.shape[1:], np.nan)
-    return x.mean(0), sem
-
-
-@dataclasses.dataclass
-class Evaluation:
-    """One model evaluation at u: nu (M, L) per member; jac (M, L, P) d nu / d u or None."""
-
-    u: np.ndarray
-    nu: np.ndarray
-    jac: Optional[np.ndarray] = None
-
-    @property
-    def mean(self) -> np.ndarray:
-        return members_mean(self.nu)[0]
-
-    @property
-    def sem(self) -> np.ndarray:
-        return members_mean(self.nu)[1]
-
-    @property
-    def jac_mean(self) -> np.ndarray:
-        return self.jac.mean(0)
 
 
 def _value_and_aux(out):

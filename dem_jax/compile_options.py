@@ -2,16 +2,12 @@
 
 XLA:CPU hands large reductions to YNNPACK by default, and a reduction handed over takes its
 inputs materialised: the slot sums of the pair forces then write and re-read every (N, K)
-term instead of fusing them with the force law. With YNNPACK kept to dots only
+term instead of fusing them with the force law. The forward options keep YNNPACK to dots
 (``xla_cpu_experimental_ynn_fusion_type = LIBRARY_FUSION_TYPE_DOT``, the same programme as
-``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-reduce``), forward runs measured 1.2-1.6x
-the particle-steps per second at N >= 4000 and the same within noise at N = 1000
-(``benchmarks/throughput.py``, README "Performance"). Reverse mode measured slower with it
-(grad 1.4-1.7x the time), so only forward programs get it: :func:`jit_forward` is ``jax.jit``
-with these options, used by ``run``, ``run_ensemble``, the calibration's forward evaluations
-and its forward-mode Jacobian (batched over the members, whose (M, N, K) tangent sums
-YNNPACK would take materialised: 1.1-1.3x faster with the options in float32, 1.17x in
-float64, ``benchmarks/calibration_cost.py``). Programs you jit yourself
+``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-reduce``). Forward programs run faster
+with them and reverse mode slower (docs/performance.md), so only forward programs get them:
+:func:`jit_forward` is ``jax.jit`` with these options, used by ``run``, ``run_ensemble``, the
+calibration's forward evaluations and its forward-mode Jacobian. Programs you jit yourself
 (``jax.grad`` of ``rollout``) keep XLA's defaults.
 
 Set ``DEM_JAX_XLA_DEFAULTS=1`` to compile every program with XLA's defaults. On other backends,

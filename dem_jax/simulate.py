@@ -100,11 +100,8 @@ def _steps(state, params, config, n, keep=None):
     """n steps; with ``keep`` (see :func:`forget`) the derivatives forget before each step.
 
     Each step is rematerialised (``jax.checkpoint``): reverse mode keeps only the step's
-    input state and recomputes the step's intermediates when it transposes it. Storing
-    those intermediates instead (~1.4 MB a step at N = 1000, against ~0.13 MB for the
-    state) made the forward pass of ``jax.vjp`` 4.5x slower than a plain forward run and
-    the gradient ~2x slower (N = 1000, float64, 2-core CPU); forward and jvp runs are
-    unaffected.
+    input state and recomputes the step's intermediates when it transposes it (they are
+    ~10x the state; docs/performance.md); forward and jvp runs are unaffected.
     """
     step = _adaptive_step if config.rebuild == "adaptive" else verlet_step
     step = jax.checkpoint(step, static_argnums=(2,), prevent_cse=False)  # inside a scan: no CSE to prevent

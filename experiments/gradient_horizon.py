@@ -1,4 +1,4 @@
-"""How far can we trust gradients of a chaotic granular run? (issue 3 study)
+"""How far can we trust gradients of a chaotic granular run?
 
 A settled bed of discs in a box whose floor slides at constant speed; the outcome is the
 time-averaged shear force on the left wall over a horizon of T steps, as a function of the

@@ -27,9 +27,10 @@ import time
 import jax
 
 from calibration.job import JobSettings
-from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint, write_history
+from calibration.joint import JointSettings, Target, fit_joint, write_history
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
+from calibration.vibrated_bed import VibratedBedModel
 from dem_jax import plot
 from dem_jax.io import write_json
 from dem_jax.scenarios import vibrated_bed as vb

@@ -1,4 +1,4 @@
-"""Sensitivity studies with calibration.sensitivity (issue 7): normalised sensitivities
+"""Sensitivity studies with calibration.sensitivity: normalised sensitivities
 d ln y / d ln theta with 95 % Student-t bands over an ensemble of particle sets.
 
     python experiments/sensitivity_study.py mill --members 6   # power vs speed (seed Fig. 6a), 18 min

@@ -1,4 +1,4 @@
-"""Which gradient of the shear tester can a calibration trust? (issues 3 and 6)
+"""Which gradient of the shear tester can a calibration trust?
 
 For the default tester at mu = 0.6 (eps = 0.5, wall friction tied to mu), compares the
 ensemble-mean forward-mode derivative d nu_k / d mu for several gradient memories (steps;
@@ -18,7 +18,8 @@ import time
 
 import jax
 
-from calibration.shear import ShearModel, members_mean
+from calibration.model import members_mean
+from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st

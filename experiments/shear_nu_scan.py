@@ -23,7 +23,8 @@ import jax
 import numpy as np
 
 from calibration import fit as fitting
-from calibration.shear import ShearModel, members_mean
+from calibration.model import members_mean
+from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import plot
 from dem_jax.io import write_json

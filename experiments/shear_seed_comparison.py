@@ -17,8 +17,9 @@ import pathlib
 import jax
 import numpy as np
 
+from calibration.model import members_mean
 from calibration.reference import SEED_REFERENCE, load_reference
-from calibration.shear import ShearModel, members_mean
+from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import plot
 from dem_jax.io import write_json

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from calibration import fit as fitting
+from calibration.model import Evaluation
 from calibration.reference import ReferenceData
-from calibration.shear import Evaluation
 from calibration.transforms import ParameterSpace
 
 

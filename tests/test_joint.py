@@ -9,9 +9,10 @@ import jax
 import numpy as np
 import pytest
 
-from calibration.joint import JointSettings, Target, VibratedBedModel, fit_joint
-from calibration.shear import Evaluation
+from calibration.joint import JointSettings, Target, fit_joint
+from calibration.model import Evaluation
 from calibration.transforms import ParameterSpace
+from calibration.vibrated_bed import VibratedBedModel
 from dem_jax.scenarios import vibrated_bed as vb
 
 SPACE = ParameterSpace.of(["mu", "eps"])
