@@ -9,7 +9,7 @@ import jax
 import numpy as np
 
 from .contact import check_model, model_of
-from .particles import max_initial_overlap
+from .particles import max_initial_overlap, max_initial_wall_overlap
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
 
 
@@ -161,10 +161,24 @@ def validate_bodies(bodies, walls) -> None:
         raise ValueError(f"Walls.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); got {body.min()}..{body.max()}")
 
 
+def validate_wall_overlap(particles, walls, max_overlap: float = 0.05) -> None:
+    """No active particle may overlap a wall segment (fixed or on a body: the segments are
+    given at t = 0) by more than ``max_overlap`` of its radius, the tolerance between particles."""
+    if walls.n == 0 or not np.isfinite(max_overlap):
+        return
+    worst, i, seg = max_initial_wall_overlap(particles, walls)
+    if worst > max_overlap:
+        raise ValueError(
+            f"Particles.pos: particle {i} at {np.asarray(particles.pos)[i].tolist()} overlaps wall segment {seg} "
+            f"({np.asarray(walls.a)[seg].tolist()} -> {np.asarray(walls.b)[seg].tolist()}) by {worst:.3g} of its "
+            f"radius, more than max_overlap={max_overlap}; move the particle or the wall, or raise max_overlap")
+
+
 def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05, bodies=None) -> None:
     validate_config(config)
     validate_params(params, config)
     validate_walls(walls, params)
     validate_bodies(bodies, walls)
     validate_particles(particles, config, params, max_overlap=max_overlap)
+    validate_wall_overlap(particles, walls, max_overlap)
     validate_timestep(particles, params, config, allow_large_dt=allow_large_dt)

@@ -90,3 +90,19 @@ def test_too_fast_at_the_door():
     fast = parts.replace(vel=parts.vel.at[0, 0].set(50.0))
     with pytest.raises(ValueError, match=r"SimConfig\.rebuild_every=.* moves"):
         run(parts=fast)
+
+
+def test_a_wall_through_a_disc_is_refused_like_an_overlapping_pair():
+    """A disc cut by a wall at t = 0 would start with a force hundreds of times its weight;
+    it is refused with the same tolerance as particle-particle overlap, naming particle and
+    segment."""
+    p0, params, cfg = ok_inputs()
+    floor = dj.make_walls([[0.0, 0.0011]], [[0.01, 0.0011]])  # 0.9 mm below the first disc's centre
+    parts = dj.make_discs([[0.002, 0.002], [0.005, 0.004]], 1e-3)
+    with pytest.raises(ValueError, match=r"particle 0 .* overlaps wall segment 0 .* by 0.1 of its radius.*max_overlap=0.05"):
+        dj.run(parts, params, cfg, 20, walls=floor)
+    dj.run(parts, params, cfg, 20, walls=floor, max_overlap=0.2)  # the same tolerance as for pairs
+    # a wall of a moving body counts alike
+    lid = dj.make_walls([[0.0045, 0.002]], [[0.0045, 0.006]], body=0)  # vertical, 0.5 mm from disc 1's centre
+    with pytest.raises(ValueError, match=r"particle 1 .* overlaps wall segment 0"):
+        dj.run(parts, params, cfg, 20, walls=lid, bodies=dj.make_bodies([[0.0045, 0.002]], vel=[[0.01, 0.0]]))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import wall_pair_points
+from ..geometry import closest_point, wall_pair_points
 from ..space import minimum_image_dx, safe_unit
 from ..struct import pytree_dataclass
 
@@ -177,4 +177,25 @@ def max_initial_overlap(particles: Particles) -> float:
         ov = (r[a, None] + r[None, b] - d) / np.minimum(r[a, None], r[None, b])
         ov[a[:, None] == b[None, :]] = 0
         worst = max(worst, float(ov.max()))
+    return worst
+
+
+def max_initial_wall_overlap(particles: Particles, walls, block: int = 4096) -> tuple[float, int, int]:
+    """(largest disc-wall overlap / radius, its particle, its segment) over the active discs and
+    every segment at its given position (host; blocks of ``block`` particles). (0, -1, -1)
+    without walls or overlaps. The door check of an initial packing against the walls."""
+    act = np.flatnonzero(np.asarray(particles.active))
+    if walls.n == 0 or act.size == 0:
+        return 0.0, -1, -1
+    pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
+    a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
+    worst = (0.0, -1, -1)
+    for start in range(0, act.size, block):
+        i = act[start:start + block]
+        px, py = pos[i, None, 0], pos[i, None, 1]
+        qx, qy, _ = closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None])
+        frac = (r[i, None] - np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)) / r[i, None]
+        k = np.unravel_index(np.argmax(frac), frac.shape)
+        if frac[k] > worst[0]:
+            worst = (float(frac[k]), int(i[k[0]]), int(k[1]))
     return worst
