@@ -1,5 +1,6 @@
 """Contact models behind one protocol (:mod:`dem_jax.contact.base`), chosen by name with
-``SimConfig.contact_model``. Registered here: "linear" (the seed's eqs. 2-3)."""
+``SimConfig.contact_model``. Registered here: "linear" (the seed's eqs. 2-3) and
+"linear-rolling" (the same with an elastic-plastic rolling resistance)."""
 
 from .base import (
     ContactModel,
@@ -13,9 +14,11 @@ from .base import (
     register,
 )
 from .linear import ContactParams, LinearSpringDashpot, collision_time, damping_ratio, pair_forces, with_mu_eps
+from .rolling import LinearRolling, RollingParams
 
 __all__ = [
-    "ContactModel", "ContactParams", "ContactResponse", "Kinematics", "LinearSpringDashpot", "check_model",
+    "ContactModel", "ContactParams", "ContactResponse", "Kinematics", "LinearRolling", "LinearSpringDashpot", "RollingParams",
+    "check_model",
     "collision_time", "damping_ratio", "get_model", "make_params", "model_names", "model_of", "pair_forces",
     "register", "with_mu_eps",
 ]

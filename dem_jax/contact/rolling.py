@@ -1,0 +1,123 @@
+"""The linear law with rolling resistance (contact model "linear-rolling").
+
+Normal and tangential forces are the linear model's (seed eqs. 2-3, :mod:`dem_jax.contact.linear`).
+On top, an elastic-plastic rolling spring resists the relative rotation of the two surfaces
+(the "type C" model of Ai et al. 2011 without its dashpot, LIGGGHTS' ``epsd2``):
+
+  k_r = k_t R^2,  R = r_i r_j / (r_i + r_j) (a wall: R = r_i),
+  M_r(t + dt) = M_r(t) - k_r (omega_i - omega_j) dt,   |M_r| <= mu_r R |F_n|,
+
+the torque M_r acting on i (and -M_r on j). While the limit holds M_r it dissipates
+|M_r (omega_i - omega_j)|. A disc rolling on a floor at the limit decelerates at
+(2/3) mu_r g; on an incline it rests while tan(theta) <= mu_r. mu_r (particle pairs, (M, M))
+and mu_r_wall (particle-wall, (M, W)) are per-material-pair tables like mu and eps.
+
+The slot history is (xi, M_r): the tangential spring [m] and the rolling moment [N m].
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..struct import pytree_dataclass
+from .base import ContactModel, ContactResponse, register
+from .linear import LINEAR, ContactParams, _table, make_linear_params, pair_forces
+
+
+@pytree_dataclass
+class RollingParams:
+    """The linear model's parameters plus rolling friction.
+
+    linear: :class:`~dem_jax.contact.linear.ContactParams` (kn, kt, ct_ratio, mu, eps, the
+      wall tables, gravity).
+    mu_r: (M, M) [-] particle-particle rolling friction, >= 0.
+    mu_r_wall: (M, W) [-] particle-wall rolling friction, >= 0.
+    """
+
+    linear: ContactParams
+    mu_r: jnp.ndarray
+    mu_r_wall: jnp.ndarray
+
+    @property
+    def gravity(self):
+        return self.linear.gravity
+
+    @property
+    def n_materials(self) -> int:
+        return self.linear.n_materials
+
+    @property
+    def n_wall_materials(self) -> int:
+        return self.linear.n_wall_materials
+
+
+def make_rolling_params(kn=1e6, kt=None, ct_ratio=0.5, mu=0.5, eps=0.5, mu_wall=None, eps_wall=None, mu_r=0.0,
+                        mu_r_wall=None, gravity=(0.0, -9.81), n_materials=None, n_wall_materials=None,
+                        dtype=None) -> RollingParams:
+    """RollingParams; scalars broadcast to tables, ``mu_r_wall`` defaults to ``mu_r`` (the
+    others as :func:`~dem_jax.contact.linear.make_linear_params`)."""
+    linear = make_linear_params(kn=kn, kt=kt, ct_ratio=ct_ratio, mu=mu, eps=eps, mu_wall=mu_wall, eps_wall=eps_wall,
+                                gravity=gravity, n_materials=n_materials, n_wall_materials=n_wall_materials, dtype=dtype)
+    dtype = linear.kn.dtype
+    mu_r = np.asarray(mu_r, np.float64)
+    mu_r_wall = (mu_r if mu_r.ndim == 0 else mu_r[:, :1]) if mu_r_wall is None else np.asarray(mu_r_wall, np.float64)
+
+    def table(v, shape, name):
+        try:
+            return jnp.asarray(np.broadcast_to(v, shape), dtype)
+        except ValueError:
+            raise ValueError(f"RollingParams.{name}: shape {np.shape(v)} does not fit {shape}") from None
+
+    return RollingParams(linear=linear, mu_r=table(mu_r, linear.mu.shape, "mu_r"),
+                         mu_r_wall=table(mu_r_wall, linear.mu_wall.shape, "mu_r_wall"))
+
+
+class LinearRolling(ContactModel):
+    """The linear law (seed eqs. 2-3) with an elastic-plastic rolling spring."""
+
+    name = "linear-rolling"
+    params_type = RollingParams
+    history_shape = (2,)
+    make_params = staticmethod(make_rolling_params)
+
+    def validate(self, params) -> None:
+        LINEAR.validate(params.linear)
+        for name in ("mu_r", "mu_r_wall"):
+            v = np.asarray(getattr(params, name))
+            if not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"RollingParams.{name} must be finite and >= 0; got min {v.min()}")
+        if not np.allclose(np.asarray(params.mu_r), np.asarray(params.mu_r).T):
+            raise ValueError("RollingParams.mu_r must be a symmetric (M, M) table")
+
+    def pair_values(self, params, mat_i, mat_j):
+        return dict(LINEAR.pair_values(params.linear, mat_i, mat_j), mu_r=_table(params.mu_r, mat_i, mat_j))
+
+    def wall_values(self, params, mat_p, mat_w):
+        return dict(LINEAR.wall_values(params.linear, mat_p, mat_w), mu_r=_table(params.mu_r_wall, mat_p, mat_w))
+
+    def response(self, values, geometry, kin, history, dt) -> ContactResponse:
+        touching = geometry.touching
+        fn, ft, xi, loss = pair_forces(kin.vn, kin.vt, geometry.overlap, touching, kin.m_eff, history[..., 0],
+                                       values["kn"], values["kt"], values["gamma"], values["ct_ratio"], values["mu"], dt)
+        r = geometry.r_eff
+        k_r = values["kt"] * r * r
+        trial = jnp.where(touching, history[..., 1] + k_r * kin.w_rel * dt, 0.0)  # w_rel = omega_j - omega_i
+        limit = values["mu_r"] * r * jnp.abs(fn)
+        rolling = touching & (jnp.abs(trial) > limit)
+        moment = jnp.where(rolling, jnp.sign(trial) * limit, trial)
+        loss = loss + jnp.where(rolling, jnp.abs(moment * kin.w_rel), 0.0)
+        return ContactResponse(fn=fn, ft=ft, history=jnp.stack([xi, moment], axis=-1), dissipation=loss, torque=moment)
+
+    def elastic_energy(self, values, geometry, history):
+        r = geometry.r_eff
+        k_r = values["kt"] * r * r
+        spring = LINEAR.elastic_energy(values, geometry, history[..., 0])
+        safe = jnp.where(k_r > 0, k_r, 1.0)
+        return spring + jnp.where(geometry.touching & (k_r > 0), 0.5 * history[..., 1] ** 2 / safe, 0.0)
+
+    def shortest_collision_time(self, params, m_eff: float) -> float:
+        return LINEAR.shortest_collision_time(params.linear, m_eff)
+
+
+LINEAR_ROLLING = register(LinearRolling())
