@@ -11,6 +11,8 @@ against a reference of M_ref samples reaches sigma_1 * sqrt(1 / M_loop + 1 / M_r
 Writes results/shear_nu_scan.{json,png}.
 
     python experiments/shear_nu_scan.py            # 24 sets, mu 0.4 .. 1.2, 8.7 min on 2 cores (shared)
+    python experiments/shear_nu_scan.py --mu-r 0.1 --mu 0.65 0.75 0.85 --out results/shear_nu_scan_mu_r0.1
+                                                   # with rolling resistance (contact model linear-rolling)
 """
 
 from __future__ import annotations
@@ -50,10 +52,11 @@ def main():
     ap.add_argument("--mu", type=float, nargs="+", default=[0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2])
     ap.add_argument("--first-key", type=int, default=1000)
     ap.add_argument("--target", type=float, default=0.015, help="1-sigma of mu to plan for")
+    ap.add_argument("--mu-r", type=float, default=None, help="rolling friction (default: none, the linear model)")
     ap.add_argument("--out", default="results/shear_nu_scan")
     args = ap.parse_args()
     mus = sorted(args.mu)
-    tester = st.ShearTester()
+    tester = st.ShearTester(mu_r=args.mu_r)
     space = ParameterSpace.of(["mu"])
     t0 = time.perf_counter()
     model = ShearModel(tester, [jax.random.key(args.first_key + i) for i in range(args.members)], space,
@@ -77,7 +80,7 @@ def main():
               f"sigma {args.target} needs {need} samples in the loop and {need} in the reference")
     mean, sem = members_mean(np.moveaxis(nus, 1, 0))  # (K, L)
     write_json(f"{args.out}.json", {
-        "members": args.members, "first_key": args.first_key, "mu": mus, "loads_N": list(tester.loads),
+        "members": args.members, "first_key": args.first_key, "mu": mus, "mu_r": args.mu_r, "loads_N": list(tester.loads),
         "nu_mean": mean.tolist(), "nu_sem": sem.tolist(), "nu_members": nus.tolist(), "precision": rows,
         "wall_s": time.perf_counter() - t0,
     })

@@ -43,13 +43,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Optional
 
 import jax.numpy as jnp
 import numpy as np
 
 from .. import generate
 from ..bodies import make_bodies
-from ..contact import ContactParams, collision_time, make_params
+from ..contact import ContactParams, RollingParams, collision_time, make_params
 from ..ensemble import stack
 from ..errors import CAPACITY_FIELDS
 from ..simulate import rollout, run
@@ -73,6 +74,8 @@ class ShearTester:
     plate (default 0: with a 0.2 mm gap, a disc pressed into the plate at mu = 1.03 was wedged
     under the end of the moving wall and shot out at 56 m/s);
     skin: neighbour skin as a fraction of d_min.
+    mu_r: rolling friction (particle pairs and walls alike), or None (default): the linear
+      contact model without rolling resistance; a number selects "linear-rolling".
     """
 
     width: float = 0.040
@@ -95,6 +98,7 @@ class ShearTester:
     lid_mass: float = 0.01
     gap: float = 0.0
     skin: float = 0.3
+    mu_r: Optional[float] = None
 
     def __post_init__(self):
         checks = {
@@ -103,7 +107,7 @@ class ShearTester:
             "stage_shear": self.stage_shear > 0, "settle_fraction": 0 < self.settle_fraction <= 1,
             "kn": self.kn > 0, "eps": 0 < self.eps <= 1, "steps_per_collision": self.steps_per_collision >= 10,
             "rebuild_every": self.rebuild_every >= 1, "record_every": self.record_every >= 1,
-            "prep_mu": self.prep_mu >= 0, "prep_time": self.prep_time > 0, "lid_mass": self.lid_mass > 0,
+            "prep_mu": self.prep_mu >= 0, "mu_r": self.mu_r is None or self.mu_r >= 0, "prep_time": self.prep_time > 0, "lid_mass": self.lid_mass > 0,
             "gap": 0 <= self.gap < self.d_min / 2, "skin": 0 < self.skin <= 1,
             "loads": len(self.loads) >= 1 and all(v > 0 for v in self.loads),
         }
@@ -135,12 +139,14 @@ class ShearTester:
         return self.steps_per_stage * len(self.loads)
 
 
-def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, dtype=None) -> ContactParams:
-    """ContactParams for the tester: one particle material, wall materials (chamber, plate).
+def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, mu_r=None, dtype=None):
+    """The contact parameters of the tester: one particle material, wall materials (chamber,
+    plate); ContactParams, or RollingParams when the tester has rolling friction.
 
     mu: particle-particle friction; mu_wall: particle-plate and particle-chamber friction
     (default: mu, the seed's single "dynamic surface friction coefficient"); eps, eps_wall
-    restitution (default tester.eps); kn [N/m] (default tester.kn). Values may be traced.
+    restitution (default tester.eps); kn [N/m] (default tester.kn); mu_r rolling friction
+    (default tester.mu_r). Values may be traced.
     """
     dtype = dtype or jnp.zeros(()).dtype
     kn = tester.kn if kn is None else kn
@@ -149,12 +155,23 @@ def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=
     eps_wall = eps if eps_wall is None else eps_wall
     base = make_params(kn=tester.kn, mu=0.5, eps=0.5, n_wall_materials=2, dtype=dtype)
     kn = jnp.asarray(kn, dtype)
-    return base.replace(
+    linear = base.replace(
         kn=kn, kt=2.0 / 7.0 * kn,
         mu=jnp.full((1, 1), mu, dtype), eps=jnp.full((1, 1), eps, dtype),
         mu_wall=jnp.full((1, 2), mu_wall, dtype), eps_wall=jnp.full((1, 2), eps_wall, dtype),
         gravity=jnp.asarray([0.0, -9.81], dtype),
     )
+    if tester.mu_r is None:
+        if mu_r is not None:
+            raise ValueError("tester_params: mu_r given for a tester without rolling friction (ShearTester.mu_r=None)")
+        return linear
+    mu_r = tester.mu_r if mu_r is None else mu_r
+    return RollingParams(linear=linear, mu_r=jnp.full((1, 1), mu_r, dtype), mu_r_wall=jnp.full((1, 2), mu_r, dtype))
+
+
+def contact_model(tester: ShearTester) -> str:
+    """The contact model the tester's parameters belong to."""
+    return "linear" if tester.mu_r is None else "linear-rolling"
 
 
 def _geometry(tester: ShearTester):
@@ -189,7 +206,7 @@ def _config(tester: ShearTester, particles, walls, lo, hi, rebuild: str) -> SimC
     wall_pairs = int(2 * (2 * tester.width + 2 * tester.fill_height) / tester.d_min) + 64
     config = make_config(
         particles, tester.dt, lo, hi, skin=skin, rebuild=rebuild, rebuild_every=tester.rebuild_every,
-        max_neighbors=8, cell_capacity=8, max_wall_contacts=wall_pairs,
+        max_neighbors=8, cell_capacity=8, max_wall_contacts=wall_pairs, contact_model=contact_model(tester),
     )
     return config.replace(cell_size=tester.d_max + skin)
 
