@@ -27,17 +27,16 @@ from . import (
 from .bodies import Bodies, make_bodies, no_bodies
 from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .errors import Diagnostics, ErrorCode, SimulationError
+from .particles import Particles, make_discs
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,
-    Particles,
     SimConfig,
     SimState,
     Walls,
     box_walls,
     join_walls,
     make_config,
-    make_discs,
     make_walls,
     no_walls,
 )

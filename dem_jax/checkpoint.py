@@ -24,7 +24,8 @@ from .bodies import Bodies
 from .contact import ContactParams
 from .errors import Diagnostics
 from .io import atomic_path
-from .state import Contacts, Particles, SimConfig, SimState, Walls
+from .particles import Particles
+from .state import Contacts, SimConfig, SimState, Walls
 
 FORMAT, VERSION = "dem-jax checkpoint", 1
 CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics, ContactParams)}

@@ -21,8 +21,9 @@ import numpy as np
 
 from .compile_options import jit_forward
 from .errors import adapted_config, raise_failed, worst
+from .particles import Particles
 from .simulate import resize, rollout
-from .state import Particles, SimConfig, SimState
+from .state import SimConfig, SimState
 
 
 def pad(particles: Particles, n: int, park=(0.0, 0.0)) -> Particles:

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .state import Particles, make_discs
+from .particles import Particles, make_discs
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,8 +24,9 @@ import numpy as np
 
 from .errors import Diagnostics, ErrorCode
 from .geometry import closest_point
+from .particles import Particles
 from .space import minimum_image_dx
-from .state import Contacts, Particles, SimConfig, Walls
+from .state import Contacts, SimConfig, Walls
 
 
 def compact(candidates, keep, capacity: int, fill: int):

@@ -33,8 +33,9 @@ from .forces import compute_forces
 from .integrate import step as verlet_step
 from .integrate import update_bodies
 from .neighbors import rebuild
+from .particles import Particles
 from .space import minimum_image_dx
-from .state import Particles, SimConfig, SimState, Walls, empty_contacts
+from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
 

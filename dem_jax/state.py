@@ -20,7 +20,7 @@ import numpy as np
 from . import geometry
 from .bodies import Bodies
 from .errors import Diagnostics
-from .particles import Particles, make_discs  # noqa: F401  (the state's particle representation)
+from .particles import Particles
 from .struct import pytree_dataclass
 
 

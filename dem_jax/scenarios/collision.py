@@ -8,8 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..contact import collision_time, make_params
+from ..particles import make_discs
 from ..simulate import run
-from ..state import make_config, make_discs, make_walls
+from ..state import make_config, make_walls
 
 
 def _pos_vel(state, params):

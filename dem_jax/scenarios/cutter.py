@@ -42,7 +42,8 @@ import numpy as np
 from .. import generate, shapes
 from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params
-from ..state import Particles, SimConfig, SimState, join_walls, make_config, make_walls
+from ..particles import Particles
+from ..state import SimConfig, SimState, join_walls, make_config, make_walls
 
 G = 9.81
 DESIGNS = {"A": ("outside", 60.0), "B": ("symmetric", 40.0)}  # bevel, tip angle [deg]
