@@ -3,7 +3,7 @@
 A checkpoint holds every leaf of the :class:`~dem_jax.state.SimState` pytree (particles,
 contact slots with their tangential springs, walls, bodies with their free degrees of
 freedom, the last forces, the step counter, the diagnostics) at full precision, the static
-:class:`~dem_jax.state.SimConfig` as JSON, and optionally the ContactParams. Resuming from it
+:class:`~dem_jax.state.SimConfig` as JSON, and optionally the contact parameters. Resuming from it
 gives the same run, bit for bit, as never stopping (tests/test_checkpoint.py).
 
 Layout: one group per dataclass (attribute ``class`` names it), one dataset per array leaf,
@@ -21,21 +21,30 @@ import jax.numpy as jnp
 import numpy as np
 
 from .bodies import Bodies
-from .contact import ContactParams
+from .contact import get_model, model_names
 from .errors import Diagnostics
 from .io import atomic_path
 from .particles import Particles
 from .state import Contacts, SimConfig, SimState, Walls
 
 FORMAT, VERSION = "dem-jax checkpoint", 1
-CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics, ContactParams)}
+CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics)}
+
+
+def _classes() -> dict:
+    """The pytree classes a checkpoint may hold: the state's, and every registered contact
+    model's parameters (and the pytrees nested in them)."""
+    out = dict(CLASSES)
+    for name in model_names():
+        out[get_model(name).params_type.__name__] = get_model(name).params_type
+    return out
 
 
 def _write(group, obj) -> None:
     group.attrs["class"] = type(obj).__name__
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
-        if type(value).__name__ in CLASSES:
+        if type(value).__name__ in _classes():
             _write(group.create_group(f.name), value)
         else:
             group.create_dataset(f.name, data=np.asarray(value))
@@ -43,9 +52,10 @@ def _write(group, obj) -> None:
 
 def _read(group):
     name = group.attrs["class"]
-    if name not in CLASSES:
+    classes = _classes()
+    if name not in classes:
         raise ValueError(f"checkpoint: unknown class {name!r} in group {group.name}")
-    cls = CLASSES[name]
+    cls = classes[name]
     kw = {}
     for f in dataclasses.fields(cls):
         if f.name not in group:
@@ -55,7 +65,7 @@ def _read(group):
     return cls(**kw)
 
 
-def save_checkpoint(path, state: SimState, config: SimConfig, params: ContactParams | None = None) -> None:
+def save_checkpoint(path, state: SimState, config: SimConfig, params=None) -> None:
     """Write ``state`` (and ``config``, ``params``) to ``path`` atomically."""
     import h5py
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
 from .compile_options import jit_forward
-from .contact import ContactParams, get_model
+from .contact import get_model
 from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
 from .forces import compute_forces
 from .integrate import step as verlet_step
@@ -39,7 +39,7 @@ from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
 
-def init_state(particles: Particles, walls: Walls, params: ContactParams, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
+def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
     """Build the contact slots and the initial forces (springs start at zero). Jittable."""
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
@@ -192,7 +192,7 @@ def _scan_units(unit, state, n_units: int, checkpoint: bool, unit_steps: int):
 
 def rollout(
     state: SimState,
-    params: ContactParams,
+    params,
     config: SimConfig,
     n_steps: int,
     observe: Optional[Callable] = None,
@@ -340,7 +340,7 @@ class RunResult:
 
 def run(
     particles_or_state,
-    params: ContactParams,
+    params,
     config: SimConfig,
     n_steps: int,
     walls: Optional[Walls] = None,
@@ -411,10 +411,11 @@ def run(
             n = min(chunk_steps, n_steps - done)
             start_step = int(state.step)
             new_state, rec = _compiled_chunk(config, n, observe, record_every)(state, params)
-            if merged_flags(new_state.diag.flags):
+            flags = merged_flags(new_state.diag.flags)
+            if flags:
                 # A capacity overflow drops contacts, which can set other flags as a
                 # consequence (skin, NaN): grow and replay; a flag that persists then raises.
-                if grow and merged_flags(new_state.diag.flags) & CAPACITY_BITS:
+                if grow and flags & CAPACITY_BITS:
                     config = adapted_config(config, new_state.diag)
                     state = resize(state, config)
                     continue

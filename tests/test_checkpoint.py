@@ -1,5 +1,5 @@
-"""Checkpoint and resume (issue 5, must-show 2): a run stopped, saved, loaded and continued
-equals the run that never stopped, bit for bit."""
+"""Checkpoint and resume: a run stopped, saved, loaded and continued equals the run that
+never stopped, bit for bit (for each contact model: their parameters and histories differ)."""
 
 import jax
 import jax.numpy as jnp
@@ -10,20 +10,23 @@ import dem_jax as dj
 from dem_jax.checkpoint import load_checkpoint, save_checkpoint
 
 
-def scene():
+def scene(model="linear"):
     """A bed with friction (tangential history) in a box with a moving, force-controlled lid."""
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(5), 60, (0.0, 0.0), 0.01, 0.8e-3, 1.2e-3, gap=0.02)
     lid = dj.make_walls([[0.0, 0.012]], [[0.01, 0.012]], body=0)
     walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.01, 0.02), open_top=True), lid)
     bodies = dj.make_bodies([[0.005, 0.012]], axis=[[0.0, -1.0]], mass=[0.01], load_values=[[0.5]], servo_c=[1.0],
                             vel=[[0.01, 0.0]])
-    params = dj.make_params(kn=1e4, mu=0.5, eps=0.4)
-    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.021), walls=walls)
+    extra = {"mu_r": 0.1} if model == "linear-rolling" else {}
+    params = dj.make_params(model, kn=1e4, mu=0.5, eps=0.4, **extra)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.021), walls=walls,
+                         contact_model=model)
     return parts, walls, bodies, params, cfg
 
 
-def test_resume_from_checkpoint_is_bit_identical(tmp_path):
-    parts, walls, bodies, params, cfg = scene()
+@pytest.mark.parametrize("model", ["linear", "linear-rolling"])
+def test_resume_from_checkpoint_is_bit_identical(tmp_path, model):
+    parts, walls, bodies, params, cfg = scene(model)
     whole = dj.run(parts, params, cfg, 4000, walls=walls, bodies=bodies, chunk_steps=1000)
     half = dj.run(parts, params, cfg, 2000, walls=walls, bodies=bodies, chunk_steps=1000)
     path = tmp_path / "run.h5"
