@@ -71,7 +71,8 @@ class JobSettings:
 
 
 def _default_start(name):
-    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8), "kn": (5e5, 2e6)}[name]
+    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8), "kn": (5e5, 2e6),
+            "mu_r": (0.05, 0.3)}[name]
 
 
 def _stage_loads(tester: st.ShearTester, ref: ReferenceData) -> st.ShearTester:
@@ -235,7 +236,11 @@ def _sensitivity(model: ShearModel, values: dict, scale) -> list:
     v.update(values)
     v.setdefault("mu_wall", v["mu"])
     v.setdefault("eps_wall", v["eps"])
-    space = ParameterSpace.of(SENSITIVITY_PARAMS)
+    names = SENSITIVITY_PARAMS
+    if model.tester.mu_r is not None:  # a tester with rolling resistance
+        v.setdefault("mu_r", model.tester.mu_r)
+        names = names + ("mu_r",)
+    space = ParameterSpace.of(names)
     full = model.with_space(space)
     u = space.to_unconstrained(v)
     jac, se = fitting.fd_jacobian(full, u)

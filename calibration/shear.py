@@ -94,7 +94,7 @@ class ShearModel:
     def contact_params(self, u):
         v = self.physical(u)
         return st.tester_params(self.tester, mu=v["mu"], mu_wall=v.get("mu_wall"), eps=v.get("eps"),
-                                eps_wall=v.get("eps_wall"), kn=v.get("kn"))
+                                eps_wall=v.get("eps_wall"), kn=v.get("kn"), mu_r=v.get("mu_r"))
 
     def _members(self, u):
         params = self.contact_params(u)

@@ -74,6 +74,7 @@ KNOWN = {
     "eps": Parameter("eps", SIGMOID, 0.0, 1.0),
     "eps_wall": Parameter("eps_wall", SIGMOID, 0.0, 1.0),
     "kn": Parameter("kn", LOG, 0.0, math.inf),
+    "mu_r": Parameter("mu_r", SOFTPLUS, 0.0, 5.0),
 }
 
 

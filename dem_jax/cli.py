@@ -2,6 +2,7 @@
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
+                                 [--mu-r R]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
@@ -43,7 +44,7 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: the seed's table)")
     cal.add_argument("--out", default="results/calibrate-shear-tester", help="output folder (default: %(default)s)")
     cal.add_argument("--quick", action="store_true", help="reduced smoke version (< 3 min; not a calibration)")
-    cal.add_argument("--fit", default="mu", help="comma-separated parameters to fit: mu, mu_wall, eps, eps_wall, kn "
+    cal.add_argument("--fit", default="mu", help="comma-separated parameters to fit: mu, mu_wall, eps, eps_wall, kn, mu_r "
                      "(default: mu, with the wall friction tied to it)")
     cal.add_argument("--start", type=_parse_start, action="append",
                      help="a start point, e.g. mu=0.4 (repeat for multi-start; default: two starts)")
@@ -53,6 +54,10 @@ def parser() -> argparse.ArgumentParser:
                           "their precision grows like its square root (default: none)")
     cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
     cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
+    cal.add_argument("--mu-r", type=float, default=None,
+                     help="rolling friction of the tester's particles and walls (contact model linear-rolling): "
+                          "the value the samples are prepared with, and the fixed value unless --fit names mu_r "
+                          "(default: none)")
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -131,6 +136,12 @@ def _calibrate(args) -> int:
                 raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
         settings = job.JobSettings.quick(fit, args.start) if args.quick else job.JobSettings.full(fit, args.start)
         changes = {"seed": args.seed, "polish": not args.no_polish}
+        if args.mu_r is not None:
+            if not args.mu_r >= 0:
+                raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")
+            changes["tester"] = dataclasses.replace(settings.tester, mu_r=args.mu_r)
+        elif "mu_r" in fit:
+            raise ValueError("--fit mu_r needs --mu-r R: the rolling friction the samples are prepared with")
         if args.members is not None:
             if args.members < 2:
                 raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")

@@ -59,6 +59,8 @@ def test_quick_job_writes_every_file(quick_run, capsys):
         (["--refine-members", "2"], "refine_members=2: must exceed members=2"),
         (["--start", "mu=-1"], "mu: value -1.0"),
         (["--start", "mu_wall=0.5"], "give a value for each fitted parameter"),
+        (["--fit", "mu,mu_r"], "--fit mu_r needs --mu-r R"),
+        (["--mu-r", "-0.1"], "the rolling friction must be >= 0"),
     ],
 )
 def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
