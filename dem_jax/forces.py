@@ -59,7 +59,8 @@ def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     m = particles.mass
     mi, mj = m[:, None], m[j]
     values = model.pair_values(params, particles.material[:, None], particles.material[j])
-    fx, fy, r = _assemble(model, values, g, vel[j, 0] - vel[:, None, 0], vel[j, 1] - vel[:, None, 1],
+    vx, vy = vel[:, 0], vel[:, 1]  # gathers of columns: one index array, not (N, K, 2) index pairs
+    fx, fy, r = _assemble(model, values, g, vx[j] - vx[:, None], vy[j] - vy[:, None],
                           omega[:, None] * g.arm_i + omega[j] * g.arm_j, omega[j] - omega[:, None],
                           mi * mj / (mi + mj), history, dt)
     return PairContacts(geometry=g, fx=fx, fy=fy, response=r)
