@@ -148,6 +148,7 @@ def test_checkpointed_reverse_memory_grows_like_sqrt_T():
     assert ck[1] < plain[1] / 4, (ck, plain)
 
 
+@pytest.mark.slow
 def test_gradient_is_finite_after_1e5_steps():
     """Forward mode (O(1) memory) through 10^5 steps of the sheared bed."""
     f = functools.partial(shear_force, n_steps=100_000)

@@ -31,6 +31,7 @@ def test_bed_is_coloured_by_side_and_mixes_as_the_drum_turns():
     assert abs(rec["centroid"][-1]) < abs(rec["centroid"][0]) - 0.1
 
 
+@pytest.mark.slow
 def test_record_clock_is_in_revolutions():
     _, out = half_turn()
     t = out["t"]
