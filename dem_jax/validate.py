@@ -8,6 +8,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+from .checks import require_finite
 from .contact import check_model, model_of
 from .particles import max_initial_overlap, max_initial_wall_overlap
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
@@ -15,13 +16,6 @@ from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
 
 def _concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
-
-
-def _finite(name, x):
-    x = np.asarray(x)
-    if not np.all(np.isfinite(x)):
-        bad = np.argwhere(~np.isfinite(x))[0]
-        raise ValueError(f"{name} must be finite; found {x[tuple(bad)]} at index {tuple(bad.tolist())}")
 
 
 def validate_params(params, config=None) -> None:
@@ -43,7 +37,7 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
         raise ValueError("Particles.active: no active particle")
     pos = np.asarray(particles.pos)
     for name in ("pos", "vel", "omega", "radius", "mass", "inertia"):
-        _finite(f"Particles.{name}", np.asarray(getattr(particles, name))[act])
+        require_finite(f"Particles.{name}", np.asarray(getattr(particles, name))[act])
     for name in ("radius", "mass", "inertia"):
         v = np.asarray(getattr(particles, name))[act]
         if np.any(v <= 0):
@@ -89,7 +83,7 @@ def validate_walls(walls, params=None) -> None:
     if walls.n == 0:
         return
     for name in ("a", "b", "vel", "omega", "center", "bulge"):
-        _finite(f"Walls.{name}", getattr(walls, name))
+        require_finite(f"Walls.{name}", getattr(walls, name))
     bulge = np.abs(np.asarray(walls.bulge))
     if np.any(bulge > MAX_BULGE):
         raise ValueError(
@@ -153,7 +147,7 @@ def validate_bodies(bodies, walls) -> None:
     if bodies is None:
         return
     for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "orbit_radius", "orbit_omega", "load_values", "servo_k", "servo_c"):
-        _finite(f"Bodies.{name}", getattr(bodies, name))
+        require_finite(f"Bodies.{name}", getattr(bodies, name))
     if _concrete(bodies.ramp_time) and np.any(np.asarray(bodies.ramp_time) < 0):
         raise ValueError(f"Bodies.ramp_time must be >= 0 [s]; got {np.asarray(bodies.ramp_time).tolist()}")
     body = np.asarray(walls.body)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ..checks import broadcast_table, require_finite
 from ..struct import pytree_dataclass
 from .base import ContactModel, ContactResponse, register
 
@@ -94,11 +95,7 @@ def make_linear_params(
     w = n_wall_materials or max(mw.shape[1] if mw.ndim == 2 else 1, ew.shape[1] if ew.ndim == 2 else 1)
 
     def table(v, shape, name):
-        v = np.asarray(v, np.float64)
-        try:
-            return jnp.asarray(np.broadcast_to(v, shape), dtype)
-        except ValueError:
-            raise ValueError(f"ContactParams.{name}: shape {v.shape} does not fit {shape}") from None
+        return broadcast_table(v, shape, dtype, f"ContactParams.{name}")
 
     return ContactParams(
         kn=jnp.asarray(kn, dtype),
@@ -182,13 +179,6 @@ def _table(table, mi, mj):
     return table[mi, mj]
 
 
-def _finite(name, x):
-    x = np.asarray(x)
-    if not np.all(np.isfinite(x)):
-        bad = np.argwhere(~np.isfinite(x))[0]
-        raise ValueError(f"{name} must be finite; found {x[tuple(bad)]} at index {tuple(bad.tolist())}")
-
-
 class LinearSpringDashpot(ContactModel):
     """Seed eqs. (2)-(3): linear spring-dashpot normal force, Coulomb-capped tangential spring."""
 
@@ -199,7 +189,7 @@ class LinearSpringDashpot(ContactModel):
 
     def validate(self, params) -> None:
         for name in ("kn", "kt", "ct_ratio", "mu", "eps", "mu_wall", "eps_wall", "gravity"):
-            _finite(f"ContactParams.{name}", getattr(params, name))
+            require_finite(f"ContactParams.{name}", getattr(params, name))
         if not float(params.kn) > 0:
             raise ValueError(f"ContactParams.kn must be > 0 [N/m]; got {float(params.kn)}")
         if not float(params.kt) >= 0:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ..checks import broadcast_table
 from ..struct import pytree_dataclass
 from .base import ContactModel, ContactResponse, register
 from .linear import LINEAR, ContactParams, _table, make_linear_params, pair_forces
@@ -63,14 +64,8 @@ def make_rolling_params(kn=1e6, kt=None, ct_ratio=0.5, mu=0.5, eps=0.5, mu_wall=
     mu_r = np.asarray(mu_r, np.float64)
     mu_r_wall = (mu_r if mu_r.ndim == 0 else mu_r[:, :1]) if mu_r_wall is None else np.asarray(mu_r_wall, np.float64)
 
-    def table(v, shape, name):
-        try:
-            return jnp.asarray(np.broadcast_to(v, shape), dtype)
-        except ValueError:
-            raise ValueError(f"RollingParams.{name}: shape {np.shape(v)} does not fit {shape}") from None
-
-    return RollingParams(linear=linear, mu_r=table(mu_r, linear.mu.shape, "mu_r"),
-                         mu_r_wall=table(mu_r_wall, linear.mu_wall.shape, "mu_r_wall"))
+    return RollingParams(linear=linear, mu_r=broadcast_table(mu_r, linear.mu.shape, dtype, "RollingParams.mu_r"),
+                         mu_r_wall=broadcast_table(mu_r_wall, linear.mu_wall.shape, dtype, "RollingParams.mu_r_wall"))
 
 
 class LinearRolling(ContactModel):
