@@ -3,8 +3,13 @@
 For each N: compile time, particle-steps per second in float32 and float64, and peak memory
 (XLA's compiled memory analysis: arguments + outputs + temporaries of one chunk).
 
+With ``--shape superellipse`` each disc of the packing becomes a super-ellipse (A = 0.5,
+n = 4, random orientation) inscribed in it, so the bed starts without overlaps and settles
+under gravity while it is timed; ``--shape disc superellipse`` runs both, side by side.
+
     python benchmarks/throughput.py                 # N = 1000, 4000, 16000, 64000
     python benchmarks/throughput.py --n 16000 --rebuild-every 10 100 --json
+    python benchmarks/throughput.py --n 4000 16000 --shape disc superellipse --dtype float32 --rebuild-every 10
 """
 
 from __future__ import annotations
@@ -34,9 +39,22 @@ def max_cell_occupancy(pos, cfg):
     return int(np.bincount(np.clip(c[:, 0], 0, nx - 1) + nx * np.clip(c[:, 1], 0, ny - 1)).max())
 
 
-def setup(n, dtype, rebuild_every):
+SHAPE_COST = {"disc": 1, "superellipse": 40}  # the work per timed call is divided by this
+
+
+def make_particles(packing, shape, dtype):
+    """The packing's discs, or super-ellipses (A = 0.5, n = 4) inscribed in them."""
+    if shape == "disc":
+        return dj.make_discs(packing["pos"], packing["radius"], dtype=dtype)
+    aspect, sharpness = 0.5, 4.0
+    fit = 1.0 / float(dj.particles.superellipse.bounding_radius(1.0, aspect, sharpness))
+    angle = np.random.default_rng(0).uniform(0, np.pi, len(packing["radius"]))
+    return dj.make_superellipses(packing["pos"], packing["radius"] * fit * 0.999, aspect, sharpness, angle=angle, dtype=dtype)
+
+
+def setup(n, dtype, rebuild_every, shape="disc"):
     packing, width, height = settled_packing(n)
-    parts = dj.make_discs(packing["pos"], packing["radius"], dtype=dtype)
+    parts = make_particles(packing, shape, dtype)
     params = dj.make_params(kn=KN, mu=0.5, eps=0.5, dtype=dtype)
     dt = dj.stable_timestep(parts, params)
     lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
@@ -49,8 +67,8 @@ def setup(n, dtype, rebuild_every):
     return state, params, cfg
 
 
-def bench(n, dtype, rebuild_every, steps):
-    state, params, cfg = setup(n, dtype, rebuild_every)
+def bench(n, dtype, rebuild_every, steps, shape="disc"):
+    state, params, cfg = setup(n, dtype, rebuild_every, shape)
     steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
     fn = jit_forward(lambda s, p: dj.rollout(s, p, cfg, steps)[0])  # compiled as dj.run compiles
     t0 = time.perf_counter()
@@ -72,6 +90,7 @@ def bench(n, dtype, rebuild_every, steps):
     best = min(times)
     return {
         "n": n,
+        "shape": shape,
         "dtype": jnp.dtype(dtype).name,
         "rebuild_every": rebuild_every,
         "steps": steps,
@@ -90,18 +109,23 @@ def main(argv=None):
     ap.add_argument("--rebuild-every", type=int, nargs="+", default=[10, 100])
     ap.add_argument("--dtype", nargs="+", default=["float32", "float64"])
     ap.add_argument("--particle-steps", type=float, default=2e7, help="work per timed call")
+    ap.add_argument("--shape", nargs="+", default=["disc"], choices=sorted(SHAPE_COST))
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
     args = ap.parse_args(argv)
     rows = []
-    print(f"{'N':>7} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5}")
+    print(f"{'N':>7} {'shape':>12} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5} {'cost':>5}")
     for n in args.n:
-        steps = int(max(200, args.particle_steps // n))
         for dtype in args.dtype:
             for ns in args.rebuild_every:
-                r = bench(n, jnp.dtype(dtype), ns, steps)
-                rows.append(r)
-                peak = f"{r['peak_bytes'] / 1e6:8.1f}" if r["peak_bytes"] else "     n/a"
-                print(f"{n:>7} {r['dtype']:>8} {ns:>4} {r['compile_s']:>9.2f} {r['particle_steps_per_s'] / 1e6:>13.2f} {peak} {r['contacts_per_particle']:>5.2f}", flush=True)
+                base = None
+                for shape in args.shape:
+                    steps = int(max(ns, args.particle_steps / SHAPE_COST[shape] // n))
+                    r = bench(n, jnp.dtype(dtype), ns, steps, shape)
+                    rows.append(r)
+                    base = base or r["particle_steps_per_s"]
+                    peak = f"{r['peak_bytes'] / 1e6:8.1f}" if r["peak_bytes"] else "     n/a"
+                    print(f"{n:>7} {shape:>12} {r['dtype']:>8} {ns:>4} {r['compile_s']:>9.2f} {r['particle_steps_per_s'] / 1e6:>13.4f} "
+                          f"{peak} {r['contacts_per_particle']:>5.2f} {base / r['particle_steps_per_s']:>5.1f}", flush=True)
     if args.json:
         print(json.dumps({"benchmark": "throughput", "device": str(jax.devices()[0]), "rows": rows}))
 

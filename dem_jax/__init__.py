@@ -27,7 +27,7 @@ from . import (
 from .bodies import Bodies, make_bodies, no_bodies
 from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .errors import Diagnostics, ErrorCode, SimulationError
-from .particles import Particles, make_discs
+from .particles import Particles, make_discs, make_superellipses
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,
@@ -47,7 +47,7 @@ __all__ = [
     "bodies", "checkpoint", "compile_options", "contact", "ensemble", "fits", "forces", "generate", "geometry", "measure", "particles", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
-    "init_state", "make_config", "make_discs", "make_params", "make_walls", "no_walls",
+    "init_state", "make_config", "make_discs", "make_superellipses", "make_params", "make_walls", "no_walls",
     "rebuild_state", "resize", "rollout", "run", "shortest_collision_time", "stable_timestep",
     "validate_all",
 ]

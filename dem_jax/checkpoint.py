@@ -27,7 +27,7 @@ from .io import atomic_path
 from .particles import Particles
 from .state import Contacts, SimConfig, SimState, Walls
 
-FORMAT, VERSION = "dem-jax checkpoint", 1
+FORMAT, VERSION = "dem-jax checkpoint", 2  # 2: particles carry their shape (semi_axes, sharpness, shape)
 CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics)}
 
 
@@ -44,7 +44,9 @@ def _write(group, obj) -> None:
     group.attrs["class"] = type(obj).__name__
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
-        if type(value).__name__ in _classes():
+        if f.metadata.get("static"):
+            group.attrs[f.name] = value
+        elif type(value).__name__ in _classes():
             _write(group.create_group(f.name), value)
         else:
             group.create_dataset(f.name, data=np.asarray(value))
@@ -57,7 +59,16 @@ def _read(group):
         raise ValueError(f"checkpoint: unknown class {name!r} in group {group.name}")
     cls = classes[name]
     kw = {}
+    if cls is Particles and "semi_axes" not in group:  # a version-1 file: discs
+        r = jnp.asarray(group["radius"][()])
+        kw = dict(semi_axes=jnp.stack([r, r], axis=1), sharpness=jnp.full_like(r, 2.0))
     for f in dataclasses.fields(cls):
+        if f.metadata.get("static"):
+            if f.name in group.attrs:
+                kw[f.name] = str(group.attrs[f.name])
+            continue
+        if f.name in kw:
+            continue
         if f.name not in group:
             raise ValueError(f"checkpoint: {group.name}/{f.name} is missing (a file from another version of dem-jax?)")
         item = group[f.name]

@@ -2,7 +2,7 @@
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
-                                 [--mu-r R]
+                                 [--mu-r R] [--shape A,N]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
@@ -24,6 +24,17 @@ def _parse_start(text: str) -> dict:
         except ValueError:
             raise argparse.ArgumentTypeError(f"--start {text!r}: {v!r} is not a number") from None
     return out
+
+
+def _parse_shape(text: str) -> tuple[float, float]:
+    from .particles.superellipse import check_ranges
+
+    try:
+        aspect, sharpness = (float(v) for v in text.split(","))
+        check_ranges(1.0, aspect, sharpness)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"--shape {text!r}: write A,N with A in [0.1, 1] and N in [2, 20] ({e})") from None
+    return aspect, sharpness
 
 
 def _positive_int(text: str) -> int:
@@ -58,6 +69,9 @@ def parser() -> argparse.ArgumentParser:
                      help="rolling friction of the tester's particles and walls (contact model linear-rolling): "
                           "the value the samples are prepared with, and the fixed value unless --fit names mu_r "
                           "(default: none)")
+    cal.add_argument("--shape", type=_parse_shape, default=None, metavar="A,N",
+                     help="the tester's particles as super-ellipses of aspect ratio A in [0.1, 1] and sharpness N "
+                          "in [2, 20], e.g. 0.5,4 (default: discs; a shape costs tens of times the run time)")
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -142,6 +156,9 @@ def _calibrate(args) -> int:
             changes["tester"] = dataclasses.replace(settings.tester, mu_r=args.mu_r)
         elif "mu_r" in fit:
             raise ValueError("--fit mu_r needs --mu-r R: the rolling friction the samples are prepared with")
+        if args.shape is not None:
+            tester = changes.get("tester", settings.tester)
+            changes["tester"] = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])
         if args.members is not None:
             if args.members < 2:
                 raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")

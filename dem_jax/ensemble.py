@@ -12,6 +12,7 @@ the same program, the same numbers, M / D members per device. Multi-host: call
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Callable, Optional
 
@@ -27,8 +28,8 @@ from .state import SimConfig, SimState
 
 
 def pad(particles: Particles, n: int, park=(0.0, 0.0)) -> Particles:
-    """``particles`` with inactive rows appended up to ``n`` (parked at ``park`` [m], radius
-    and mass copied from the first row so that nothing divides by zero)."""
+    """``particles`` with inactive rows appended up to ``n`` (parked at ``park`` [m], the shape,
+    radius and mass copied from the first row so that nothing divides by zero)."""
     extra = n - particles.n
     if extra < 0:
         raise ValueError(f"pad: the particles already have {particles.n} > n={n} rows")
@@ -41,13 +42,14 @@ def pad(particles: Particles, n: int, park=(0.0, 0.0)) -> Particles:
             fill = jnp.zeros((extra,), bool)
         elif name == "pos":
             fill = jnp.broadcast_to(jnp.asarray(park, v.dtype), (extra, 2))
-        elif name in ("radius", "mass", "inertia", "material"):
+        elif name in ("radius", "mass", "inertia", "material", "semi_axes", "sharpness"):
             fill = jnp.broadcast_to(v[:1], (extra,) + v.shape[1:])
         else:
             fill = jnp.zeros((extra,) + v.shape[1:], v.dtype)
         return jnp.concatenate([v, fill])
 
-    return particles.replace(**{k: grow(k, getattr(particles, k)) for k in particles.__dataclass_fields__})
+    fields = [f.name for f in dataclasses.fields(particles) if not f.metadata.get("static")]
+    return particles.replace(**{k: grow(k, getattr(particles, k)) for k in fields})
 
 
 def stack_members(trees):

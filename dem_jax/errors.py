@@ -23,6 +23,7 @@ class ErrorCode(enum.IntFlag):
     SKIN_EXCEEDED = 8  # a particle moved more than skin/2 between two rebuilds
     NAN = 16  # a position, velocity or spin became NaN or inf
     ESCAPED = 32  # an active particle left the domain box
+    NARROW_PHASE = 64  # a super-ellipse contact's normal search missed its tolerance
 
 
 CAPACITY_FIELDS = {
@@ -117,6 +118,12 @@ def describe(diag, config, step_range=None) -> tuple[str, dict]:
         lines.append(
             f"ESCAPED: an active particle left the domain box lo={config.domain_lo}, "
             f"hi={config.domain_hi}; enlarge the domain or close the geometry."
+        )
+    if flags & ErrorCode.NARROW_PHASE:
+        lines.append(
+            "NARROW_PHASE: the contact normal of a touching super-ellipse pair did not converge in "
+            "dem_jax.particles.superellipse.NEWTON_STEPS steps (a contact force would be off); "
+            "raise NEWTON_STEPS or START_DIRECTIONS, or lower dt (deep overlaps)."
         )
     return "simulation error" + where + ":\n  " + "\n  ".join(lines), needed
 

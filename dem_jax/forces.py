@@ -38,12 +38,15 @@ class PairContacts:
     live: jnp.ndarray = None
 
 
-def _assemble(model, values, g: PairGeometry, vx, vy, spin, w_rel, m_eff, history, dt):
+def _assemble(model, values, g: PairGeometry, vx, vy, spin, spin_n, w_rel, m_eff, history, dt):
     """Kinematics from the relative velocity (vx, vy) [m/s] of the partner's centre (or wall
-    point) and the spins' part of the surface velocity ``spin`` [m/s], the model's response,
-    and the force on i as a vector."""
+    point) and the spins' parts of the surface velocity along the tangent ``spin`` and, for
+    non-round shapes, along the normal ``spin_n`` (None for discs) [m/s], the model's
+    response, and the force on i as a vector."""
     tx, ty = -g.ny, g.nx
     vn = -(vx * g.nx + vy * g.ny)
+    if spin_n is not None:
+        vn = vn + spin_n
     vt = vx * tx + vy * ty - spin
     r = model.response(values, g, Kinematics(vn=vn, vt=vt, w_rel=w_rel, m_eff=m_eff), history, dt)
     return -r.fn * g.nx + r.ft * tx, -r.fn * g.ny + r.ft * ty, r
@@ -60,8 +63,9 @@ def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     mi, mj = m[:, None], m[j]
     values = model.pair_values(params, particles.material[:, None], particles.material[j])
     vx, vy = vel[:, 0], vel[:, 1]  # gathers of columns: one index array, not (N, K, 2) index pairs
+    spin_n = None if g.off_i is None else omega[j] * g.off_j - omega[:, None] * g.off_i
     fx, fy, r = _assemble(model, values, g, vx[j] - vx[:, None], vy[j] - vy[:, None],
-                          omega[:, None] * g.arm_i + omega[j] * g.arm_j, omega[j] - omega[:, None],
+                          omega[:, None] * g.arm_i + omega[j] * g.arm_j, spin_n, omega[j] - omega[:, None],
                           mi * mj / (mi + mj), history, dt)
     return PairContacts(geometry=g, fx=fx, fy=fy, response=r)
 
@@ -81,21 +85,32 @@ def wall_pairs(pos, vel, omega, particles, walls, pid, sid, history, params, con
     p, seg, live, g = wall_geometry(pos, particles, walls, pid, sid)
     wvx, wvy = wall_velocity_at(walls, seg, g.cx, g.cy)
     values = model.wall_values(params, particles.material[p], walls.material[seg])
-    fx, fy, r = _assemble(model, values, g, wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * g.arm_i,
+    spin_n = None if g.off_i is None else -omega[p] * g.off_i
+    fx, fy, r = _assemble(model, values, g, wvx - vel[p, 0], wvy - vel[p, 1], omega[p] * g.arm_i, spin_n,
                           walls.omega[seg] - omega[p], particles.mass[p], history, dt)
     return PairContacts(geometry=g, fx=fx, fy=fy, response=r, p=p, seg=seg, live=live)
 
 
 def _spin_torque(c: PairContacts):
-    """Torque [N m] on the row particle of each slot: the tangential force's, and the model's own."""
+    """Torque [N m] on the row particle of each slot: the tangential force's, the normal
+    force's (non-round shapes), and the model's own."""
     t = c.geometry.arm_i * c.response.ft
+    if c.geometry.off_i is not None:
+        t = t + c.geometry.off_i * c.response.fn
     return t if c.response.torque is None else t + c.response.torque
+
+
+def _unconverged(c: PairContacts, real):
+    """True when a narrow phase missed its tolerance on a touching ``real`` slot."""
+    g = c.geometry
+    return jnp.zeros((), bool) if g.converged is None else jnp.any(real & g.touching & ~g.converged)
 
 
 def particle_contact_forces(pos, vel, omega, particles, idx, history, params, config, dt):
     """Particle-particle forces reduced over the (N, K) slots.
 
-    Returns force (N, 2) [N], torque (N,) [N m] and the updated history (N, K, ...).
+    Returns force (N, 2) [N], torque (N,) [N m], the updated history (N, K, ...) and whether a
+    touching slot's narrow phase missed its tolerance (a bool scalar).
     """
     c = particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     force = jnp.stack([c.fx.sum(1), c.fy.sum(1)], axis=1)
@@ -106,15 +121,15 @@ def particle_contact_forces(pos, vel, omega, particles, idx, history, params, co
             torque = torque + c.response.torque.sum(1)
     else:
         torque = _spin_torque(c).sum(1)
-    return force, torque, c.response.history
+    return force, torque, c.response.history, _unconverged(c, True)
 
 
 def wall_contact_forces(pos, vel, omega, particles, walls, pid, sid, history, params, config, dt):
     """Particle-wall forces summed onto particles and segments.
 
     Returns force (N, 2) and torque (N,) on the particles, the updated history (Mw, ...),
-    wall_force (S, 2) (force on each segment) and wall_moment (S,) (moment of that force, and
-    of any model torque, about the segment's ``center``).
+    wall_force (S, 2) (force on each segment), wall_moment (S,) (moment of that force, and
+    of any model torque, about the segment's ``center``) and the narrow phase's miss (bool).
     """
     n, s = particles.n, walls.n
     w = wall_pairs(pos, vel, omega, particles, walls, pid, sid, history, params, config, dt)
@@ -130,24 +145,25 @@ def wall_contact_forces(pos, vel, omega, particles, walls, pid, sid, history, pa
     moment = arm_x * -w.fy - arm_y * -w.fx
     if w.response.torque is not None:
         moment = moment - w.response.torque
-    return force, torque, w.response.history, wall_force, on_segments(moment)
+    return force, torque, w.response.history, wall_force, on_segments(moment), _unconverged(w, w.live)
 
 
 def compute_forces(pos, vel, omega, particles, walls, contacts, params, config, dt):
     """Total contact force and torque on every particle, and the wall loads.
 
     Returns (force (N,2), torque (N,), contacts with updated histories,
-    wall_force (S,2), wall_moment (S,)).
+    wall_force (S,2), wall_moment (S,), missed: bool, a touching slot's narrow phase missed
+    its tolerance).
     """
-    force, torque, xi = particle_contact_forces(
+    force, torque, xi, missed = particle_contact_forces(
         pos, vel, omega, particles, contacts.nbr_idx, contacts.nbr_xi, params, config, dt
     )
     contacts = contacts.replace(nbr_xi=xi)
     if walls.n == 0:
         zero = jnp.zeros((0,), pos.dtype)
-        return force, torque, contacts, zero.reshape(0, 2), zero
-    wf, wt, wxi, wall_force, wall_moment = wall_contact_forces(
+        return force, torque, contacts, zero.reshape(0, 2), zero, missed
+    wf, wt, wxi, wall_force, wall_moment, wall_missed = wall_contact_forces(
         pos, vel, omega, particles, walls, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, params, config, dt
     )
     contacts = contacts.replace(wall_xi=wxi)
-    return force + wf, torque + wt, contacts, wall_force, wall_moment
+    return force + wf, torque + wt, contacts, wall_force, wall_moment, missed | wall_missed

@@ -19,7 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .particles import Particles, make_discs
+from .particles import Particles, make_discs, make_superellipses
+from .particles.superellipse import area_and_polar_moment, bounding_radius, check_ranges
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,12 +95,36 @@ def rosin_rammler(d63, spread, lo=0.0, hi=math.inf):
 
 @dataclasses.dataclass(frozen=True)
 class Subgroup:
-    """Part of a particle group: ``fraction`` of the group's particles (by number)."""
+    """Part of a particle group: ``fraction`` of the group's particles (by number).
+
+    sizes: the diameter of a disc; for a super-ellipse its major axis 2 s.
+    aspect, sharpness: a number or a distribution (:class:`SizeDistribution`, for example
+      ``uniform(0.4, 0.8)``) of the super-ellipse's A in [0.1, 1] and n in [2, 20]; the
+      defaults 1 and 2 give discs.
+    orientation: "random" (uniform in [0, pi)) or an angle [rad] every particle takes.
+    """
 
     sizes: SizeDistribution
     fraction: float = 1.0
     density: float = 2500.0  # [kg/m^3]
     material: int = 0
+    aspect: object = 1.0
+    sharpness: object = 2.0
+    orientation: object = "random"
+
+    @property
+    def round(self) -> bool:
+        return self.aspect == 1.0 and self.sharpness == 2.0
+
+    def draw_shapes(self, key, n: int):
+        """(aspect, sharpness, angle), each (n,) numpy."""
+        ka, kn, ko = jax.random.split(key, 3)
+        draw = lambda v, k: v.sample(k, n) if isinstance(v, SizeDistribution) else np.full(n, float(v))
+        if self.orientation == "random":
+            angle = np.asarray(jax.random.uniform(ko, (n,), minval=0.0, maxval=np.pi), np.float64)
+        else:
+            angle = np.full(n, float(self.orientation))
+        return draw(self.aspect, ka), draw(self.sharpness, kn), angle
 
 
 def _inside_polygon(p, poly):
@@ -120,6 +145,13 @@ def _edge_distance(p, poly):
     return np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)
 
 
+def _mean_area(group: Subgroup, key, samples: int = 4096) -> float:
+    """Mean solid area [m^2] of a subgroup's particles (by sampling)."""
+    size = group.sizes.sample(key, samples)
+    aspect, sharp, _ = group.draw_shapes(jax.random.fold_in(key, 1), samples)
+    return float(np.mean(np.asarray(area_and_polar_moment(size / 2, aspect * size / 2, sharp)[0])))
+
+
 def fill_polygon(
     key,
     polygon,
@@ -129,8 +161,10 @@ def fill_polygon(
     max_tries: int = 200,
     dtype=None,
 ) -> Particles:
-    """Fill a polygon with discs drawn from ``groups``, with no overlaps (random sequential
-    addition, largest first, against the other discs and the polygon's edges).
+    """Fill a polygon with particles drawn from ``groups``, with no overlaps (random sequential
+    addition, largest first, of each particle's bounding circle against the others' and the
+    polygon's edges). Discs unless a subgroup gives a shape; then every particle is a
+    super-ellipse (the round ones with A = 1, n = 2) and the fill is loose: settle it.
 
     Args:
       key: jax.random key. polygon: (P, 2) [m] vertices in order.
@@ -156,20 +190,27 @@ def fill_polygon(
     k_sizes, k_pos = jax.random.split(key)
     keys = jax.random.split(k_sizes, len(groups))
     if count is None:  # estimate from the mean disc area, then trim to the target fraction
-        mean_area = sum(f * np.mean(np.pi / 4 * g.sizes.sample(k, 4096) ** 2) for f, g, k in zip(fractions, groups, keys))
+        mean_area = sum(f * _mean_area(g, k) for f, g, k in zip(fractions, groups, keys))
         count = int(math.ceil(1.2 * area_fraction * area / mean_area)) + 8
     counts = np.floor(fractions * count).astype(int)
     counts[np.argmax(fractions)] += count - counts.sum()
-    d = np.concatenate([g.sizes.sample(k, c) for g, k, c in zip(groups, keys, counts)])
+    size = np.concatenate([g.sizes.sample(k, c) for g, k, c in zip(groups, keys, counts)])
     dens = np.concatenate([np.full(c, g.density) for g, c in zip(groups, counts)])
     mat = np.concatenate([np.full(c, g.material) for g, c in zip(groups, counts)])
-    if area_fraction is not None:  # keep the first discs (in a random order) up to the target area
+    shaped = not all(g.round for g in groups)
+    aspect, sharp, angle = (np.concatenate(v) for v in zip(*[g.draw_shapes(jax.random.fold_in(k, 1), c)
+                                                              for g, k, c in zip(groups, keys, counts)]))
+    if shaped:
+        check_ranges(size / 2, aspect, sharp)
+    d = 2 * bounding_radius(size / 2, aspect * size / 2, sharp)  # the bounding circles are placed
+    if area_fraction is not None:  # keep the first particles (in a random order) up to the target area
         perm = np.asarray(jax.random.permutation(k_pos, len(d)))
-        d, dens, mat = d[perm], dens[perm], mat[perm]
-        keep = np.searchsorted(np.cumsum(np.pi / 4 * d**2), area_fraction * area) + 1
-        d, dens, mat = d[:keep], dens[:keep], mat[:keep]
+        d, size, dens, mat, aspect, sharp, angle = (v[perm] for v in (d, size, dens, mat, aspect, sharp, angle))
+        solid = np.asarray(area_and_polar_moment(size / 2, aspect * size / 2, sharp)[0])
+        keep = np.searchsorted(np.cumsum(solid), area_fraction * area) + 1
+        d, size, dens, mat, aspect, sharp, angle = (v[:keep] for v in (d, size, dens, mat, aspect, sharp, angle))
     order = np.argsort(-d, kind="stable")
-    d, dens, mat = d[order], dens[order], mat[order]
+    d, size, dens, mat, aspect, sharp, angle = (v[order] for v in (d, size, dens, mat, aspect, sharp, angle))
 
     rng = np.random.default_rng(np.asarray(jax.random.key_data(k_pos)).ravel())
     lo, hi = poly.min(0), poly.max(0)
@@ -198,6 +239,8 @@ def fill_polygon(
                 "addition jams near an area fraction of 0.55: ask for fewer discs, a larger polygon, or fill "
                 "loosely and settle under gravity"
             )
+    if shaped:
+        return make_superellipses(placed, size / 2, aspect, sharp, angle=angle, density=dens, material=mat, dtype=dtype)
     return make_discs(placed, d / 2, density=dens, material=mat, dtype=dtype)
 
 

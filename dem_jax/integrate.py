@@ -86,8 +86,8 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
         omega_half, omega_pred = (jnp.where(gone, 0.0, w) for w in (omega_half, omega_pred))
         act = act & ~gone
         p = p.replace(active=act)
-    force, torque, contacts, wall_force, wall_moment = compute_forces(
-        pos, vel_pred, omega_pred, p, walls, state.contacts, params, config, dt
+    force, torque, contacts, wall_force, wall_moment, missed = compute_forces(
+        pos, vel_pred, omega_pred, p.replace(angle=angle), walls, state.contacts, params, config, dt
     )
     if b.n:
         b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, s_dot_pred, dt)
@@ -107,6 +107,7 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
         jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
         | jnp.where(finite, 0, ErrorCode.NAN)
         | jnp.where(inside, 0, ErrorCode.ESCAPED)
+        | jnp.where(missed, ErrorCode.NARROW_PHASE, 0)
     ).astype(jnp.int32)
     diag = state.diag.replace(
         flags=state.diag.flags | flags,

@@ -145,19 +145,34 @@ def wall_polylines(a, b, bulge, points_per_arc: int = 24):
     return out
 
 
-def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis"):
-    """Particles drawn as true-size discs, coloured by ``color`` (N,) (a material index, a
-    speed, a force...; default one colour), with wall segments ``walls`` (a Walls, or the
-    arrays (a, b, bulge))."""
-    from matplotlib.collections import EllipseCollection, LineCollection
+def outlines(pos, semi_axes, sharpness, angle, points: int = 48) -> np.ndarray:
+    """(N, points, 2) [m] the true outlines of super-ellipses (discs among them)."""
+    from .particles.superellipse import boundary_points
+
+    return np.stack([boundary_points(sa[0], sa[1], n, th, c, points)
+                     for c, sa, n, th in zip(np.asarray(pos, float), np.asarray(semi_axes, float),
+                                             np.asarray(sharpness, float), np.asarray(angle, float))])
+
+
+def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis",
+                  shapes=None):
+    """Particles drawn at true size, coloured by ``color`` (N,) (a material index, a speed, a
+    force...; default one colour), with wall segments ``walls`` (a Walls, or the arrays (a, b,
+    bulge)). Discs by default; ``shapes`` = (semi_axes (N, 2), sharpness (N,), angle (N,))
+    draws each particle's true outline (``shapes=(p.semi_axes, p.sharpness, p.angle)``)."""
+    from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
 
     plt = _plt()
     pos, radius = np.asarray(pos, float), np.asarray(radius, float)
     keep = np.ones(len(pos), bool) if active is None else np.asarray(active, bool)
     fig, ax = plt.subplots(figsize=(6, 6))
     d = 2 * radius[keep]
-    discs = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=pos[keep], offset_transform=ax.transData,
-                              cmap=cmap, edgecolors="k", linewidths=0.2)
+    if shapes is None:
+        discs = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=pos[keep], offset_transform=ax.transData,
+                                  cmap=cmap, edgecolors="k", linewidths=0.2)
+    else:
+        sa, n, th = (np.asarray(v, float)[keep] for v in shapes)
+        discs = PolyCollection(outlines(pos[keep], sa, n, th), cmap=cmap, edgecolors="k", linewidths=0.2)
     if color is not None:
         discs.set_array(np.asarray(color, float)[keep])
         fig.colorbar(discs, ax=ax, label=label, shrink=0.8)

@@ -47,7 +47,7 @@ def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bo
     contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n,
                               get_model(config.contact_model).history_shape)
     contacts, diag = rebuild(particles, walls, contacts, config, bodies)
-    force, torque, _, wall_force, wall_moment = compute_forces(
+    force, torque, _, wall_force, wall_moment, _ = compute_forces(
         particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0
     )
     if bodies.n:
@@ -125,7 +125,8 @@ def _unchanging(state, config):
     values are unchanged.
     """
     p, c = state.particles, state.contacts
-    fixed_p = dict(radius=p.radius, mass=p.mass, inertia=p.inertia, material=p.material)
+    fixed_p = dict(radius=p.radius, mass=p.mass, inertia=p.inertia, material=p.material, semi_axes=p.semi_axes,
+                   sharpness=p.sharpness)
     if config.outflow_y is None:
         fixed_p["active"] = p.active
     fixed_c = {}

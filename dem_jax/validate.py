@@ -11,6 +11,7 @@ import numpy as np
 from .checks import require_finite
 from .contact import check_model, model_of
 from .particles import max_initial_overlap, max_initial_wall_overlap
+from .particles import superellipse as se
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
 
 
@@ -44,6 +45,7 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
             i = int(np.flatnonzero(act)[np.argmax(v <= 0)])
             raise ValueError(f"Particles.{name} must be > 0; particle {i} has {v[v <= 0][0]}")
     r = np.asarray(particles.radius)[act]
+    validate_shapes(particles)
     if config is not None:
         lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
         p = pos[act]
@@ -74,6 +76,35 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
             f"Particles.pos: initial overlap {worst:.3g} of the smaller radius exceeds "
             f"max_overlap={max_overlap}; relax the packing or raise max_overlap"
         )
+
+
+def validate_shapes(particles) -> None:
+    """The shape arrays agree with ``Particles.shape``: discs have semi-axes (r, r) and
+    sharpness 2; super-ellipses have aspect ratio and sharpness in range and a bounding
+    radius that covers the shape."""
+    act = np.asarray(particles.active)
+    idx = np.flatnonzero(act)
+    sa = np.asarray(particles.semi_axes, np.float64)[act]
+    n = np.asarray(particles.sharpness, np.float64)[act]
+    r = np.asarray(particles.radius, np.float64)[act]
+    require_finite("Particles.semi_axes", sa)
+    require_finite("Particles.sharpness", n)
+    if particles.shape == "disc":
+        bad = (sa[:, 0] != r) | (sa[:, 1] != r) | (n != 2)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(
+                f"Particles.shape='disc' but particle {idx[k]} has semi_axes {sa[k].tolist()} and sharpness {n[k]} "
+                f"(a disc has ({r[k]}, {r[k]}) and 2); build non-round particles with dem_jax.make_superellipses")
+        return
+    if particles.shape != "superellipse":
+        raise ValueError(f"Particles.shape={particles.shape!r} is not one of ['disc', 'superellipse']")
+    se.check_ranges(sa[:, 0], sa[:, 1] / sa[:, 0], n)
+    short = r < se.bounding_radius(sa[:, 0], sa[:, 1], n) * (1 - 1e-6)
+    if short.any():
+        k = int(np.argmax(short))
+        raise ValueError(f"Particles.radius: particle {idx[k]} has bounding radius {r[k]} smaller than its shape's "
+                         f"{se.bounding_radius(sa[k, 0], sa[k, 1], n[k])}; build it with dem_jax.make_superellipses")
 
 
 MAX_BULGE = 100.0  # tan(theta / 4): theta = 358.9 degrees

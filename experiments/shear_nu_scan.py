@@ -53,10 +53,12 @@ def main():
     ap.add_argument("--first-key", type=int, default=1000)
     ap.add_argument("--target", type=float, default=0.015, help="1-sigma of mu to plan for")
     ap.add_argument("--mu-r", type=float, default=None, help="rolling friction (default: none, the linear model)")
+    ap.add_argument("--shape", type=float, nargs=2, default=(1.0, 2.0), metavar=("A", "N"),
+                    help="super-ellipse aspect ratio and sharpness of the particles (default 1 2: discs)")
     ap.add_argument("--out", default="results/shear_nu_scan")
     args = ap.parse_args()
     mus = sorted(args.mu)
-    tester = st.ShearTester(mu_r=args.mu_r)
+    tester = st.ShearTester(mu_r=args.mu_r, aspect=args.shape[0], sharpness=args.shape[1])
     space = ParameterSpace.of(["mu"])
     t0 = time.perf_counter()
     model = ShearModel(tester, [jax.random.key(args.first_key + i) for i in range(args.members)], space,
@@ -80,7 +82,7 @@ def main():
               f"sigma {args.target} needs {need} samples in the loop and {need} in the reference")
     mean, sem = members_mean(np.moveaxis(nus, 1, 0))  # (K, L)
     write_json(f"{args.out}.json", {
-        "members": args.members, "first_key": args.first_key, "mu": mus, "mu_r": args.mu_r, "loads_N": list(tester.loads),
+        "members": args.members, "first_key": args.first_key, "mu": mus, "mu_r": args.mu_r, "shape": list(args.shape), "loads_N": list(tester.loads),
         "nu_mean": mean.tolist(), "nu_sem": sem.tolist(), "nu_members": nus.tolist(), "precision": rows,
         "wall_s": time.perf_counter() - t0,
     })

@@ -112,7 +112,7 @@ def test_force_path_matches_the_written_out_law(sheared_bed):
     vel = p.vel + jnp.asarray(rng.normal(0, 0.05, p.vel.shape))
     omega = p.omega + jnp.asarray(rng.normal(0, 20.0, p.omega.shape))
     s = state.replace(particles=p.replace(vel=vel, omega=omega))
-    force, torque, _, wall_force, _ = dj.forces.compute_forces(p.pos, vel, omega, p, s.walls, c, params, cfg, cfg.dt)
+    force, torque, _, wall_force, _, _ = dj.forces.compute_forces(p.pos, vel, omega, p, s.walls, c, params, cfg, cfg.dt)
     ref_f, ref_t, ref_w = reference_forces(s, params, cfg)
     scale = float(jnp.max(jnp.abs(ref_f)))
     np.testing.assert_allclose(force, ref_f, rtol=1e-12, atol=1e-12 * scale)

@@ -201,7 +201,7 @@ def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     assert int(jnp.sum(c.wall_pid < parts.n)) > 3  # and a wall slot off contact
 
     def loads(vel, omega):
-        force, torque, _, wall_force, _ = compute_forces(state.particles.pos, vel, omega, state.particles, state.walls, c, params, cfg, cfg.dt)
+        force, torque, _, wall_force, _, _ = compute_forces(state.particles.pos, vel, omega, state.particles, state.walls, c, params, cfg, cfg.dt)
         return jnp.concatenate([force.ravel(), torque, wall_force.ravel()])
 
     p = state.particles

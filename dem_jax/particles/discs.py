@@ -15,7 +15,7 @@ import numpy as np
 
 from ..geometry import closest_point, wall_pair_points
 from ..space import minimum_image_dx, safe_unit
-from ..struct import pytree_dataclass
+from ..struct import pytree_dataclass, static
 
 
 @pytree_dataclass
@@ -26,11 +26,16 @@ class Particles:
     vel: (N, 2) [m/s] velocities.
     angle: (N,) [rad] orientation.
     omega: (N,) [rad/s] spin (counter-clockwise positive).
-    radius: (N,) [m] the disc radius (also the bounding radius the neighbour search uses).
+    radius: (N,) [m] the bounding radius the neighbour search uses (a disc's radius).
     mass: (N,) [kg] (per unit depth unless a depth was given at creation).
     inertia: (N,) [kg m^2] moment of inertia about the centre.
     material: (N,) int32 index into the material tables of ContactParams.
     active: (N,) bool; False marks a padding row.
+    semi_axes: (N, 2) [m] semi-axes along the body x and y (a disc: (r, r)).
+    sharpness: (N,) the super-ellipse exponent n (a disc or an ellipse: 2).
+    shape: static, the representation whose pair geometry the force path uses: "disc"
+      (every particle a disc) or "superellipse" (dem_jax.particles.superellipse; discs may
+      be among them). Part of the treedef: choosing it recompiles.
     """
 
     pos: jnp.ndarray
@@ -42,6 +47,9 @@ class Particles:
     inertia: jnp.ndarray
     material: jnp.ndarray
     active: jnp.ndarray
+    semi_axes: jnp.ndarray
+    sharpness: jnp.ndarray
+    shape: str = static(default="disc")
 
     @property
     def n(self) -> int:
@@ -84,6 +92,8 @@ def make_discs(
         inertia=jnp.asarray(0.5 * mass * radius**2, dtype),
         material=jnp.asarray(np.zeros(n) if material is None else material, jnp.int32),
         active=jnp.asarray(np.ones(n, bool) if active is None else active, bool),
+        semi_axes=jnp.asarray(np.stack([radius, radius], axis=1), dtype),
+        sharpness=jnp.full((n,), 2.0, dtype),
     )
 
 
@@ -101,6 +111,10 @@ class PairGeometry:
       factors out of the row's sum.
     r_eff: [m] effective radius r_i r_j / (r_i + r_j) (a wall: r_i).
     cx, cy: [m] contact point (the point of the wall for a wall pair).
+    off_i, off_j: [m] tangential components (along t = (-n_y, n_x)) of the lever arms from
+      each centre to its surface point; None where they vanish (discs). With them the normal
+      force has a torque on i (off_i fn) and the spins add off_j omega_j - off_i omega_i to vn.
+    converged: bool, the narrow phase met its tolerance (None where there is none: discs).
     """
 
     nx: jnp.ndarray
@@ -112,6 +126,9 @@ class PairGeometry:
     r_eff: jnp.ndarray
     cx: jnp.ndarray
     cy: jnp.ndarray
+    off_i: jnp.ndarray = None
+    off_j: jnp.ndarray = None
+    converged: jnp.ndarray = None
 
 
 def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
@@ -156,46 +173,68 @@ def wall_geometry(pos, particles: Particles, walls, pid, sid, shadowed: bool = F
     return p, seg, live, g
 
 
-def max_initial_overlap(particles: Particles) -> float:
-    """Largest pair overlap / smaller radius over the active discs (host, numpy; O(N) through
-    a cell grid). The door check of an initial packing."""
-    act = np.asarray(particles.active)
-    pos, r = np.asarray(particles.pos, np.float64)[act], np.asarray(particles.radius, np.float64)[act]
-    if len(r) < 2:
-        return 0.0
-    cell = 2 * r.max()
-    keys = np.floor((pos - pos.min(0)) / cell).astype(np.int64)
+def near_pairs(pos, reach) -> tuple[np.ndarray, np.ndarray]:
+    """Host: the pairs (i, j), i < j, of rows of ``pos`` (P, 2) [m] closer than reach_i + reach_j
+    (reach (P,) [m]), found through a cell grid (O(P))."""
+    pos, reach = np.asarray(pos, np.float64), np.asarray(reach, np.float64)
+    if len(reach) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    keys = np.floor((pos - pos.min(0)) / (2 * reach.max())).astype(np.int64)
     buckets: dict = {}
     for i, k in enumerate(map(tuple, keys)):
         buckets.setdefault(k, []).append(i)
-    worst = 0.0
+    rows, cols = [], []
     for (cx, cy), members in buckets.items():
         a = np.array(members)
-        near = [buckets.get((cx + dx, cy + dy), []) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
-        b = np.array([j for group in near for j in group])
+        b = np.array([j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in buckets.get((cx + dx, cy + dy), [])])
         d = np.linalg.norm(pos[a, None] - pos[None, b], axis=2)
-        ov = (r[a, None] + r[None, b] - d) / np.minimum(r[a, None], r[None, b])
-        ov[a[:, None] == b[None, :]] = 0
-        worst = max(worst, float(ov.max()))
-    return worst
+        ii, jj = np.nonzero((d < reach[a, None] + reach[None, b]) & (a[:, None] < b[None, :]))
+        rows.append(a[ii])
+        cols.append(b[jj])
+    return np.concatenate(rows), np.concatenate(cols)
 
 
-def max_initial_wall_overlap(particles: Particles, walls, block: int = 4096) -> tuple[float, int, int]:
-    """(largest disc-wall overlap / radius, its particle, its segment) over the active discs and
-    every segment at its given position (host; blocks of ``block`` particles). (0, -1, -1)
-    without walls or overlaps. The door check of an initial packing against the walls."""
+def max_initial_overlap(particles: Particles) -> float:
+    """Largest pair overlap / smaller radius over the active discs (host, numpy). The door
+    check of an initial packing."""
+    act = np.flatnonzero(np.asarray(particles.active))
+    pos, r = np.asarray(particles.pos, np.float64)[act], np.asarray(particles.radius, np.float64)[act]
+    i, j = near_pairs(pos, r)
+    if i.size == 0:
+        return 0.0
+    d = np.linalg.norm(pos[i] - pos[j], axis=1)
+    return float(np.max((r[i] + r[j] - d) / np.minimum(r[i], r[j])))
+
+
+def wall_candidates(particles: Particles, walls, block: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """Host: (particle, segment) index arrays of the active particles whose bounding circle
+    reaches a segment at its given position (blocks of ``block`` particles)."""
     act = np.flatnonzero(np.asarray(particles.active))
     if walls.n == 0 or act.size == 0:
-        return 0.0, -1, -1
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
     a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
-    worst = (0.0, -1, -1)
+    rows, cols = [], []
     for start in range(0, act.size, block):
         i = act[start:start + block]
         px, py = pos[i, None, 0], pos[i, None, 1]
         qx, qy, _ = closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None])
-        frac = (r[i, None] - np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)) / r[i, None]
-        k = np.unravel_index(np.argmax(frac), frac.shape)
-        if frac[k] > worst[0]:
-            worst = (float(frac[k]), int(i[k[0]]), int(k[1]))
-    return worst
+        ii, ss = np.nonzero(np.hypot(np.asarray(qx) - px, np.asarray(qy) - py) < r[i, None])
+        rows.append(i[ii])
+        cols.append(ss)
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def max_initial_wall_overlap(particles: Particles, walls) -> tuple[float, int, int]:
+    """(largest disc-wall overlap / radius, its particle, its segment) over the active discs and
+    every segment at its given position (host); (0, -1, -1) without walls or overlaps. The door
+    check of an initial packing against the walls."""
+    i, seg = wall_candidates(particles, walls)
+    if i.size == 0:
+        return 0.0, -1, -1
+    pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
+    a, b, bulge = (np.asarray(x, np.float64)[seg] for x in (walls.a, walls.b, walls.bulge))
+    qx, qy, _ = closest_point(pos[i, 0], pos[i, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1], bulge)
+    frac = (r[i] - np.hypot(np.asarray(qx) - pos[i, 0], np.asarray(qy) - pos[i, 1])) / r[i]
+    k = int(np.argmax(frac))
+    return float(frac[k]), int(i[k]), int(seg[k])

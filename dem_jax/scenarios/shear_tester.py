@@ -53,6 +53,7 @@ from ..bodies import make_bodies
 from ..contact import ContactParams, RollingParams, collision_time, make_params
 from ..ensemble import stack
 from ..errors import CAPACITY_FIELDS
+from ..particles import superellipse
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
 
@@ -76,6 +77,9 @@ class ShearTester:
     skin: neighbour skin as a fraction of d_min.
     mu_r: rolling friction (particle pairs and walls alike), or None (default): the linear
       contact model without rolling resistance; a number selects "linear-rolling".
+    aspect, sharpness: the particles' shape, super-ellipses of A in [0.1, 1] and n in [2, 20]
+      with major axes uniform in d_min..d_max, in random orientations (default 1, 2: discs).
+      A non-round shape costs tens of times the run time of discs (docs/particle-shapes.md).
     """
 
     width: float = 0.040
@@ -99,6 +103,8 @@ class ShearTester:
     gap: float = 0.0
     skin: float = 0.3
     mu_r: Optional[float] = None
+    aspect: float = 1.0
+    sharpness: float = 2.0
 
     def __post_init__(self):
         checks = {
@@ -116,16 +122,24 @@ class ShearTester:
             raise ValueError(f"ShearTester: invalid {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
         if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
             raise ValueError("ShearTester: record_every must divide rebuild_every or be a multiple of it")
+        superellipse.check_ranges(self.d_min / 2, self.aspect, self.sharpness)
+
+    @property
+    def round(self) -> bool:
+        return self.aspect == 1.0 and self.sharpness == 2.0
 
     @property
     def fill_height(self) -> float:
-        """[m] height of the poured (loose, area fraction 0.4) sample."""
+        """[m] height of the poured (loose: bounding circles at area fraction 0.4) sample."""
         mean_area = np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
-        return self.n_particles * mean_area / (0.4 * self.width)
+        bound = float(superellipse.bounding_radius(1.0, self.aspect, self.sharpness))
+        return self.n_particles * mean_area * bound**2 / (0.4 * self.width)
 
     @property
     def dt(self) -> float:
-        m_min = self.density * np.pi * (self.d_min / 2) ** 2 * self.depth
+        r = self.d_min / 2
+        area = np.pi * r**2 if self.round else float(superellipse.area_and_polar_moment(r, self.aspect * r, self.sharpness)[0])
+        m_min = self.density * area * self.depth
         return float(collision_time(self.kn, m_min / 2, self.eps)) / self.steps_per_collision
 
     @property
@@ -220,7 +234,8 @@ def prepare(tester: ShearTester, key, progress: bool = False) -> tuple[SimState,
     walls, bodies, lo, hi = _geometry(tester)
     h = tester.fill_height
     poly = np.array([[0.0, 0.0], [tester.width, 0.0], [tester.width, h], [0.0, h]])
-    groups = [generate.Subgroup(generate.uniform(tester.d_min, tester.d_max), density=tester.density)]
+    groups = [generate.Subgroup(generate.uniform(tester.d_min, tester.d_max), density=tester.density,
+                                aspect=tester.aspect, sharpness=tester.sharpness)]
     particles = generate.fill_polygon(key, poly, groups, count=tester.n_particles)
     particles = particles.replace(mass=particles.mass * tester.depth, inertia=particles.inertia * tester.depth)
     params = tester_params(tester, mu=tester.prep_mu)
