@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from dem_jax.particles import superellipse as se  # noqa: E402
 
-SETTINGS = ((8, 12), (8, 16), (12, 12), (16, 12))
+SETTINGS = ((8, 12), (8, 16), (8, 24))
 
 
 def main():

@@ -49,6 +49,7 @@ def test_vmapped_ensemble_equals_separate_runs():
     assert np.all(np.asarray(final.particles.pos[3, -9:]) == np.array([0.005, 0.019]))
 
 
+@pytest.mark.slow
 def test_failed_members_are_named_by_index():
     state, cfg, params, _ = members()
     vel = state.particles.vel.at[2, 0].set(np.array([0.0, 50.0]))  # member 2 shoots a disc out of the box

@@ -191,6 +191,7 @@ def drum_obs(state, params, config):
             "energy": dj.measure.kinetic_energy(state) + dj.measure.potential_energy(state, params)}
 
 
+@pytest.mark.slow
 def test_rotating_drum_power_equals_torque_omega_and_dissipation():
     """Must-show 5: a drum with four lifters started over 0.05 s and then turning a bed at
     constant omega. The recorded power is torque x spin step by step, and in steady rotation

@@ -135,13 +135,11 @@ def _drift(steps):
     return np.max(np.abs(total - total[0])) / total[0]
 
 
-def test_shape_gas_conserves_energy():
-    assert _drift(1_500) < 5e-3
-
-
 @pytest.mark.slow
 def test_shape_gas_conserves_energy_over_1e5_steps():
-    assert _drift(100_000) < 5e-3
+    drift = _drift(100_000)
+    print(f"energy drift over 1e5 steps: {drift:.2e}")
+    assert drift < 5e-3
 
 
 def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-3, kn=1e5):
@@ -168,6 +166,7 @@ def test_head_on_collision_recovers_restitution_along_either_axis(eps, angle):
     assert head_on(eps, angle) == pytest.approx(eps, rel=0.02)
 
 
+@pytest.mark.slow
 def test_round_and_shaped_particles_mix_in_one_run():
     """A disc row among super-ellipses: it falls as far as the disc path lets it."""
     pos = [[0.0, 1.05e-3], [3e-3, 0.55e-3]]
@@ -239,3 +238,71 @@ def test_gradient_matches_central_differences(sharpness, n_steps):
         e[k] = FD_STEP[k]
         fd = (float(f(theta + e)) - float(f(theta - e))) / (2 * FD_STEP[k])
         assert grad[k] == pytest.approx(fd, rel=1e-4), name
+
+
+@pytest.mark.slow
+def test_a_superellipse_state_round_trips_through_a_checkpoint(tmp_path):
+    parts = dj.make_superellipses([[0.0, 1.0e-3], [2.5e-3, 1.0e-3]], 1e-3, 0.5, 6.0, angle=[0.2, 1.0])
+    walls = dj.make_walls([[-0.01, 0.0]], [[0.01, 0.0]])
+    params = dj.make_params(kn=1e5, mu=0.5, eps=0.5)
+    cfg = dj.make_config(parts, 2e-6, (-0.01, -0.005), (0.01, 0.01), walls=walls)
+    state = dj.run(parts, params, cfg, 200, walls=walls).state
+    path = tmp_path / "shapes.h5"
+    dj.checkpoint.save_checkpoint(path, state, cfg, params)
+    back, config, _ = dj.checkpoint.load_checkpoint(path)
+    assert back.particles.shape == "superellipse" and config == cfg
+    for x, y in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(back)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(aspect=0.05), "aspect"), (dict(aspect=1.2), "aspect"), (dict(sharpness=1.5), "sharpness"),
+    (dict(sharpness=25.0), "sharpness"), (dict(semi=0.0), "semi"), (dict(semi=np.nan), "semi"),
+])
+def test_shape_parameters_out_of_range_are_refused(kw, match):
+    args = dict(semi=1e-3, aspect=0.5, sharpness=4.0) | kw
+    with pytest.raises(ValueError, match=match):
+        dj.make_superellipses([[0.0, 0.0]], args["semi"], args["aspect"], args["sharpness"])
+    if match != "semi":  # (a size distribution refuses non-positive sizes itself)
+        group = dj.generate.Subgroup(dj.generate.constant(2e-3), aspect=args["aspect"], sharpness=args["sharpness"])
+        with pytest.raises(ValueError, match=match):
+            dj.generate.fill_polygon(jax.random.PRNGKey(0), [[0, 0], [0.02, 0], [0.02, 0.02], [0, 0.02]], [group], count=4)
+
+
+def test_a_non_round_particle_in_a_disc_run_is_refused():
+    parts = dj.make_discs([[0.0, 2e-3]], 1e-3)
+    blocky = parts.replace(sharpness=parts.sharpness.at[0].set(6.0))
+    cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01))
+    with pytest.raises(ValueError, match="make_superellipses"):
+        dj.run(blocky, dj.make_params(kn=1e5), cfg, 10)
+
+
+def test_an_overlapping_superellipse_packing_is_refused_but_a_touching_one_is_not():
+    """Bounding circles overlap in both; only the shapes decide."""
+    crossed = dj.make_superellipses([[0.0, 0.0], [1.2e-3, 0.0]], 1e-3, 0.3, 4.0, angle=[0.0, np.pi / 2])
+    side_by_side = dj.make_superellipses([[0.0, 0.0], [0.0, 0.62e-3]], 1e-3, 0.3, 4.0)
+    params = dj.make_params(kn=1e5)
+    for parts, bad in ((crossed, True), (side_by_side, False)):
+        cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01))
+        if bad:
+            with pytest.raises(ValueError, match="initial overlap"):
+                dj.run(parts, params, cfg, 10)
+        else:
+            dj.run(parts, params, cfg, 10)
+
+
+def test_an_unconverged_normal_search_is_flagged():
+    rng = np.random.default_rng(7)
+    si, sj, dx, dy = se.random_contact_poses(rng, 0.2, 10.0, 200)
+    _, _, _, ok_full = se.pair_overlap(si, sj, dx, dy)
+    _, _, _, ok_none = se.pair_overlap(si, sj, dx, dy, steps=0)
+    assert np.mean(np.asarray(ok_full)) > 0.99 and np.mean(np.asarray(ok_none)) < 0.9
+
+
+@pytest.mark.slow
+def test_a_float32_run_stays_float32_with_x64_enabled():
+    p = dj.make_superellipses([[0.0, 1e-3], [2.2e-3, 1e-3]], 1e-3, 0.5, 4.0, angle=[0.1, 0.2], dtype=jnp.float32)
+    walls = dj.make_walls([[-0.01, 0.0]], [[0.01, 0.0]], dtype=jnp.float32)
+    cfg = dj.make_config(p, 1e-6, (-0.01, -0.005), (0.01, 0.01), walls=walls)
+    s = dj.run(p, dj.make_params(kn=1e5, dtype=jnp.float32), cfg, 20, walls=walls).state
+    assert {str(x.dtype) for x in jax.tree_util.tree_leaves(s) if jnp.issubdtype(x.dtype, jnp.floating)} == {"float32"}

@@ -53,7 +53,7 @@ from .discs import PairGeometry, Particles, near_pairs, wall_candidates
 MIN_ASPECT, MAX_ASPECT = 0.1, 1.0
 MIN_SHARPNESS, MAX_SHARPNESS = 2.0, 20.0
 START_DIRECTIONS = 8  # evaluations of f over the half circle facing the partner
-NEWTON_STEPS = 16  # safeguarded Newton steps on f'(alpha) = 0
+NEWTON_STEPS = 24  # safeguarded Newton steps on f'(alpha) = 0
 TINY = 1e-12  # |cos|, |sin| below this count as 0 in the support function's curvature
 ANGLE_TOLERANCE = 0.02  # [rad] a miss: f'' <= 0 at the end, or a last Newton step above this
 
@@ -160,7 +160,7 @@ class _Shape(NamedTuple):
 def _shape(a, b, n, angle) -> _Shape:
     q = n / (n - 1.0)
     la, lb = jnp.log(a), jnp.log(b)
-    lt = (q - 2.0) * np.log(TINY)
+    lt = (q - 2.0) * math.log(TINY)
     return _Shape(q, la, lb, jnp.exp(q * la + lt), jnp.exp(q * lb + lt), jnp.cos(angle), jnp.sin(angle))
 
 
@@ -239,8 +239,8 @@ def minimise_overlap(shapes, nx, ny, dist, starts: int = START_DIRECTIONS, steps
     grid = (np.arange(starts) - (starts - 1) / 2) * half
     grid = np.concatenate([[0.0], grid[np.abs(grid) > 1e-12]])  # the centre line is always tried
     best_f, best_a = None, None
-    for alpha in grid:
-        ca, sa = np.cos(alpha), np.sin(alpha)
+    for alpha in grid.tolist():  # Python floats: weakly typed, they keep float32 runs float32
+        ca, sa = math.cos(alpha), math.sin(alpha)
         ux, uy = _rotate(nx, ny, ca, sa)
         f = _objective(shapes, ux, uy, (dist, ca, sa), 0)
         if best_f is None:
@@ -258,17 +258,21 @@ def minimise_overlap(shapes, nx, ny, dist, starts: int = START_DIRECTIONS, steps
     frozen = jax.lax.stop_gradient(tuple(shapes))
     x = jax.lax.stop_gradient(best_a)
 
-    def newton(_, carry):  # one safeguarded Newton step on f'(alpha) = 0 in the bracket [lo, hi]
-        x, lo, hi = carry
+    def newton(_, carry):
+        """One safeguarded Newton step on f'(alpha) = 0 in the bracket [lo, hi]: Newton where
+        it stays in the bracket and the last step at least halved |f'|, bisection otherwise (so
+        near the kinks of blocky shapes, where f'' is huge and Newton creeps, the bracket still
+        halves)."""
+        x, lo, hi, last_df = carry
         ca, sa = jnp.cos(x), jnp.sin(x)
         ux, uy = _rotate(nx_s, ny_s, ca, sa)
         _, df, ddf = _objective(frozen, ux, uy, (dist_s, ca, sa), 2)
         lo, hi = jnp.where(df < 0, x, lo), jnp.where(df < 0, hi, x)
         trial = x - df / jnp.where(ddf > 0, ddf, 1.0)
-        ok = (ddf > 0) & (trial >= lo) & (trial <= hi)
-        return jnp.where(ok, trial, 0.5 * (lo + hi)), lo, hi
+        ok = (ddf > 0) & (trial >= lo) & (trial <= hi) & (jnp.abs(df) <= 0.5 * last_df)
+        return jnp.where(ok, trial, 0.5 * (lo + hi)), lo, hi, jnp.abs(df)
 
-    x, lo, hi = jax.lax.fori_loop(0, steps, newton, (x, x - half, x + half))
+    x, lo, hi, _ = jax.lax.fori_loop(0, steps, newton, (x, x - half, x + half, jnp.full_like(x, jnp.inf)))
     x = jax.lax.stop_gradient(x)
     ca, sa = jnp.cos(x), jnp.sin(x)
     ux, uy = _rotate(nx, ny, ca, sa)

@@ -222,7 +222,8 @@ def _config(tester: ShearTester, particles, walls, lo, hi, rebuild: str) -> SimC
         particles, tester.dt, lo, hi, skin=skin, rebuild=rebuild, rebuild_every=tester.rebuild_every,
         max_neighbors=8, cell_capacity=8, max_wall_contacts=wall_pairs, contact_model=contact_model(tester),
     )
-    return config.replace(cell_size=tester.d_max + skin)
+    bound = float(superellipse.bounding_radius(1.0, tester.aspect, tester.sharpness))
+    return config.replace(cell_size=tester.d_max * bound + skin)
 
 
 def prepare(tester: ShearTester, key, progress: bool = False) -> tuple[SimState, SimConfig]:
