@@ -257,19 +257,21 @@ def minimise_overlap(shapes, nx, ny, dist, starts: int = START_DIRECTIONS, steps
     nx_s, ny_s, dist_s = (jax.lax.stop_gradient(v) for v in (nx, ny, dist))
     frozen = jax.lax.stop_gradient(tuple(shapes))
     x = jax.lax.stop_gradient(best_a)
+    round_off = 64 * float(jnp.finfo(x.dtype).eps)
 
     def newton(_, carry):
         """One safeguarded Newton step on f'(alpha) = 0 in the bracket [lo, hi]: Newton where
-        it stays in the bracket and the last step at least halved |f'|, bisection otherwise (so
-        near the kinks of blocky shapes, where f'' is huge and Newton creeps, the bracket still
-        halves)."""
+        it stays in the bracket and the last step at least halved |f'| (or |f'| is at round-off),
+        bisection otherwise (so near the kinks of blocky shapes, where f'' is huge and Newton
+        creeps, the bracket still halves)."""
         x, lo, hi, last_df = carry
         ca, sa = jnp.cos(x), jnp.sin(x)
         ux, uy = _rotate(nx_s, ny_s, ca, sa)
         _, df, ddf = _objective(frozen, ux, uy, (dist_s, ca, sa), 2)
         lo, hi = jnp.where(df < 0, x, lo), jnp.where(df < 0, hi, x)
         trial = x - df / jnp.where(ddf > 0, ddf, 1.0)
-        ok = (ddf > 0) & (trial >= lo) & (trial <= hi) & (jnp.abs(df) <= 0.5 * last_df)
+        settled = jnp.abs(df) <= round_off * dist_s  # |f'| [m] at round-off: stay
+        ok = (ddf > 0) & (trial >= lo) & (trial <= hi) & ((jnp.abs(df) <= 0.5 * last_df) | settled)
         return jnp.where(ok, trial, 0.5 * (lo + hi)), lo, hi, jnp.abs(df)
 
     x, lo, hi, _ = jax.lax.fori_loop(0, steps, newton, (x, x - half, x + half, jnp.full_like(x, jnp.inf)))
