@@ -20,17 +20,18 @@ are the deepest points, delta = (s_i - s_j) . u, and the lever arms are s_i - c_
 s_j - c_j. By the envelope theorem, the force -k delta u with those lever arms is exactly the
 gradient of k delta^2 / 2 in the positions and angles, so the elastic contact conserves energy
 and angular momentum. The minimisation runs over the angle alpha of u from the centre line:
-``START_DIRECTIONS`` evaluations of f over the half circle facing the partner, then a fixed
-number of safeguarded Newton steps on f'(alpha) = 0 inside the bracket around the best
-start (bisection wherever Newton would leave it), then one differentiable Newton step from
-the converged angle, which gives the implicit-function derivative of the normal. Accuracy
-against the iteration count: docs/particle-shapes.md.
+``START_DIRECTIONS`` evaluations of f over the half circle facing the partner (and the centre
+line and each body's axis facing the partner), then ``NEWTON_STEPS`` safeguarded Newton steps
+on f'(alpha) = 0 inside the bracket around the best start (bisection wherever Newton would
+leave it or has not halved |f'|), then one differentiable Newton step from the converged
+angle, which gives the implicit-function derivative of the normal. Accuracy against the
+iteration count: docs/particle-shapes.md.
 
-**Walls.** Against the interior of a straight segment the normal is the segment's normal
-(exact). Against a segment's end point the same minimisation runs with a point for partner
-(exact). Against an arc the normal is the radial direction through the particle's centre
-and delta = H(u) - distance (exact for a disc; for a super-ellipse the error is of order
-s^2 / R for an arc of radius R).
+**Walls.** Against a straight segment the exact minimum translation distance: the segment's
+normal (a face contact) or the same minimisation with an end point for partner (a vertex
+contact), whichever overlaps less (:func:`_segment_contact`). Against an arc the normal is the
+radial direction through the particle's centre and delta = H(u) - distance (exact for a disc;
+for a super-ellipse the error is of order s^2 / R for an arc of radius R).
 
 Masses are per unit depth: area 4 a b Gamma(1 + 1/n)^2 / Gamma(1 + 2/n) and polar moment
 rho (a^3 b + a b^3) (4 / n^2) Gamma(3/n) Gamma(1/n) / Gamma(1 + 4/n).
