@@ -294,11 +294,12 @@ def _arms(rx, ry, nx, ny):
     return rx * nx + ry * ny, -rx * ny + ry * nx
 
 
-def _pair(dx, dy, mask, si: _Shape, sj: _Shape, share) -> PairGeometry:
+def _pair(dx, dy, mask, si: _Shape, sj: _Shape, share, starts: int = START_DIRECTIONS,
+          steps: int = NEWTON_STEPS) -> PairGeometry:
     """Geometry of pairs i, j (broadcasting arrays) with centre offset (dx, dy) = c_j - c_i;
     the contact point is relative to c_i. ``share`` places it in the overlap (discs: r_i / (r_i + r_j))."""
     nx, ny, d = safe_unit(dx, dy, mask)
-    ux, uy, converged = minimise_overlap((si, sj), nx, ny, d)
+    ux, uy, converged = minimise_overlap((si, sj), nx, ny, d, starts, steps)
     hi, _, _, pxi, pyi = _support(si, ux, uy, 3)
     hj, _, _, pxj, pyj = _support(sj, ux, uy, 3)
     rix, riy = _world(si, pxi, pyi)  # s_i - c_i
@@ -517,12 +518,8 @@ def pair_overlap(shape_i, shape_j, dx, dy, starts: int = START_DIRECTIONS, steps
     """The narrow phase on a batch of pairs (broadcasting arrays; shape_* = (a, b, n, angle)):
     (overlap [m], nx, ny, converged). For studies and tests; the force path uses
     :func:`pair_geometry`."""
-    si, sj = _shape(*shape_i), _shape(*shape_j)
-    mask = jnp.ones(jnp.shape(dx), bool)
-    nx, ny, d = safe_unit(dx, dy, mask)
-    ux, uy, ok = minimise_overlap((si, sj), nx, ny, d, starts, steps)
-    overlap = _support(si, ux, uy, 0) + _support(sj, ux, uy, 0) - (dx * ux + dy * uy)
-    return overlap, ux, uy, ok
+    g = _pair(dx, dy, jnp.ones(jnp.shape(dx), bool), _shape(*shape_i), _shape(*shape_j), 0.5, starts, steps)
+    return g.overlap, g.nx, g.ny, g.converged
 
 
 def random_contact_poses(rng, aspect: float, sharpness: float, count: int, depth=(-0.05, 0.25)):
