@@ -52,9 +52,46 @@ def test_wall_contact_matches_brute_force_for_short_segments(aspect, n):
 
 
 def _random_slots(rng, n=60, k=6):
+    """Random pairs in a symmetric (N, K) slot list, each pair in both rows as the neighbour
+    build makes it: (pos, clamped partners, mask)."""
     pos = rng.uniform(0, 0.03, (n, 2))
-    j = rng.integers(0, n, (n, k))
-    return pos, jnp.asarray(j), jnp.asarray(j != np.arange(n)[:, None])
+    j, fill = np.full((n, k), n), np.zeros(n, int)
+    for a, b in rng.integers(0, n, (4 * n * k, 2)):
+        if a != b and fill[a] < k and fill[b] < k and b not in j[a]:
+            j[a, fill[a]], j[b, fill[b]] = b, a
+            fill[a] += 1
+            fill[b] += 1
+    return pos, jnp.asarray(np.minimum(j, n - 1)), jnp.asarray(j < n)
+
+
+def test_each_pair_is_searched_once_and_seen_alike_from_both_sides():
+    rng = np.random.default_rng(3)
+    pos, j, mask = _random_slots(rng)
+    p = dj.make_superellipses(pos, rng.uniform(2e-3, 4e-3, len(pos)), rng.uniform(0.3, 1.0, len(pos)),
+                              rng.uniform(2.0, 8.0, len(pos)), angle=rng.uniform(0, 2 * np.pi, len(pos)))
+    cfg = dj.make_config(p, 1e-5, (-0.01, -0.01), (0.04, 0.04))
+    g = se.pair_geometry(p.pos, p, j, mask, cfg)
+    rows = jnp.arange(len(pos))[:, None]
+    each = se._pair(p.pos[j, 0] - p.pos[:, None, 0], p.pos[j, 1] - p.pos[:, None, 1], mask, se._side(p, rows),
+                    se._side(p, j), p.radius[:, None] / (p.radius[:, None] + p.radius[j]))  # every slot on its own
+    m = np.asarray(mask)
+    assert int(m.sum()) > 200 and np.any(np.asarray(g.touching))
+    for field in ("nx", "ny", "overlap", "arm_i", "arm_j", "off_i", "off_j"):
+        assert np.max(np.abs(np.where(m, np.asarray(getattr(g, field)) - np.asarray(getattr(each, field)), 0))) < 1e-9
+    # the contact point: from the side that searched it as on its own, and the same point from the other side
+    # (seen on its own, the other side can differ where the minimum sits on a kink of a blocky shape)
+    jj, first = np.asarray(j), np.asarray(rows) < np.asarray(j)
+    mirror = np.argmax(jj[jj] == np.arange(len(pos))[:, None, None], axis=-1)
+    for field, c in (("cx", 0), ("cy", 1)):
+        v = np.asarray(getattr(g, field))
+        assert np.max(np.abs(np.where(m & first, v - np.asarray(getattr(each, field)) - np.asarray(p.pos[:, None, c]),
+                                      0))) < 1e-9
+        assert np.max(np.abs(np.where(m & ~first, v - v[jj, mirror], 0))) < 1e-12
+    # a list that is not symmetric has more pairs than lanes: the excess is reported, not computed wrongly
+    one_sided = jnp.asarray(rng.integers(0, len(pos), j.shape))
+    ok = one_sided != rows
+    g1 = se.pair_geometry(p.pos, p, one_sided, ok, cfg)
+    assert not bool(jnp.all(g1.converged)) and bool(jnp.all(g1.converged | ok))
 
 
 def test_round_superellipses_agree_with_discs():

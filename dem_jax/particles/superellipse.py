@@ -321,15 +321,51 @@ def _side(particles: Particles, k) -> _Shape:
     return _shape(sa[k, 0], sa[k, 1], particles.sharpness[k], particles.angle[k])
 
 
+def _mirror_slots(j, mask):
+    """For each (N, K) slot (i, k) with partner j: the slot k' of row j that holds i, and
+    whether it exists (a symmetric list, as the neighbour build makes, has every one)."""
+    rows = jnp.arange(j.shape[0])[:, None, None]
+    hit = (j[j] == rows) & mask[j] & mask[..., None]  # (N, K, K): row j's slots that hold i
+    return jnp.argmax(hit, axis=-1), jnp.any(hit, axis=-1)
+
+
+def _mirrored(g: PairGeometry, dx, dy) -> PairGeometry:
+    """The geometry of pair (i, j) seen from j: the normal reversed, the lever arms exchanged,
+    the contact point (relative to c_i) made relative to c_j = c_i + (dx, dy)."""
+    return g.replace(nx=-g.nx, ny=-g.ny, arm_i=g.arm_j, arm_j=g.arm_i, off_i=-g.off_j, off_j=-g.off_i,
+                     cx=g.cx - dx, cy=g.cy - dy)
+
+
 def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
     """Geometry of the (N, K) neighbour slots of super-ellipses (and discs among them); the
-    arguments as :func:`dem_jax.particles.discs.pair_geometry` (the angles are the particles')."""
+    arguments as :func:`dem_jax.particles.discs.pair_geometry` (the angles are the particles').
+
+    The narrow phase runs once per pair: on the slots with i < j (and any slot whose mirror
+    is missing), packed into N K / 2 lanes; the mirror slots take the result seen from the
+    other side, so the pair forces are exactly opposite. ``j`` must be a symmetric list (each
+    pair in both rows, as the neighbour build gives); slots beyond the N K / 2 lanes of a list
+    that is not are reported as not converged, never computed wrongly.
+    """
+    n, k = j.shape
     x, y = pos[:, 0], pos[:, 1]
     dx = minimum_image_dx(x[j] - x[:, None], config)
     dy = y[j] - y[:, None]
-    rows = jnp.arange(pos.shape[0])[:, None]
+    rows = jnp.broadcast_to(jnp.arange(n)[:, None], j.shape)
+    mirror, paired = _mirror_slots(j, mask)
+    primary = mask & ((rows < j) | ~paired)
+    lanes = (n * k + 1) // 2
+    rank = jnp.cumsum(primary.ravel()).reshape(j.shape) - 1  # lane of each primary slot
+    at = jnp.nonzero(primary.ravel(), size=lanes, fill_value=0)[0]
+    live = jnp.arange(lanes) <= rank.ravel()[-1]
+    pi, pj = rows.ravel()[at], j.ravel()[at]
     r = particles.radius
-    g = _pair(dx, dy, mask, _side(particles, rows), _side(particles, j), r[:, None] / (r[:, None] + r[j]))
+    g = _pair(dx.ravel()[at], dy.ravel()[at], live, _side(particles, pi), _side(particles, pj), r[pi] / (r[pi] + r[pj]))
+    lane = jnp.where(primary, rank, rank[j, mirror])
+    take = lambda v: v[jnp.clip(lane, 0, lanes - 1)]
+    g = jax.tree_util.tree_map(take, g)
+    g = jax.tree_util.tree_map(lambda own, other: jnp.where(primary, own, other), g, _mirrored(g, -dx, -dy))  # a mirror slot's lane is seen from its partner
+    fits = lane < lanes
+    g = g.replace(touching=mask & fits & (g.overlap > 0), converged=(g.converged & fits) | ~mask)
     return g.replace(cx=x[:, None] + g.cx, cy=y[:, None] + g.cy)
 
 
