@@ -26,7 +26,7 @@ import jax
 import numpy as np
 
 from dem_jax import plot
-from dem_jax.io import write_json
+from dem_jax.io import check_writable, write_json
 from dem_jax.scenarios import shear_tester as st
 
 from . import fit as fitting
@@ -97,7 +97,14 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     if settings.refine_members and settings.refine_members <= settings.members:
         raise ValueError(f"refine_members={settings.refine_members}: must exceed members={settings.members} "
                          "(or be 0 for no refinement)")
-    tester = _stage_loads(settings.tester, ref)
+    try:
+        check_writable(out / "result.json")
+    except OSError as e:
+        raise ValueError(f"out={out}: {e}") from None
+    try:
+        tester = _stage_loads(settings.tester, ref)
+    except ValueError as e:
+        raise ValueError(f"{ref.path}: {e}") from None
     log(f"reference {ref.path}: {len(ref.loads)} load states {list(ref.loads)} N")
     log(f"preparing {settings.members} samples of {tester.n_particles} discs "
         f"({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)")

@@ -37,6 +37,9 @@ SYNTHETIC_REFERENCE = DATA_DIR / "shear_synthetic.csv"  # mu = 0.7, 96 particle 
 SYNTHETIC_REFERENCE_MU09 = DATA_DIR / "shear_synthetic_mu09.csv"  # mu = 0.9, 144 sets: nu is steeper there
 
 
+MAX_LOAD_STATES = 20  # rows of a reference: one load state each
+
+
 class ReferenceError(ValueError):
     """A reference file that cannot be used; the message names the file and the fix."""
 
@@ -59,6 +62,9 @@ def _check(where, loads, nu, sigma):
     n = len(loads)
     if n == 0:
         raise ReferenceError(f"{where}: no data rows")
+    if n > MAX_LOAD_STATES:
+        raise ReferenceError(f"{where}: {n} data rows; a shear test has at most {MAX_LOAD_STATES} load states "
+                             "(each row is one, and each costs a shear stage of the simulation)")
     if not (len(nu) == len(sigma) == n):
         raise ReferenceError(f"{where}: normal_force, nu and nu_sigma must have the same length")
     for name, col in (("normal_force", loads), ("nu", nu), ("nu_sigma", sigma)):
@@ -104,7 +110,10 @@ def load_reference(path) -> ReferenceData:
         raise ReferenceError(f"{path}: no such file")
     if path.suffix.lower() in (".h5", ".hdf5"):
         return _load_h5(path)
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ReferenceError(f"{path}: not UTF-8 text (byte {e.start}); save it as UTF-8 CSV, or give an .h5 file") from None
     meta, rows = {}, []
     for line in text.splitlines():
         s = line.strip()
@@ -136,7 +145,11 @@ def load_reference(path) -> ReferenceData:
 def _load_h5(path) -> ReferenceData:
     import h5py
 
-    with h5py.File(path, "r") as f:
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise ReferenceError(f"{path}: not an HDF5 file that can be opened ({e}); give a CSV or an HDF5 file") from None
+    with f:
         values = {}
         for c, units in COLUMNS.items():
             if c not in f:

@@ -15,7 +15,7 @@ Layout written by :class:`TrajectoryWriter`::
                              walls/ a0, b0, bulge, body, material (the geometry at t = 0)
 
 Time-dependent data are chunked (one frame per chunk) and gzip-compressed. The file is
-written in HDF5's single-writer/multiple-reader mode (SWMR: libver "latest", every object
+written in HDF5's single-writer/multiple-reader mode (SWMR, in the file format of HDF5 1.10: every object
 created before the first frame, each frame flushed dataset by dataset), which orders what
 reaches the disk so that the file is consistent at every instant: a run killed between
 frames *or in the middle of writing one* leaves a file that :func:`read_trajectory` opens
@@ -31,6 +31,9 @@ import json
 
 import numpy as np
 
+# The HDF5 file format of HDF5 1.10 (the oldest that has SWMR): tools built on 1.10 (h5dump of
+# Debian 12, older h5py and viewers) open the files; "latest" would give the bundled library's format.
+LIBVER = ("v110", "v110")
 UNITS = {"position": "m", "velocity": "m s-1", "force": "N", "radius": "m", "mass": "kg", "time": "s",
          "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m"}
 
@@ -57,7 +60,7 @@ class TrajectoryWriter:
             raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from position, velocity, force")
         self.fields, self.dt, self.frames = tuple(fields), float(config.dt), 0
         self._comp = compression
-        self.file = f = h5py.File(path, "w", libver="latest")
+        self.file = f = h5py.File(path, "w", libver=LIBVER)
         h = f.create_group("h5md")
         h.attrs["version"] = np.array([1, 1])
         h.create_group("author").attrs["name"] = author

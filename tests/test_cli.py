@@ -1,6 +1,7 @@
 """The main job's command line: --quick end to end, bad arguments, interruption."""
 
 import json
+import time
 
 import h5py
 import numpy as np
@@ -61,13 +62,24 @@ def test_quick_job_writes_every_file(quick_run, capsys):
         (["--start", "mu_wall=0.5"], "give a value for each fitted parameter"),
         (["--fit", "mu,mu_r"], "--fit mu_r needs --mu-r R"),
         (["--mu-r", "-0.1"], "the rolling friction must be >= 0"),
+        (["--reference", "{tmp}/kN.csv"], "load 400000 N is outside"),
+        (["--reference", "{tmp}/tiny.csv"], "below 10 sample weights"),
+        (["--out", "{tmp}/file/sub"], "cannot write here"),
     ],
 )
 def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
-    rc = cli.main(["calibrate", "shear-tester", "--quick", "--out", str(tmp_path), "--no-progress", *args])
+    """Each refused before any simulation (the quick job would take a minute)."""
+    (tmp_path / "kN.csv").write_text("normal_force [kN],nu [-],nu_sigma [-]\n400,0.5,0.05\n300,0.5,0.05\n")
+    (tmp_path / "tiny.csv").write_text("normal_force [N],nu [-],nu_sigma [-]\n0.4,0.5,0.05\n0.3,0.5,0.05\n")
+    (tmp_path / "file").write_text("a file where a folder is needed")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    out = ["--out", str(tmp_path / "out")] if "--out" not in args else []
+    t0 = time.perf_counter()
+    rc = cli.main(["calibrate", "shear-tester", "--quick", *out, "--no-progress", *args])
     assert rc == 2
     assert needle in capsys.readouterr().err
-    assert not (tmp_path / "result.json").exists()
+    assert not list(tmp_path.rglob("result.json"))
+    assert time.perf_counter() - t0 < 20
 
 
 @pytest.mark.slow

@@ -1,9 +1,12 @@
 """Atomic writes: a failure mid-write leaves the previous file intact and no temporary file."""
 
 import json
+import os
+import time
 
 import pytest
 
+from dem_jax import io
 from dem_jax.io import atomic_path, write_json
 
 
@@ -24,3 +27,24 @@ def test_write_replaces_and_creates_folders(tmp_path):
     write_json(target, {"x": 2})
     assert json.loads(target.read_text()) == {"x": 2}
     assert [p.name for p in target.parent.iterdir()] == ["r.json"]
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_written_files_honour_the_umask(tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        write_json(tmp_path / "r.json", {"x": 1})
+    finally:
+        os.umask(old)
+    assert os.stat(tmp_path / "r.json").st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path):
+    stale = tmp_path / ".r.json.abc123.part"  # what a writer killed before its rename leaves
+    stale.write_text('{"x": ')
+    old = time.time() - 2 * io.STALE_PART_S
+    os.utime(stale, (old, old))
+    fresh = tmp_path / ".r.json.def456.part"  # a writer that may still be running
+    fresh.write_text("")
+    write_json(tmp_path / "r.json", {"x": 1})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [fresh.name, "r.json"]

@@ -52,6 +52,8 @@ def test_units_are_converted_and_metadata_read(tmp_path):
         ("normal_force [N],nu [-],nu_sigma [-]\n", "no data rows"),
         ("# only comments\n", "no header line"),
         ("normal_force [N],nu [-],nu_sigma [-]\n-5,0.5,0.1\n", "must be > 0"),
+        ("normal_force [N],nu [-],nu_sigma [-]\n" + "".join(f"{1000 - k},0.5,0.1\n" for k in range(21)),
+         "21 data rows; a shear test has at most 20 load states"),
     ],
 )
 def test_bad_files_are_refused_with_the_reason(tmp_path, text, needle):
@@ -91,3 +93,14 @@ def test_hdf5_reference(tmp_path):
         f["nu"].attrs["units"] = "%"
     with pytest.raises(ReferenceError, match="dataset 'nu' has units '%'"):
         load_reference(p)
+
+
+def test_text_that_is_not_utf8_and_a_binary_h5_are_refused_naming_the_file(tmp_path):
+    bad = tmp_path / "latin1.csv"
+    bad.write_bytes("# operator: Jos\xe9\nnormal_force [N],nu [-],nu_sigma [-]\n400,0.5,0.1\n".encode("latin-1"))
+    with pytest.raises(ReferenceError, match="latin1.csv: not UTF-8 text"):
+        load_reference(bad)
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(ReferenceError, match="junk.h5: not an HDF5 file"):
+        load_reference(junk)

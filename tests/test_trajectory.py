@@ -3,6 +3,7 @@ reader (pyh5md) and round-trip through ours; a writer killed between frames leav
 file with every frame it completed."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -55,6 +56,11 @@ def test_trajectory_opens_in_pyh5md_and_round_trips(tmp_path):
     assert tr["config"]["dt"] == cfg.dt
     with pytest.raises(ValueError, match="unknown fields"):
         TrajectoryWriter(tmp_path / "x.h5", parts, cfg, fields=("position", "spin"))
+    # HDF5 1.10's own tools (Debian 12's h5dump) read the file format we write
+    if shutil.which("h5dump"):
+        dump = subprocess.run(["h5dump", "-d", "/particles/all/position/value", str(path)], capture_output=True, text=True)
+        assert dump.returncode == 0, dump.stderr
+        assert f"DATASPACE  SIMPLE {{ ( {len(frames)}, {parts.n}, 2 )" in dump.stdout
 
 
 WRITER = textwrap.dedent("""

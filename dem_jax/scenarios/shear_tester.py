@@ -60,6 +60,10 @@ from ..state import SimConfig, SimState, join_walls, make_config, make_walls
 PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1
 
 
+LOAD_OVER_WEIGHT = 10.0  # the smallest load, in sample weights
+MAX_LOAD_OVERLAP = 0.1  # the largest mean contact overlap under a load, as a fraction of d_min
+
+
 @dataclasses.dataclass(frozen=True)
 class ShearTester:
     """The tester's geometry and protocol (static: changing it recompiles).
@@ -123,10 +127,35 @@ class ShearTester:
         if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
             raise ValueError("ShearTester: record_every must divide rebuild_every or be a multiple of it")
         superellipse.check_ranges(self.d_min / 2, self.aspect, self.sharpness)
+        lo, hi = self.load_range
+        for load in self.loads:
+            if load < lo or load > hi:
+                why = (f"below {LOAD_OVER_WEIGHT:g} sample weights, gravity and not the load would set nu" if load < lo
+                       else f"its mean contact overlap would exceed {MAX_LOAD_OVERLAP:g} d_min, beyond the linear law")
+                raise ValueError(f"ShearTester: load {load:g} N is outside the {lo:.3g} - {hi:.3g} N this tester "
+                                 f"measures ({why}); check the unit of the loads (N, not kN), or change kn, width "
+                                 "or n_particles")
 
     @property
     def round(self) -> bool:
         return self.aspect == 1.0 and self.sharpness == 2.0
+
+    @property
+    def sample_weight(self) -> float:
+        """[N] the weight of the sample (disc areas of the mean diameter^2, times the shape's area ratio)."""
+        mean_area = np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
+        if not self.round:
+            a = float(superellipse.area_and_polar_moment(1.0, self.aspect, self.sharpness)[0])
+            mean_area *= a / np.pi
+        return self.n_particles * mean_area * self.depth * self.density * 9.81
+
+    @property
+    def load_range(self) -> tuple[float, float]:
+        """[N] the loads the tester measures: at least LOAD_OVER_WEIGHT times the sample weight,
+        and at most the load whose mean contact overlap (the load shared by the columns of
+        particles across the width, over kn) is MAX_LOAD_OVERLAP of d_min."""
+        columns = self.width / (0.5 * (self.d_min + self.d_max))
+        return LOAD_OVER_WEIGHT * self.sample_weight, MAX_LOAD_OVERLAP * columns * self.kn * self.d_min
 
     @property
     def fill_height(self) -> float:
