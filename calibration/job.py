@@ -106,7 +106,8 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     except ValueError as e:
         raise ValueError(f"{ref.path}: {e}") from None
     log(f"reference {ref.path}: {len(ref.loads)} load states {list(ref.loads)} N")
-    log(f"preparing {settings.members} samples of {tester.n_particles} discs "
+    log(f"preparing {settings.members} samples of {tester.n_particles} "
+        f"{'discs' if tester.round else f'super-ellipses (A = {tester.aspect:g}, n = {tester.sharpness:g})'} "
         f"({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)")
     fixed = {"eps": tester.eps} if "eps" not in space.names else {}
     model = ShearModel(tester, _keys(settings.seed, settings.members), space, fixed=fixed, progress=progress)

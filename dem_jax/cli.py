@@ -2,7 +2,8 @@
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
-                                 [--mu-r R] [--shape A,N]
+                                 [--mu-r R] [--shape A,N] [--config TESTER.toml]
+  dem-jax show-config shear-tester
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
@@ -72,9 +73,15 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--shape", type=_parse_shape, default=None, metavar="A,N",
                      help="the tester's particles as super-ellipses of aspect ratio A in [0.1, 1] and sharpness N "
                           "in [2, 20], e.g. 0.5,4 (default: discs; a shape costs tens of times the run time)")
+    cal.add_argument("--config", metavar="TESTER.toml",
+                     help="the tester's geometry, particles, contact and protocol from a settings file, with units "
+                          "(`dem-jax show-config shear-tester` prints the defaults to start from; keys left out keep "
+                          "them, or --quick's; --mu-r and --shape override the file)")
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
+    show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
+    show.add_argument("scenario", choices=["shear-tester"])
     plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.trajectory)")
     plo.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     plo.add_argument("--frame", type=int, default=-1, help="frame index (default: the last; negative counts back)")
@@ -93,6 +100,11 @@ def main(argv=None) -> int:
         return _calibrate(args)
     if args.command == "plot":
         return _plot(args)
+    if args.command == "show-config":
+        from .scenarios import shear_tester as st
+
+        print(st.tester_text(), end="")
+        return 0
     return 2
 
 
@@ -142,6 +154,8 @@ def _calibrate(args) -> int:
     from calibration.reference import ReferenceError
     from calibration.transforms import ParameterSpace
 
+    from .scenarios import shear_tester as st
+
     fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
     try:
         ParameterSpace.of(fit)
@@ -150,12 +164,15 @@ def _calibrate(args) -> int:
                 raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
         settings = job.JobSettings.quick(fit, args.start) if args.quick else job.JobSettings.full(fit, args.start)
         changes = {"seed": args.seed, "polish": not args.no_polish}
+        if args.config is not None:
+            changes["tester"] = st.read_tester(args.config, base=settings.tester)
         if args.mu_r is not None:
             if not args.mu_r >= 0:
                 raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")
-            changes["tester"] = dataclasses.replace(settings.tester, mu_r=args.mu_r)
-        elif "mu_r" in fit:
-            raise ValueError("--fit mu_r needs --mu-r R: the rolling friction the samples are prepared with")
+            changes["tester"] = dataclasses.replace(changes.get("tester", settings.tester), mu_r=args.mu_r)
+        elif "mu_r" in fit and changes.get("tester", settings.tester).mu_r is None:
+            raise ValueError("--fit mu_r needs --mu-r R (or contact.mu_r in --config): the rolling friction the "
+                             "samples are prepared with")
         if args.shape is not None:
             tester = changes.get("tester", settings.tester)
             changes["tester"] = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])

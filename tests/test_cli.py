@@ -124,3 +124,22 @@ def test_interrupted_run_leaves_no_result(tmp_path, monkeypatch, capsys):
     assert not list(tmp_path.glob("*.part"))
     with h5py.File(tmp_path / "history.h5", "r") as f:  # the finished iteration is on disk
         assert len(f["start_0/loss"][()]) == 1
+
+
+@pytest.mark.slow
+def test_a_users_own_tester_and_reference_calibrate_end_to_end(tmp_path, capsys):
+    """A chamber, size range, particle count and loads unlike the shipped ones, from files."""
+    assert cli.main(["show-config", "shear-tester"]) == 0
+    text = capsys.readouterr().out.replace('width = "40 mm"', 'width = "25 mm"')
+    text = text.replace('d_min = "0.75 mm"', 'd_min = "1 mm"').replace('d_max = "1.5 mm"', 'd_max = "1.6 mm"')
+    (tmp_path / "tester.toml").write_text(text.replace("count = 280", "count = 90"))
+    (tmp_path / "ref.csv").write_text("normal_force [N],nu [-],nu_sigma [-]\n250,0.32,0.04\n150,0.34,0.04\n80,0.36,0.04\n")
+    out = tmp_path / "out"
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--config", str(tmp_path / "tester.toml"), "--reference",
+                   str(tmp_path / "ref.csv"), "--out", str(out), "--no-progress"])
+    assert rc == 0
+    result = json.loads((out / "result.json").read_text())
+    tester = result["tester"]
+    assert (tester["width"], tester["d_min"], tester["d_max"], tester["n_particles"]) == (0.025, 0.001, 0.0016, 90)
+    assert tester["loads"] == [250.0, 150.0, 80.0] and len(result["model_nu"]) == 3
+    assert 0 < result["fitted"]["mu"]["value"] < 5 and result["fitted"]["mu"]["sigma"] > 0

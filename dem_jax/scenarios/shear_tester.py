@@ -56,6 +56,7 @@ from ..errors import CAPACITY_FIELDS
 from ..particles import superellipse
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .files import Key, read_settings, settings_text
 
 PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1
 
@@ -180,6 +181,44 @@ class ShearTester:
     @property
     def n_steps(self) -> int:
         return self.steps_per_stage * len(self.loads)
+
+
+SHEAR_TESTER_FILE = (
+    Key("chamber", "width", "width", "length", "mm", "chamber width"),
+    Key("chamber", "depth", "depth", "length", "mm", "out-of-plane length of the particles"),
+    Key("chamber", "gap", "gap", "length", "mm", "gap between the side walls and the plate"),
+    Key("chamber", "lid_mass", "lid_mass", "mass", "g", "mass of the load-carrying lid"),
+    Key("particles", "count", "n_particles", "count", "", "particles in the sample"),
+    Key("particles", "d_min", "d_min", "length", "mm", "smallest diameter (major axis of a super-ellipse)"),
+    Key("particles", "d_max", "d_max", "length", "mm", "largest diameter (uniform in between)"),
+    Key("particles", "density", "density", "density", "kg/m^3", "solid density"),
+    Key("particles", "aspect", "aspect", "number", "", "super-ellipse aspect ratio A in [0.1, 1] (1 and sharpness 2: discs)"),
+    Key("particles", "sharpness", "sharpness", "number", "", "super-ellipse sharpness n in [2, 20]"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (kt = 2/7 kn)"),
+    Key("contact", "eps", "eps", "number", "", "restitution (fixed unless fitted)"),
+    Key("contact", "mu_r", "mu_r", "number", "", "rolling friction (left out: no rolling resistance)", optional=True),
+    Key("protocol", "shear_speed", "shear_speed", "speed", "mm/s", "chamber speed"),
+    Key("protocol", "stage_shear", "stage_shear", "length", "mm", "chamber travel per load state"),
+    Key("protocol", "settle_fraction", "settle_fraction", "number", "", "last part of each state averaged for nu"),
+    Key("protocol", "prep_time", "prep_time", "time", "ms", "compression time under the first load"),
+    Key("protocol", "prep_mu", "prep_mu", "number", "", "friction while the sample is poured and compressed"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact duration"),
+    Key("numerics", "rebuild_every", "rebuild_every", "count", "", "steps between neighbour rebuilds"),
+    Key("numerics", "record_every", "record_every", "count", "", "steps between force records"),
+    Key("numerics", "skin", "skin", "number", "", "neighbour skin as a fraction of d_min"),
+)
+"""The ``--config`` file of the tester (:mod:`dem_jax.scenarios.files`); the loads are not in
+it: they are the reference's."""
+
+
+def read_tester(path, base: ShearTester = ShearTester()) -> ShearTester:
+    """The tester of a TOML settings file (keys left out keep ``base``'s values)."""
+    return read_settings(path, ShearTester, SHEAR_TESTER_FILE, base)
+
+
+def tester_text(tester: ShearTester = ShearTester()) -> str:
+    """The settings file of ``tester`` (``dem-jax show-config shear-tester``)."""
+    return settings_text(tester, SHEAR_TESTER_FILE, "dem-jax shear tester (the loads come from the reference file)")
 
 
 def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, mu_r=None, dtype=None):

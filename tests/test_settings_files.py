@@ -1,0 +1,56 @@
+"""Scenario settings files: the shear tester's TOML with units reads back exactly, and every
+kind of bad file is refused naming the file and the key."""
+
+import dataclasses
+
+import pytest
+
+from dem_jax import cli
+from dem_jax.scenarios import shear_tester as st
+from dem_jax.scenarios.files import SettingsError
+
+
+def test_the_printed_defaults_read_back_and_a_users_file_changes_what_it_names(tmp_path, capsys):
+    assert cli.main(["show-config", "shear-tester"]) == 0
+    path = tmp_path / "tester.toml"
+    path.write_text(capsys.readouterr().out)
+    assert st.read_tester(path) == st.ShearTester()
+    text = path.read_text().replace('width = "40 mm"', 'width = "2.5 cm"').replace("count = 280", "count = 150")
+    text = text.replace('kn = "1e+06 N/m"', 'kn = "0.8 MN/m"').replace("# mu_r = ...", "mu_r = 0.1")
+    path.write_text(text)
+    t = st.read_tester(path)
+    assert (t.width, t.n_particles, t.kn, t.mu_r) == (pytest.approx(0.025), 150, pytest.approx(8e5), 0.1)
+    assert dataclasses.replace(t, width=0.04, n_particles=280, kn=1e6, mu_r=None) == st.ShearTester()
+    short = tmp_path / "short.toml"  # keys left out keep the base's values
+    short.write_text('[particles]\nd_max = "1.2 mm"\n')
+    base = st.ShearTester(n_particles=120)
+    got = st.read_tester(short, base)
+    assert got.d_max == pytest.approx(1.2e-3) and dataclasses.replace(got, d_max=base.d_max) == base
+
+
+@pytest.mark.parametrize("text, needle", [
+    ('[chamber]\nwidth = 0.04\n', "chamber.width = 0.04 has no unit"),
+    ('[chamber]\nwidth = "40 N"\n', "the unit of a length is one of"),
+    ('[chamber]\nwidth = "forty mm"\n', "write a number and a unit"),
+    ('[chamber]\nwidht = "40 mm"\n', "unknown key chamber.widht; [chamber] has"),
+    ('[machine]\nwidth = "40 mm"\n', "unknown section [machine]"),
+    ('[particles]\ncount = 150.5\n', "particles.count = 150.5: must be a whole number"),
+    ('[contact]\neps = "0.5 -"\n', "contact.eps = '0.5 -': must be a plain number"),
+    ('[chamber]\nwidth = "-40 mm"\n', "chamber.width (width)"),
+    ('[particles]\naspect = 0.05\n', "aspect"),
+    ('[chamber]\nwidth = "40 mm"\nwidth = "30 mm"\n', "not valid TOML"),
+])
+def test_bad_settings_files_are_refused_naming_the_key(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SettingsError) as e:
+        st.read_tester(path)
+    assert needle in str(e.value) and "bad.toml" in str(e.value)
+
+
+def test_the_calibration_refuses_a_bad_tester_file_before_any_simulation(tmp_path, capsys):
+    path = tmp_path / "tester.toml"
+    path.write_text('[particles]\nd_min = "2 mm"\nd_max = "1 mm"\n')
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--config", str(path), "--out", str(tmp_path / "out"),
+                   "--no-progress"])
+    assert rc == 2 and "tester.toml" in capsys.readouterr().err and not (tmp_path / "out").exists()
