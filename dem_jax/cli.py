@@ -4,6 +4,7 @@
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
                                  [--mu-r R] [--shape A,N] [--config TESTER.toml]
   dem-jax show-config shear-tester
+  dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
 """
@@ -82,6 +83,10 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=["shear-tester"])
+    exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
+    exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
+    exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])
+    exp.add_argument("--out", help="the .pvd or dump file (default: TRAJECTORY with .pvd or .lammpstrj)")
     plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.trajectory)")
     plo.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     plo.add_argument("--frame", type=int, default=-1, help="frame index (default: the last; negative counts back)")
@@ -100,12 +105,26 @@ def main(argv=None) -> int:
         return _calibrate(args)
     if args.command == "plot":
         return _plot(args)
+    if args.command == "export":
+        return _export(args)
     if args.command == "show-config":
         from .scenarios import shear_tester as st
 
         print(st.tester_text(), end="")
         return 0
     return 2
+
+
+def _export(args) -> int:
+    from .export import export
+
+    try:
+        written = export(args.trajectory, args.format, args.out)
+    except (OSError, ValueError, KeyError) as e:
+        print(f"dem-jax export: error: {args.trajectory}: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {written}")
+    return 0
 
 
 def _plot(args) -> int:
@@ -140,7 +159,8 @@ def _plot(args) -> int:
         return 0
     walls = (tr["walls/a"][k], tr["walls/b"][k], tr["walls/bulge"]) if "walls/a" in tr else None
     fig = plot.plot_snapshot(tr["position"][k], tr["radius"], color, walls, tr["active"], label=plot.COLOR_LABELS[args.color],
-                             title=f"{name}: frame {k}, step {int(tr['step'][k])}, t = {tr['time'][k]:.4g} s")
+                             title=f"{name}: frame {k}, step {int(tr['step'][k])}, t = {tr['time'][k]:.4g} s",
+                             shapes=plot.frame_shapes(tr, k))
     out = args.out or str(pathlib.Path(args.trajectory).with_suffix("")) + f"_frame{k}.png"
     plot.save(fig, out)
     print(f"wrote {out}")

@@ -154,6 +154,14 @@ def outlines(pos, semi_axes, sharpness, angle, points: int = 48) -> np.ndarray:
                                              np.asarray(sharpness, float), np.asarray(angle, float))])
 
 
+def frame_shapes(trajectory: dict, k: int):
+    """The ``shapes`` argument of :func:`plot_snapshot` for frame ``k`` of a trajectory
+    (:func:`dem_jax.trajectory.read_trajectory`): None for discs."""
+    if trajectory.get("shape", "disc") == "disc" or "orientation" not in trajectory:
+        return None
+    return trajectory["semi_axes"], trajectory["sharpness"], trajectory["orientation"][k]
+
+
 def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis",
                   shapes=None):
     """Particles drawn at true size, coloured by ``color`` (N,) (a material index, a speed, a
@@ -339,7 +347,7 @@ def animate(trajectory: dict, path, color: str = "species", fps: int = 20, every
         ends = np.concatenate([trajectory["walls/a"].reshape(-1, 2), trajectory["walls/b"].reshape(-1, 2)])
         lo, hi = np.minimum(lo, ends.min(0)), np.maximum(hi, ends.max(0))
     fig = plot_snapshot(pos[0], trajectory["radius"], frame_color(trajectory, 0, color), _frame_walls(trajectory, 0),
-                        act, label=COLOR_LABELS[color], title=title)
+                        act, label=COLOR_LABELS[color], title=title, shapes=frame_shapes(trajectory, 0))
     ax = fig.axes[0]
     pad = 0.03 * float((hi - lo).max())
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -351,7 +359,11 @@ def animate(trajectory: dict, path, color: str = "species", fps: int = 20, every
 
     def draw(i):
         k = frames[i]
-        discs.set_offsets(pos[k][act])
+        shapes = frame_shapes(trajectory, k)
+        if shapes is None:
+            discs.set_offsets(pos[k][act])
+        else:
+            discs.set_verts(outlines(pos[k][act], *(np.asarray(v)[act] for v in shapes)))
         discs.set_array(values[i])
         if lines is not None:
             lines.set_segments(wall_polylines(*_frame_walls(trajectory, k)))

@@ -6,7 +6,10 @@ Layout written by :class:`TrajectoryWriter`::
   particles/all/
     box/                     dimension 2, boundary ["periodic" | "none", "none"], edges (2,) [m]
     position/ velocity/ force/   step (F,) int, time (F,) [s], value (F, N, 2), attribute unit
+    orientation/             step, time, value (F, N) [rad]: each particle's angle
     radius, mass, species    fixed (N,) datasets (species = material index), with units
+    semi_axes, sharpness     fixed (N, 2) [m] and (N,): the shape (a disc: (r, r) and 2);
+                             attribute shape ("disc" | "superellipse") on particles/all
     active                   fixed (N,) bool (padding rows are False)
   observables/bodies/        force (F, B, 2) [N], torque (F, B) [N m], power (F, B) [W],
                              ref (F, B, 2) [m], angle (F, B) [rad]; each with step, time
@@ -34,8 +37,10 @@ import numpy as np
 # The HDF5 file format of HDF5 1.10 (the oldest that has SWMR): tools built on 1.10 (h5dump of
 # Debian 12, older h5py and viewers) open the files; "latest" would give the bundled library's format.
 LIBVER = ("v110", "v110")
+FIELDS = ("position", "velocity", "force", "orientation")  # the per-frame particle series
 UNITS = {"position": "m", "velocity": "m s-1", "force": "N", "radius": "m", "mass": "kg", "time": "s",
-         "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m"}
+         "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m",
+         "orientation": "rad", "semi_axes": "m"}
 
 
 class TrajectoryWriter:
@@ -45,19 +50,19 @@ class TrajectoryWriter:
     Args:
       path: the file (overwritten). particles, config: fix N, dt, the box.
       walls, bodies: optional, for observables and the geometry.
-      fields: which of "position", "velocity", "force" to store per frame.
+      fields: which of "position", "velocity", "force", "orientation" to store per frame.
       author: the h5md author name.
     """
 
-    def __init__(self, path, particles, config, walls=None, bodies=None, fields=("position", "velocity", "force"),
+    def __init__(self, path, particles, config, walls=None, bodies=None, fields=FIELDS,
                  author: str = "dem-jax user", compression: str = "gzip"):
         import h5py
 
         from . import __version__
 
-        bad = set(fields) - {"position", "velocity", "force"}
+        bad = set(fields) - set(FIELDS)
         if bad:
-            raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from position, velocity, force")
+            raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from {', '.join(FIELDS)}")
         self.fields, self.dt, self.frames = tuple(fields), float(config.dt), 0
         self._comp = compression
         self.file = f = h5py.File(path, "w", libver=LIBVER)
@@ -73,12 +78,15 @@ class TrajectoryWriter:
         box.create_dataset("edges", data=np.subtract(config.domain_hi, config.domain_lo))
         box.attrs["origin"] = np.asarray(config.domain_lo, np.float64)
         n = particles.n
+        g.attrs["shape"] = particles.shape
         for name, value in (("radius", particles.radius), ("mass", particles.mass), ("species", particles.material),
-                            ("active", particles.active)):
+                            ("active", particles.active), ("semi_axes", particles.semi_axes),
+                            ("sharpness", particles.sharpness)):
             d = g.create_dataset(name, data=np.asarray(value))
             if name in UNITS:
                 d.attrs["unit"] = UNITS[name]
-        self._series = {name: self._element(g, name, (n, 2), np.asarray(particles.pos).dtype) for name in self.fields}
+        self._series = {name: self._element(g, name, (n,) if name == "orientation" else (n, 2),
+                                            np.asarray(particles.pos).dtype) for name in self.fields}
         par = f.create_group("parameters")
         par.attrs["config"] = json.dumps(dataclasses.asdict(config))
         par.attrs["dem-jax"] = __version__
@@ -112,7 +120,8 @@ class TrajectoryWriter:
     def append(self, state) -> None:
         """Write one frame from a SimState and flush it to disk."""
         step = int(state.step)
-        values = {"position": state.particles.pos, "velocity": state.particles.vel, "force": state.force}
+        values = {"position": state.particles.pos, "velocity": state.particles.vel, "force": state.force,
+                  "orientation": state.particles.angle}
         if self._walls:
             values.update({"walls/a": state.walls.a, "walls/b": state.walls.b})
         if self._bodies:
@@ -146,7 +155,7 @@ class TrajectoryWriter:
 def _series(f) -> dict:
     """{name: H5MD element group} of every time series in an open trajectory file."""
     g = f["particles/all"]
-    series = {name: g[name] for name in ("position", "velocity", "force") if name in g}
+    series = {name: g[name] for name in FIELDS if name in g}
     for group in ("bodies", "walls"):
         if f"observables/{group}" in f:
             series.update({f"{group}/{name}": e for name, e in f[f"observables/{group}"].items()})
@@ -160,8 +169,9 @@ def _completed_frames(elements) -> int:
 
 def read_trajectory(path) -> dict:
     """Read a trajectory written by :class:`TrajectoryWriter` into numpy arrays:
-    {"step", "time", "position", ..., "radius", "mass", "species", "active", "box_edges",
-    "config", "bodies/force", ..., "walls/a", ...} (only what the file holds)."""
+    {"step", "time", "position", ..., "orientation", "radius", "mass", "species", "active",
+    "semi_axes", "sharpness", "shape", "box_edges", "config", "bodies/force", ..., "walls/a", ...}
+    (the series the file holds)."""
     import h5py
 
     out = {}
@@ -175,6 +185,12 @@ def read_trajectory(path) -> dict:
         g = f["particles/all"]
         for name in ("radius", "mass", "species", "active"):
             out[name] = g[name][()]
+        if "semi_axes" in g:  # files written before shapes were stored hold discs
+            out["semi_axes"], out["sharpness"] = g["semi_axes"][()], g["sharpness"][()]
+            out["shape"] = str(g.attrs["shape"])
+        else:
+            out["semi_axes"], out["sharpness"] = np.stack([out["radius"]] * 2, axis=1), np.full_like(out["radius"], 2.0)
+            out["shape"] = "disc"
         out["box_edges"] = g["box/edges"][()]
         series = _series(f)
         frames = _completed_frames(series.values())

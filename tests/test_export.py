@@ -1,0 +1,89 @@
+"""Exported trajectories open in independent readers: VTK in meshio, the LAMMPS dump in
+MDAnalysis, with every frame's positions, velocities and per-particle fields."""
+
+import xml.etree.ElementTree as ET
+
+import meshio
+import numpy as np
+import pytest
+
+import dem_jax as dj
+from dem_jax import cli
+from dem_jax.trajectory import TrajectoryWriter, read_trajectory
+
+
+@pytest.fixture(scope="module")
+def trajectory(tmp_path_factory):
+    """Super-ellipses and a disc falling in a box with an arc, one inactive row, 4 frames."""
+    path = tmp_path_factory.mktemp("export") / "run.h5"
+    rng = np.random.default_rng(0)
+    pos = np.stack([np.linspace(0.004, 0.016, 6), rng.uniform(0.01, 0.02, 6)], axis=1)
+    parts = dj.make_superellipses(pos, 1e-3, [1.0, 0.5, 0.7, 1.0, 0.6, 0.8], [2.0, 4.0, 2.0, 2.0, 6.0, 3.0],
+                                  angle=rng.uniform(0, np.pi, 6), material=[0, 1, 0, 1, 0, 1],
+                                  active=[True, True, True, False, True, True])
+    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.02, 0.03)), dj.shapes.circle((0.01, 0.006), 0.002, n=4))
+    params = dj.make_params(kn=1e3, mu=0.3, eps=0.5, n_materials=2)
+    cfg = dj.make_config(parts, 2e-5, (-1e-3, -1e-3), (0.021, 0.031), walls=walls)
+    with TrajectoryWriter(path, parts, cfg, walls=walls) as w:
+        dj.run(parts, params, cfg, 600, walls=walls, callback=w.append, chunk_steps=200)
+    return path, read_trajectory(path)
+
+
+def test_vtk_series_opens_in_meshio(trajectory, tmp_path, capsys):
+    path, tr = trajectory
+    pvd = tmp_path / "run.pvd"
+    assert cli.main(["export", str(path), "--format", "vtk", "--out", str(pvd)]) == 0
+    sets = ET.parse(pvd).getroot().find("Collection")
+    entries = [(float(d.get("timestep")), d.get("part"), d.get("file")) for d in sets]
+    frames = tr["position"].shape[0]
+    assert frames == 4 and len(entries) == 2 * frames
+    act = np.asarray(tr["active"], bool)
+    for k in range(frames):
+        t, part, name = entries[2 * k]
+        assert t == pytest.approx(tr["time"][k]) and part == "0"
+        m = meshio.read(tmp_path / name)
+        np.testing.assert_array_equal(m.points[:, :2], tr["position"][k][act])
+        assert np.all(m.points[:, 2] == 0) and m.cells[0].type == "vertex"
+        np.testing.assert_array_equal(m.point_data["id"], np.flatnonzero(act))
+        np.testing.assert_array_equal(m.point_data["velocity"][:, :2], tr["velocity"][k][act])
+        np.testing.assert_array_equal(m.point_data["orientation"], tr["orientation"][k][act])
+        np.testing.assert_array_equal(m.point_data["semi_axes"][:, :2], tr["semi_axes"][act])
+        np.testing.assert_array_equal(m.point_data["species"], tr["species"][act])
+        walls = meshio.read(tmp_path / entries[2 * k + 1][2])
+        assert [c.type for c in walls.cells] == ["line"] and entries[2 * k + 1][1] == "1"
+        segment = walls.cell_data["segment"][0]
+        assert sorted(set(segment.tolist())) == list(range(len(tr["walls/bulge"])))
+        ends = walls.points[walls.cells[0].data][:, :, :2]  # (pieces, 2, 2)
+        straight = np.flatnonzero(tr["walls/bulge"] == 0)
+        for s in straight:  # a straight segment is one piece, from a to b as the frame has them
+            (piece,) = np.flatnonzero(segment == s)
+            np.testing.assert_array_equal(ends[piece], [tr["walls/a"][k][s], tr["walls/b"][k][s]])
+        np.testing.assert_array_equal(walls.cell_data["material"][0], tr["walls/material"][segment])
+
+def test_lammps_dump_opens_in_mdanalysis(trajectory, tmp_path):
+    import MDAnalysis as mda
+
+    path, tr = trajectory
+    dump = tmp_path / "run.lammpstrj"
+    assert cli.main(["export", str(path), "--format", "lammps-dump", "--out", str(dump)]) == 0
+    dt = float(tr["time"][1] - tr["time"][0]) / float(tr["step"][1] - tr["step"][0])
+    u = mda.Universe(str(dump), format="LAMMPSDUMP", lammps_coordinate_convention="unscaled", dt=dt)
+    act = np.asarray(tr["active"], bool)
+    assert len(u.trajectory) == tr["position"].shape[0] and len(u.atoms) == int(act.sum())
+    np.testing.assert_array_equal(u.atoms.ids, np.flatnonzero(act) + 1)
+    np.testing.assert_array_equal(u.atoms.types.astype(int), tr["species"][act] + 1)
+    for k, ts in enumerate(u.trajectory):
+        assert ts.data["step"] == tr["step"][k]
+        origin = np.asarray(tr["config"]["domain_lo"])  # MDAnalysis puts the box's lower corner at 0
+        np.testing.assert_allclose(ts.positions[:, :2], tr["position"][k][act] - origin, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(ts.velocities[:, :2], tr["velocity"][k][act], rtol=1e-5, atol=1e-9)
+
+
+def test_export_refuses_what_it_cannot_write(trajectory, tmp_path, capsys):
+    path, _ = trajectory
+    assert cli.main(["export", str(path), "--format", "vtk", "--out", str(tmp_path / "x.vtu")]) == 2
+    assert ".pvd" in capsys.readouterr().err
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"not hdf5")
+    assert cli.main(["export", str(junk), "--format", "lammps-dump"]) == 2
+    assert "junk.h5" in capsys.readouterr().err
