@@ -4,8 +4,10 @@ Every estimator takes the same arguments and returns an :class:`Estimate`:
 
     estimate = smoothed(outcome, space, theta, members, ...)
 
-* ``outcome(values, member) -> (L,)``: one simulator run, pure and vmappable: ``values`` a
-  {name: traced scalar} of the parameters in ``space``, ``member`` one slice of ``members``.
+* ``outcome(values, member) -> (L,)`` or ``((L,), flags)``: one simulator run, pure and
+  vmappable: ``values`` a {name: traced scalar} of the parameters in ``space``, ``member`` one
+  slice of ``members``; ``flags`` (the run's ``diag.flags``): a run that set one makes the
+  estimator raise instead of averaging a failed run in.
 * ``space``: the :class:`~calibration.transforms.ParameterSpace` of the parameters (their
   names and valid ranges); ``theta``: {name: value} the point.
 * ``members``: a pytree with a leading member axis M (prepared states, keys...): the
@@ -72,13 +74,36 @@ def _check_depends(space: ParameterSpace, per_member: np.ndarray) -> None:
                          "parameter used by this outcome, or does the run end before it acts?)")
 
 
-def _batched(outcome: Callable, space: ParameterSpace):
-    """f(x (B, P), members (B, ...)) -> (B, L), one vmapped, jitted call."""
+def _split(out):
+    """(value (L,), flags) of an outcome's return (flags 0 when it gives none)."""
+    value, flags = out if isinstance(out, tuple) else (out, jnp.zeros((), jnp.int32))
+    return jnp.atleast_1d(value), flags
 
-    def one(x, member):
-        return jnp.atleast_1d(outcome({n: x[i] for i, n in enumerate(space.names)}, member))
 
-    return jax.jit(jax.vmap(one))
+def _raise_flags(flags, what: str) -> None:
+    flags = np.asarray(flags).ravel()
+    if np.any(flags):
+        from dem_jax.errors import merged_flags
+
+        raise RuntimeError(f"{what}: {int(np.count_nonzero(flags))} of {flags.size} runs failed with "
+                           f"{merged_flags(flags)!r}; no estimate from failed runs (make the runs succeed first)")
+
+
+def _call(outcome, space: ParameterSpace):
+    """outcome as a function of the parameter vector x (P,): x -> ((L,), flags)."""
+    return lambda x, member: _split(outcome({n: x[i] for i, n in enumerate(space.names)}, member))
+
+
+def _batched(outcome: Callable, space: ParameterSpace, what: str):
+    """f(x (B, P), members (B, ...)) -> (B, L), one vmapped, jitted call; raises on failed runs."""
+    run = jax.jit(jax.vmap(_call(outcome, space)))
+
+    def f(xs, members):
+        value, flags = run(xs, members)
+        _raise_flags(flags, what)
+        return np.asarray(value)
+
+    return f
 
 
 def _tile(members, times: int):
@@ -108,7 +133,7 @@ def finite_differences(outcome, space: ParameterSpace, theta, members, rel_step:
     m, p = _count(members), len(space)
     points = [x] + [x + s * h[i] * np.eye(p)[i] for i in range(p) for s in (1.0, -1.0)]
     xs = jnp.asarray(np.repeat(np.stack(points), m, axis=0))
-    f = np.asarray(_batched(outcome, space)(xs, _tile(members, len(points))))  # (B, L)
+    f = _batched(outcome, space, "finite differences")(xs, _tile(members, len(points)))  # (B, L)
     f = f.reshape(len(points), m, -1)
     per = np.stack([(f[1 + 2 * i] - f[2 + 2 * i]) / (2 * h[i]) for i in range(p)], axis=-1)  # (M, L, P)
     _check_depends(space, per)
@@ -138,7 +163,7 @@ def smoothed(outcome, space: ParameterSpace, theta, members, perturbations: int 
     m, p = _count(members), len(space)
     eps = np.clip(np.random.default_rng(seed).standard_normal((perturbations, m, p)), -CLIP, CLIP)  # each member its own
     points = np.concatenate([x + sigma * eps, x - sigma * eps]).reshape(-1, p)  # (2 K M, P), member fastest
-    f = np.asarray(_batched(outcome, space)(jnp.asarray(points), _tile(members, 2 * perturbations)))
+    f = _batched(outcome, space, "smoothing")(jnp.asarray(points), _tile(members, 2 * perturbations))
     f = f.reshape(2, perturbations, m, -1)  # (+-, K, M, L)
     diff = (f[0] - f[1]) / 2.0  # (K, M, L)
     if regression:
@@ -154,25 +179,29 @@ def smoothed(outcome, space: ParameterSpace, theta, members, perturbations: int 
                     f"{name} (K={perturbations}, rel_sigma={rel_sigma})")
 
 
-def reverse(outcome, space: ParameterSpace, theta, members) -> Estimate:
-    """The exact derivative of each member's run (reverse mode, one adjoint pass per output),
-    averaged over members. Bias: none for a run whose tangents stay bounded; through a
-    chaotic run the exact per-member derivative grows exponentially with the horizon, and an
-    outcome built with a gradient memory (``rollout(..., gradient_memory=tau)``) forgets the
-    state's dependence on theta beyond tau steps, which biases it towards 0 (the memory is
-    the knob). Cost: 1 forward run and L adjoint passes per member, counted as 1 + L."""
+def tangent(outcome, space: ParameterSpace, theta, members, mode: str = "forward") -> Estimate:
+    """The exact derivative of each member's run, averaged over members: forward mode (P
+    tangents carried with the run; the cheaper for few parameters) or ``mode="reverse"``
+    (one adjoint pass per output). Bias: none for a run whose tangents stay bounded; through
+    a chaotic run the exact per-member derivative grows exponentially with the horizon, and
+    an outcome built with a gradient memory (``rollout(..., gradient_memory=tau)``) forgets
+    the state's dependence on theta beyond about tau steps, which biases it towards 0 (the
+    memory is the knob). Cost: 1 forward run plus P tangents (or L adjoints), counted as
+    1 + P (1 + L)."""
     t0 = time.perf_counter()
     x = _values(space, theta)
-
-    def one(xv, member):
-        return jnp.atleast_1d(outcome({n: xv[i] for i, n in enumerate(space.names)}, member))
-
-    both = jax.jit(jax.vmap(lambda xv, mem: (one(xv, mem), jax.jacrev(one)(xv, mem)), in_axes=(None, 0)))
-    f, per = both(jnp.asarray(x), members)
+    if mode not in ("forward", "reverse"):
+        raise ValueError(f"mode={mode!r}: 'forward' or 'reverse'")
+    run = _call(outcome, space)
+    jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(lambda xv, m: run(xv, m)[0])
+    both = jax.jit(jax.vmap(lambda xv, m: (run(xv, m), jac(xv, m)), in_axes=(None, 0)))
+    (f, flags), per = both(jnp.asarray(x), members)
+    _raise_flags(flags, f"{mode} tangents")
     per = np.asarray(per)  # (M, L, P)
     _check_depends(space, per)
-    jac, se = _stats(per)
-    return Estimate(np.asarray(f).mean(0), jac, se, 1.0 + per.shape[1], time.perf_counter() - t0, "reverse mode")
+    mean, se = _stats(per)
+    extra = per.shape[2] if mode == "forward" else per.shape[1]
+    return Estimate(np.asarray(f).mean(0), mean, se, 1.0 + extra, time.perf_counter() - t0, f"{mode} tangents")
 
 
 def windowed(window_outcome, space: ParameterSpace, theta, starts) -> Estimate:
@@ -187,22 +216,11 @@ def windowed(window_outcome, space: ParameterSpace, theta, starts) -> Estimate:
     run and P tangents per window, counted as 1 + P (per window, not per member). The
     standard error treats the windows as independent: windows close together on one
     trajectory are not, so space them by more than the outcome's correlation time."""
-    t0 = time.perf_counter()
-    x = _values(space, theta)
-
-    def one(xv, start):
-        return jnp.atleast_1d(window_outcome({n: xv[i] for i, n in enumerate(space.names)}, start))
-
-    both = jax.jit(jax.vmap(lambda xv, s: (one(xv, s), jax.jacfwd(one)(xv, s)), in_axes=(None, 0)))
-    f, per = both(jnp.asarray(x), starts)
-    per = np.asarray(per)
-    _check_depends(space, per)
-    jac, se = _stats(per)
-    return Estimate(np.asarray(f).mean(0), jac, se, 1.0 + len(space), time.perf_counter() - t0,
-                    f"windowed tangents (W={per.shape[0]})")
+    e = tangent(window_outcome, space, theta, starts, mode="forward")
+    return dataclasses.replace(e, method=f"windowed tangents (W={_count(starts)})")
 
 
-ESTIMATORS = {"finite-differences": finite_differences, "smoothed": smoothed, "reverse": reverse, "windowed": windowed}
+ESTIMATORS = {"finite-differences": finite_differences, "smoothed": smoothed, "tangent": tangent, "windowed": windowed}
 
 
 def _dynamic(state, tau: float, length: float):

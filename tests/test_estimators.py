@@ -37,8 +37,10 @@ def test_each_estimator_is_unbiased_on_a_smooth_problem():
     want = exact(mem)
     fd = est.finite_differences(outcome, SPACE, THETA, mem, rel_step=0.01)
     assert np.max(np.abs(fd.jacobian - want)) < 1e-4 and fd.runs == 5
-    rev = est.reverse(outcome, SPACE, THETA, mem)
+    rev = est.tangent(outcome, SPACE, THETA, mem, mode="reverse")
     np.testing.assert_allclose(rev.jacobian, want, rtol=1e-12, atol=1e-14)
+    fwd = est.tangent(outcome, SPACE, THETA, mem)
+    np.testing.assert_allclose(fwd.jacobian, want, rtol=1e-12, atol=1e-14)
     win = est.windowed(outcome, SPACE, THETA, mem)
     np.testing.assert_allclose(win.jacobian, want, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rev.mean, np.asarray(jnp.mean(jnp.stack([outcome(THETA, m) for m in mem]), 0)),
@@ -99,12 +101,14 @@ def test_windowed_tangents_reach_the_static_response_as_the_window_grows():
     (lambda: est.finite_differences(outcome, SPACE, {"mu": 0.7, "eps": 0.98}, members(2)), "eps: the finite-difference"),
     (lambda: est.smoothed(outcome, SPACE, {"mu": 0.7, "eps": 0.9}, members(2)), "eps: the smoothing (rel_sigma=0.05, cut at 3.0 sigma) reaches 0.765 .. 1.035"),
     (lambda: est.smoothed(outcome, SPACE, {"mu": 0.7}, members(2)), "no value for parameter(s) ['eps']"),
-    (lambda: est.reverse(lambda v, m: jnp.sin(v["mu"]) + m[0], SPACE, THETA, members(2)),
+    (lambda: est.tangent(lambda v, m: jnp.sin(v["mu"]) + m[0], SPACE, THETA, members(2)),
      "does not depend on ['eps']"),
+    (lambda: est.finite_differences(lambda v, m: (v["mu"] * m[0], jnp.int32(16)), SPACE, THETA, members(2)),
+     "runs failed with <ErrorCode.NAN: 16>"),
     (lambda: est.finite_differences(outcome, SPACE, {"mu": -0.1, "eps": 0.5}, members(2)), "mu: value -0.1"),
 ])
 def test_bad_requests_are_refused_with_the_parameter(call, needle):
-    with pytest.raises(ValueError) as e:
+    with pytest.raises((ValueError, RuntimeError)) as e:
         call()
     assert needle in str(e.value)
 
