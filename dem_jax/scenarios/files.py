@@ -62,8 +62,10 @@ def _value(where: str, key: Key, raw):
         return raw if key.kind == "count" else float(raw)
     units = UNITS[key.kind]
     if isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        si = next(u for u, scale in units.items() if scale == 1.0)
         raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r} has no unit; write it as a string with one "
-                            f"of {list(units)}, e.g. \"{raw} {key.unit}\"")
+                            f"of {list(units)}: \"{raw} {si}\" if it is in {si}, or \"{raw / units[key.unit]:g} "
+                            f"{key.unit}\"")
     m = _QUANTITY.match(raw) if isinstance(raw, str) else None
     if m is None:
         raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r}: write a number and a unit, e.g. "

@@ -1,0 +1,50 @@
+"""Bad inputs through the command line: each case as a fresh ``dem-jax`` process, its exit
+status, time and last line of stderr, as the table in docs/bad-inputs.md shows them.
+
+    python experiments/bad_inputs.py
+"""
+
+import os
+import subprocess
+import tempfile
+import time
+
+os.chdir(tempfile.mkdtemp(prefix="dem-jax-bad-inputs-"))
+
+
+def w(name, data, mode="w"):
+    with open(name, mode) as f:
+        f.write(data)
+
+
+w("kN.csv", "normal_force [kN],nu [-],nu_sigma [-]\n400,0.5,0.05\n300,0.5,0.05\n")
+w("tiny.csv", "normal_force [N],nu [-],nu_sigma [-]\n0.4,0.5,0.05\n0.3,0.5,0.05\n")
+w("million.csv", "normal_force [N],nu [-],nu_sigma [-]\n" + "".join(f"{1e6 - k},0.5,0.05\n" for k in range(1000)))
+w("latin1.csv", "# operator: Jos\xe9\nnormal_force [N],nu [-],nu_sigma [-]\n400,0.5,0.1\n".encode("latin-1"), "wb")
+w("junk.h5", os.urandom(2000), "wb")
+w("a_file", "x")
+w("bad_unit.toml", '[chamber]\nwidth = 0.04\n')
+w("typo.toml", '[chamber]\nwidht = "40 mm"\n')
+w("range.toml", '[particles]\naspect = 0.05\n')
+w("noref.csv", "normal_force [N],nu [-]\n400,0.5\n")
+cases = [
+ ("reference in kN where N was meant", ["calibrate","shear-tester","--quick","--reference","kN.csv","--out","o"]),
+ ("loads of 0.4 N (below the sample weight scale)", ["calibrate","shear-tester","--quick","--reference","tiny.csv","--out","o"]),
+ ("a reference of 1000 rows", ["calibrate","shear-tester","--quick","--reference","million.csv","--out","o"]),
+ ("a Latin-1 reference file", ["calibrate","shear-tester","--quick","--reference","latin1.csv","--out","o"]),
+ ("random bytes named .h5 as reference", ["calibrate","shear-tester","--quick","--reference","junk.h5","--out","o"]),
+ ("a reference without nu_sigma", ["calibrate","shear-tester","--quick","--reference","noref.csv","--out","o"]),
+ ("--out inside a file", ["calibrate","shear-tester","--quick","--out","a_file/sub"]),
+ ("tester file: a length without unit", ["calibrate","shear-tester","--quick","--config","bad_unit.toml","--out","o"]),
+ ("tester file: a misspelt key", ["calibrate","shear-tester","--quick","--config","typo.toml","--out","o"]),
+ ("tester file: aspect ratio 0.05", ["calibrate","shear-tester","--quick","--config","range.toml","--out","o"]),
+ ("--shape 0.5", ["calibrate","shear-tester","--quick","--shape","0.5","--out","o"]),
+ ("export of a non-HDF5 file", ["export","junk.h5","--format","vtk"]),
+ ("export to a .vtu name", ["export","junk.h5","--format","vtk","--out","x.vtu"]),
+ ("plot of a non-HDF5 file", ["plot","junk.h5"]),
+]
+for what, args in cases:
+    t = time.perf_counter()
+    r = subprocess.run(["dem-jax", *args], capture_output=True, text=True)
+    msg = (r.stderr.strip().splitlines() or [""])[-1]
+    print(f"| {what} | `dem-jax {' '.join(args)}` | rc {r.returncode}, {time.perf_counter()-t:.1f} s: {msg[:220]} |")
