@@ -3,6 +3,8 @@ particle sets (keys 1000 ...) other than those the calibration simulates (keys 0
 
     python experiments/make_shear_reference.py            # the shipped file: 96 samples, 8 min on 2 cores
     python experiments/make_shear_reference.py --mu 0.9 --members 24 --out my_reference.csv
+    python experiments/make_shear_reference.py --shape 0.7 4 --members 24 --out shaped.csv   # super-ellipses
+    python experiments/make_shear_reference.py --config my_tester.toml --out mine.csv       # a tester file
 
 nu_sigma is the standard error of the ensemble mean over the samples.
 """
@@ -10,6 +12,7 @@ nu_sigma is the standard error of the ensemble mean over the samples.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import subprocess
 import time
@@ -29,9 +32,17 @@ def main():
     ap.add_argument("--members", type=int, default=96)
     ap.add_argument("--first-key", type=int, default=1000)
     ap.add_argument("--batch", type=int, default=24, help="samples per vmapped batch")
+    ap.add_argument("--shape", type=float, nargs=2, default=None, metavar=("A", "N"),
+                    help="super-ellipse aspect ratio and sharpness of the particles (default: discs)")
+    ap.add_argument("--mu-r", type=float, default=None, help="rolling friction (default: none)")
+    ap.add_argument("--config", help="a tester settings file (dem-jax show-config shear-tester)")
     ap.add_argument("--out", default=str(SYNTHETIC_REFERENCE))
     args = ap.parse_args()
-    tester = st.ShearTester()
+    tester = st.read_tester(args.config) if args.config else st.ShearTester()
+    if args.shape is not None:
+        tester = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])
+    if args.mu_r is not None:
+        tester = dataclasses.replace(tester, mu_r=args.mu_r)
     space = ParameterSpace.of(["mu"])
     u = space.to_unconstrained({"mu": args.mu})
     t0 = time.perf_counter()
@@ -50,7 +61,9 @@ def main():
                   f"{datetime.date.today().isoformat()}",
         "true_mu": f"{args.mu}", "true_mu_wall": f"{args.mu} (tied to mu)", "true_eps": f"{tester.eps}",
         "particle_sets": f"jax.random.key({args.first_key}) .. key({args.first_key + args.members - 1})",
-        "tester": "dem_jax.scenarios.shear_tester.ShearTester() defaults",
+        "tester": "dem_jax.scenarios.shear_tester.ShearTester(" + ", ".join(
+            f"{f.name}={getattr(tester, f.name)!r}" for f in dataclasses.fields(tester)
+            if getattr(tester, f.name) != f.default) + ")",
         "nu_sigma": f"standard error of the mean over {args.members} samples",
         "members_std": " ".join(f"{v:.4f}" for v in nu.std(0, ddof=1)),
     }
