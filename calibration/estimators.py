@@ -153,14 +153,16 @@ def smoothed(outcome, space: ParameterSpace, theta, members, perturbations: int 
     (the antithetic pair is its own control variate: f(theta) cancels). ``regression``: the
     local linear regression of the 2K values of each member on sigma eps instead (the slope
     normalised by the sample covariance of the eps_k, not by its expectation: lower variance
-    for few perturbations; needs K >= P). Bias: the derivative of the smoothed mean E[f(theta + sigma eps)],
-    which differs from the derivative at theta by O(sigma^2 f'''); it is the quantity a
-    calibration of a rough outcome wants. ``seed`` draws the eps_k. Cost 2 K runs per member."""
+    for few perturbations; needs K >= P). Bias: the derivative of the smoothed mean
+    E[f(theta + sigma eps)], which differs from the derivative at theta by O(sigma^2 f'''); it
+    is the quantity a calibration of a rough outcome wants. ``seed`` draws the eps_k. Cost 2 K runs per member."""
     t0 = time.perf_counter()
     x = _values(space, theta)
     sigma = rel_sigma * np.maximum(np.abs(x), 1e-12)
     _check_reach(space, x, CLIP * sigma, f"smoothing (rel_sigma={rel_sigma}, cut at {CLIP} sigma)")
     m, p = _count(members), len(space)
+    if regression and perturbations < p:
+        raise ValueError(f"regression needs perturbations >= the {p} parameters {list(space.names)}; got {perturbations}")
     eps = np.clip(np.random.default_rng(seed).standard_normal((perturbations, m, p)), -CLIP, CLIP)  # each member its own
     points = np.concatenate([x + sigma * eps, x - sigma * eps]).reshape(-1, p)  # (2 K M, P), member fastest
     f = _batched(outcome, space, "smoothing")(jnp.asarray(points), _tile(members, 2 * perturbations))
@@ -193,9 +195,13 @@ def tangent(outcome, space: ParameterSpace, theta, members, mode: str = "forward
     if mode not in ("forward", "reverse"):
         raise ValueError(f"mode={mode!r}: 'forward' or 'reverse'")
     run = _call(outcome, space)
-    jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(lambda xv, m: run(xv, m)[0])
-    both = jax.jit(jax.vmap(lambda xv, m: (run(xv, m), jac(xv, m)), in_axes=(None, 0)))
-    (f, flags), per = both(jnp.asarray(x), members)
+
+    def value_and_aux(xv, m):
+        out = run(xv, m)  # one run gives the value, the flags and (traced) the derivative
+        return out[0], out
+
+    jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(value_and_aux, has_aux=True)
+    per, (f, flags) = jax.jit(jax.vmap(jac, in_axes=(None, 0)))(jnp.asarray(x), members)
     _raise_flags(flags, f"{mode} tangents")
     per = np.asarray(per)  # (M, L, P)
     _check_depends(space, per)
