@@ -21,6 +21,7 @@ def charge():
     return bm.prepare(SMALL, jax.random.PRNGKey(0))
 
 
+@pytest.mark.slow
 def test_charge_fills_the_mill_as_asked():
     bed, info = charge()
     assert info["n_balls"] == SMALL.n_balls

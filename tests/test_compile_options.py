@@ -3,6 +3,7 @@ as XLA's defaults, and off on request."""
 
 import jax
 import numpy as np
+import pytest
 
 import dem_jax as dj
 from dem_jax import compile_options
@@ -19,6 +20,7 @@ def _bed():
     return jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg), params, cfg
 
 
+@pytest.mark.slow
 def test_run_compiles_with_the_forward_options_and_matches_the_defaults():
     state, params, cfg = _bed()
     n = 400

@@ -34,6 +34,7 @@ def falling(outflow):
     return p, floor, params, cfg
 
 
+@pytest.mark.slow
 def test_outflow_retires_what_falls_through():
     p, floor, params, cfg = falling(-0.05)
     res = dj.run(p, params, cfg, 3000, walls=floor)

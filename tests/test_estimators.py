@@ -76,6 +76,7 @@ def resting_disc():
     return res.state, params, res.config, float(parts.mass[0]) * 9.81
 
 
+@pytest.mark.slow
 def test_windowed_tangents_reach_the_static_response_as_the_window_grows():
     """A disc resting on a floor: its overlap is m g / kn, so d overlap / d kn = -m g / kn^2;
     a window shorter than the contact's relaxation sees its transient instead."""
@@ -125,6 +126,7 @@ def _gas():
     return dj.run(parts, params, cfg, 2000, walls=walls).state, params, cfg
 
 
+@pytest.mark.slow
 def test_leading_lyapunov_exponent_matches_the_separation_of_two_nearby_runs():
     state, params, cfg = _gas()
     ly = est.lyapunov_exponents(state, params, cfg, directions=2, blocks=30, block_steps=100)

@@ -179,6 +179,7 @@ def test_gradient_hygiene_at_degenerate_points():
         assert np.all(np.isfinite(g)), theta
 
 
+@pytest.mark.slow
 def test_force_derivative_at_rest_has_nothing_from_slots_off_contact():
     """Discs at rest: every slot off contact (a separated neighbour, padding, a wall within the
     skin) has trial = limit = 0, a tie of the Coulomb limit. The jvp of the contact forces with

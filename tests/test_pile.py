@@ -12,6 +12,7 @@ def wall_load(state, params):
     return {"f": jnp.sum(state.wall_force, axis=0), "ke": dj.measure.kinetic_energy(state)}
 
 
+@pytest.mark.slow
 def test_settled_pile_wall_forces_equal_weight():
     parts = dj.generate.lattice_discs(jax.random.PRNGKey(2), 150, (0.0, 0.0), 0.02, 0.75e-3, 1.5e-3)
     params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)

@@ -63,6 +63,7 @@ def test_granular_temperature_of_constructed_velocities():
     assert float(np.max(measure.granular_temperature(drift, (0, 0), (0.01, 0.01), 0.0025))) < 1e-20
 
 
+@pytest.mark.slow
 def test_surface_bins_carry_each_resting_disc_weight_under_it():
     r, kn = 0.5e-3, 1e4
     xs = np.array([1.2e-3, 4.1e-3, 7.3e-3])
