@@ -155,30 +155,45 @@ def smoothed(outcome, space: ParameterSpace, theta, members, perturbations: int 
     normalised by the sample covariance of the eps_k, not by its expectation: lower variance
     for few perturbations; needs K >= P). Bias: the derivative of the smoothed mean
     E[f(theta + sigma eps)], which differs from the derivative at theta by O(sigma^2 f'''); it
-    is the quantity a calibration of a rough outcome wants. ``seed`` draws the eps_k. Cost 2 K runs per member."""
+    is the quantity a calibration of a rough outcome wants. ``seed`` draws the eps_k. Cost 2 K
+    runs per member. :func:`smoothed_both` gives both forms from the same runs."""
+    p = len(space)
+    if regression and perturbations < p:
+        raise ValueError(f"regression needs perturbations >= the {p} parameters {list(space.names)}; got {perturbations}")
+    plain, regressed = smoothed_both(outcome, space, theta, members, perturbations, rel_sigma, seed)
+    return regressed if regression else plain
+
+
+def smoothed_both(outcome, space: ParameterSpace, theta, members, perturbations: int = 8, rel_sigma: float = 0.05,
+                  seed: int = 0) -> tuple:
+    """(Gaussian smoothing, local regression) of :func:`smoothed` from one set of 2 K runs per
+    member (the regression None when K < P); each Estimate's time is that of the shared runs."""
     t0 = time.perf_counter()
     x = _values(space, theta)
     sigma = rel_sigma * np.maximum(np.abs(x), 1e-12)
     _check_reach(space, x, CLIP * sigma, f"smoothing (rel_sigma={rel_sigma}, cut at {CLIP} sigma)")
     m, p = _count(members), len(space)
-    if regression and perturbations < p:
-        raise ValueError(f"regression needs perturbations >= the {p} parameters {list(space.names)}; got {perturbations}")
     eps = np.clip(np.random.default_rng(seed).standard_normal((perturbations, m, p)), -CLIP, CLIP)  # each member its own
     points = np.concatenate([x + sigma * eps, x - sigma * eps]).reshape(-1, p)  # (2 K M, P), member fastest
     f = _batched(outcome, space, "smoothing")(jnp.asarray(points), _tile(members, 2 * perturbations))
     f = f.reshape(2, perturbations, m, -1)  # (+-, K, M, L)
     diff = (f[0] - f[1]) / 2.0  # (K, M, L)
-    if regression:
+    per = {"Gaussian smoothing": np.einsum("kmp,kml->mlp", eps, diff) / perturbations / sigma}
+    if perturbations >= p:
         # least squares of each member's diff_k on its eps_k (the symmetric design makes the intercept vanish)
         w = np.linalg.pinv(np.moveaxis(eps, 0, 1))  # (M, P, K)
-        per = np.einsum("mpk,kml->mlp", w, diff) / sigma
-    else:
-        per = np.einsum("kmp,kml->mlp", eps, diff) / perturbations / sigma
-    _check_depends(space, per)
-    jac, se = _stats(per)
-    name = "local regression" if regression else "Gaussian smoothing"
-    return Estimate(f.mean(axis=(0, 1)).mean(0), jac, se, float(2 * perturbations), time.perf_counter() - t0,
-                    f"{name} (K={perturbations}, rel_sigma={rel_sigma})")
+        per["local regression"] = np.einsum("mpk,kml->mlp", w, diff) / sigma
+    _check_depends(space, per["Gaussian smoothing"])
+    seconds, mean = time.perf_counter() - t0, f.mean(axis=(0, 1)).mean(0)
+    out = []
+    for name in ("Gaussian smoothing", "local regression"):
+        if name not in per:
+            out.append(None)
+            continue
+        jac, se = _stats(per[name])
+        out.append(Estimate(mean, jac, se, float(2 * perturbations), seconds,
+                            f"{name} (K={perturbations}, rel_sigma={rel_sigma})"))
+    return tuple(out)
 
 
 def tangent(outcome, space: ParameterSpace, theta, members, mode: str = "forward") -> Estimate:

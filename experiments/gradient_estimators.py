@@ -77,11 +77,10 @@ def main():
         theta = {"mu": mu}
         plain = shear_outcome(tester, config)
         ref = est.finite_differences(plain, space, theta, states, rel_step=args.rel_step)
+        smooth, regressed = est.smoothed_both(plain, space, theta, few, args.perturbations, args.rel_step)
         results = [("reference: finite differences, R members", ref),
                    ("finite differences", est.finite_differences(plain, space, theta, few, rel_step=args.rel_step)),
-                   ("smoothed", est.smoothed(plain, space, theta, few, args.perturbations, args.rel_step)),
-                   ("local regression", est.smoothed(plain, space, theta, few, args.perturbations, args.rel_step,
-                                                     regression=True))]
+                   ("smoothed", smooth), ("local regression (the same runs)", regressed)]
         for m in memories:
             results.append((f"tangents, memory {m:g} steps",
                             est.tangent(shear_outcome(tester, config, m), space, theta, few)))
