@@ -15,7 +15,6 @@ and the key, before any simulation.
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 import tomllib
 from pathlib import Path
@@ -113,9 +112,7 @@ def read_settings(path, cls, schema: tuple[Key, ...], base=None):
 def _format(key: Key, value) -> str:
     if key.kind in PLAIN:
         return repr(value)
-    v = value / UNITS[key.kind][key.unit]
-    text = f"{v:.6g}"
-    return f'"{text} {key.unit}"' if math.isfinite(v) else f'"{v} {key.unit}"'
+    return f'"{value / UNITS[key.kind][key.unit]:.6g} {key.unit}"'
 
 
 def settings_text(instance, schema: tuple[Key, ...], title: str = "") -> str:

@@ -142,9 +142,14 @@ class ShearTester:
         return self.aspect == 1.0 and self.sharpness == 2.0
 
     @property
+    def mean_disc_area(self) -> float:
+        """[m^2] mean area of discs with diameters uniform in d_min .. d_max."""
+        return np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
+
+    @property
     def sample_weight(self) -> float:
         """[N] the weight of the sample (disc areas of the mean diameter^2, times the shape's area ratio)."""
-        mean_area = np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
+        mean_area = self.mean_disc_area
         if not self.round:
             a = float(superellipse.area_and_polar_moment(1.0, self.aspect, self.sharpness)[0])
             mean_area *= a / np.pi
@@ -161,7 +166,7 @@ class ShearTester:
     @property
     def fill_height(self) -> float:
         """[m] height of the poured (loose: bounding circles at area fraction 0.4) sample."""
-        mean_area = np.pi / 4 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2) / 3
+        mean_area = self.mean_disc_area
         bound = float(superellipse.bounding_radius(1.0, self.aspect, self.sharpness))
         return self.n_particles * mean_area * bound**2 / (0.4 * self.width)
 
