@@ -63,7 +63,7 @@ def main():
         parts = parts.replace(vel=jnp.asarray(1e-3 * rng.standard_normal((len(pos), 2)), jnp.float32))
         walls = dj.box_walls((0.0, 0.0), (copies * width, top), dtype=jnp.float32)
         cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (copies * width + 1e-3, top + 1e-3),
-                             walls=walls, rebuild="fixed", rebuild_every=10, max_neighbors=8, cell_capacity=8)
+                             walls=walls, rebuild="fixed", rebuild_every=10, max_neighbors=8)
         return parts, walls, cfg
 
     parts, walls, cfg = scene(1)

@@ -32,13 +32,6 @@ from dem_jax.compile_options import jit_forward  # noqa: E402
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from packing import KN, settled_packing  # noqa: E402
 
-
-def max_cell_occupancy(pos, cfg):
-    nx, ny = cfg.grid_shape
-    c = np.floor((pos - np.asarray(cfg.domain_lo)) / cfg.cell_size).astype(int)
-    return int(np.bincount(np.clip(c[:, 0], 0, nx - 1) + nx * np.clip(c[:, 1], 0, ny - 1)).max())
-
-
 SHAPE_COST = {"disc": 1, "superellipse": 40}  # the work per timed call is divided by this
 
 
@@ -60,9 +53,6 @@ def setup(n, dtype, rebuild_every, shape="disc"):
     lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
     walls = dj.box_walls((0.0, 0.0), (width, height + 1e-3), dtype=dtype)
     cfg = dj.make_config(parts, dt, lo, hi, rebuild="fixed", rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, walls=walls)
-    # Size the cell capacity to the packing (the rebuild cost grows with it): measured
-    # occupancy + 2. An overflow would be flagged, and the benchmark refuses flagged runs.
-    cfg = cfg.replace(cell_capacity=max_cell_occupancy(packing["pos"], cfg) + 2)
     state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
     return state, params, cfg
 
@@ -99,7 +89,6 @@ def bench(n, dtype, rebuild_every, steps, shape="disc"):
         "particle_steps_per_s": n * steps / best,
         "peak_bytes": peak,
         "contacts_per_particle": float(dj.measure.coordination(out, cfg)),
-        "cell_capacity": cfg.cell_capacity,
     }
 
 

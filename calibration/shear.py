@@ -113,7 +113,7 @@ class ShearModel:
         config = adapted_config(self.config, worst(diag), skin=True)
         if config is None:
             return False
-        fields = ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts")
+        fields = ("rebuild_every", "max_neighbors", "max_wall_contacts")
         changed = ", ".join(f"{k}={getattr(config, k)}" for k in fields if getattr(config, k) != getattr(self.config, k))
         self.adaptations.append(f"{flags!r} -> {changed}")
         self.config = config

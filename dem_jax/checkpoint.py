@@ -106,6 +106,7 @@ def load_checkpoint(path):
         if int(f.attrs["version"]) > VERSION:
             raise ValueError(f"{path}: checkpoint version {int(f.attrs['version'])} is newer than this dem-jax ({VERSION})")
         cfg = json.loads(f.attrs["config"])
+        cfg.pop("cell_capacity", None)  # older files: the grid cells had a capacity then
         config = SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
         state = _read(f["state"])
         params = _read(f["params"]) if "params" in f else None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -18,7 +19,6 @@ from .struct import pytree_dataclass
 
 class ErrorCode(enum.IntFlag):
     NEIGHBOR_OVERFLOW = 1  # a particle had more neighbours than max_neighbors
-    CELL_OVERFLOW = 2  # a grid cell held more particles than cell_capacity
     WALL_OVERFLOW = 4  # more particle-wall pairs were near than max_wall_contacts
     SKIN_EXCEEDED = 8  # a particle moved more than skin/2 between two rebuilds
     NAN = 16  # a position, velocity or spin became NaN or inf
@@ -28,7 +28,6 @@ class ErrorCode(enum.IntFlag):
 
 CAPACITY_FIELDS = {
     ErrorCode.NEIGHBOR_OVERFLOW: "max_neighbors",
-    ErrorCode.CELL_OVERFLOW: "cell_capacity",
     ErrorCode.WALL_OVERFLOW: "max_wall_contacts",
 }
 
@@ -39,7 +38,6 @@ class Diagnostics:
 
     flags: OR of :class:`ErrorCode` bits.
     max_neighbors: the largest neighbour count any particle needed at any rebuild.
-    max_cell_occupancy: the largest number of particles in one grid cell.
     max_wall_contacts: the largest number of particle-wall pairs within reach.
     max_displacement: float [m], the largest distance a particle (or moving wall) travelled
       between two rebuilds, over the run so far.
@@ -48,7 +46,6 @@ class Diagnostics:
 
     flags: jnp.ndarray
     max_neighbors: jnp.ndarray
-    max_cell_occupancy: jnp.ndarray
     max_wall_contacts: jnp.ndarray
     max_displacement: jnp.ndarray
     n_rebuilds: jnp.ndarray
@@ -56,13 +53,12 @@ class Diagnostics:
     @staticmethod
     def zeros(dtype=jnp.float32) -> "Diagnostics":
         z = jnp.zeros((), jnp.int32)
-        return Diagnostics(z, z, z, z, jnp.zeros((), dtype), z)
+        return Diagnostics(z, z, z, jnp.zeros((), dtype), z)
 
     def merge(self, other: "Diagnostics") -> "Diagnostics":
         return Diagnostics(
             self.flags | other.flags,
             jnp.maximum(self.max_neighbors, other.max_neighbors),
-            jnp.maximum(self.max_cell_occupancy, other.max_cell_occupancy),
             jnp.maximum(self.max_wall_contacts, other.max_wall_contacts),
             jnp.maximum(self.max_displacement, other.max_displacement),
             self.n_rebuilds + other.n_rebuilds,
@@ -92,7 +88,6 @@ def describe(diag, config, step_range=None) -> tuple[str, dict]:
     lines, needed = [], {}
     values = {
         ErrorCode.NEIGHBOR_OVERFLOW: int(diag.max_neighbors),
-        ErrorCode.CELL_OVERFLOW: int(diag.max_cell_occupancy),
         ErrorCode.WALL_OVERFLOW: int(diag.max_wall_contacts),
     }
     for bit, field in CAPACITY_FIELDS.items():
@@ -141,8 +136,7 @@ def merged_flags(flags) -> ErrorCode:
 def worst(diag) -> Diagnostics:
     """One host Diagnostics from a batched one (leading member axes): each value the largest
     over the members, the flags OR-ed."""
-    out = Diagnostics(*(np.max(np.asarray(v)) for v in (diag.flags, diag.max_neighbors, diag.max_cell_occupancy,
-                                                        diag.max_wall_contacts, diag.max_displacement, diag.n_rebuilds)))
+    out = jax.tree_util.tree_map(lambda v: np.max(np.asarray(v)), diag)
     return out.replace(flags=np.int32(merged_flags(diag.flags)))
 
 
@@ -183,8 +177,7 @@ def raise_failed(diag, config, context: str = "", step_range=None) -> None:
     if flags.ndim:
         bad = np.flatnonzero(flags.ravel())
         member = int(bad[0])
-        one = Diagnostics(*(np.asarray(v).ravel()[member] for v in (diag.flags, diag.max_neighbors,
-                          diag.max_cell_occupancy, diag.max_wall_contacts, diag.max_displacement, diag.n_rebuilds)))
+        one = jax.tree_util.tree_map(lambda v: np.asarray(v).ravel()[member], diag)
         message, needed = describe(one, config, step_range)
         prefix += f"ensemble members {bad.tolist()} failed; member {member}: "
     else:

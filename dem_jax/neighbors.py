@@ -3,15 +3,18 @@
 Build (jittable, fixed shapes):
   1. cell id of each active particle on a grid of ``cell_size`` (>= 2 r_max + skin);
      inactive rows go to a sentinel cell past the grid;
-  2. argsort by cell id; each cell's particles are a contiguous run [start, start + count)
-     of the sorted order (``cell_capacity`` bounds the run that is read);
-  3. each particle reads the runs of its 3 x 3 neighbouring cells: 9 * cell_capacity
-     candidates, kept when |x_j - x_i| < r_i + r_j + skin;
-  4. kept candidates are compacted into K slots with a prefix count and a scatter.
-Counts above the capacities set overflow bits (never a silent drop) and the value needed is
-recorded. Wall segments are searched by brute force over particles x segments at each
-rebuild; the pairs within reach go into one global list of ``max_wall_contacts`` slots, so
-the per-step wall work scales with the particles near walls, not with N.
+  2. one sort by cell id (ties by index); each cell's particles are a contiguous run
+     [start, start + count) of the sorted order;
+  3. a loop over lanes 0 .. (densest cell's count) - 1 reads, for every particle, the lane-th
+     particle of each of its 3 x 3 neighbouring cells, keeps it when
+     |x_j - x_i| < r_i + r_j + skin and writes it into the particle's next free slot. The loop
+     runs over (N,) vectors, so no (N, candidates) array is formed, and its trip count is set
+     by the positions at this build: there is no cell capacity to set.
+A particle with more partners than the K slots sets an overflow bit (never a silent drop) and
+the value needed is recorded. Wall segments are searched by brute force over particles x
+segments at each rebuild; the pairs within reach go into one global list of
+``max_wall_contacts`` slots, so the per-step wall work scales with the particles near walls,
+not with N.
 
 After a rebuild the history (the tangential spring) of every pair that persists is carried
 over from its old slot (matched by partner id); new pairs start at zero.
@@ -19,6 +22,7 @@ over from its old slot (matched by partner id); new pairs start at zero.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -28,23 +32,7 @@ from .particles import Particles
 from .space import minimum_image_dx
 from .state import Contacts, SimConfig, Walls
 
-
-def compact(candidates, keep, capacity: int, fill: int):
-    """Pack the kept candidates of each row into ``capacity`` slots.
-
-    Args:
-      candidates: (N, M) int32. keep: (N, M) bool. capacity: slots per row. fill: pad value.
-    Returns:
-      (N, capacity) int32 packed indices (fill where empty) and (N,) int32 counts (which may
-      exceed capacity: that is an overflow the caller must flag).
-    """
-    n = candidates.shape[0]
-    rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)
-    slot = jnp.where(keep & (rank <= capacity), rank - 1, capacity)
-    rows = jnp.arange(n, dtype=jnp.int32)[:, None]
-    packed = jnp.full((n, capacity + 1), fill, jnp.int32)
-    packed = packed.at[rows, slot].set(candidates.astype(jnp.int32), mode="drop")
-    return packed[:, :capacity], rank[:, -1]
+STENCIL = tuple((dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1))  # the 3 x 3 neighbouring cells
 
 
 def cell_coords(pos, config: SimConfig):
@@ -56,52 +44,65 @@ def cell_coords(pos, config: SimConfig):
     return cx, cy
 
 
-def neighbor_candidates(pos, active, config: SimConfig):
-    """Candidate partners of every particle from the 3x3 cells around it.
+def cell_runs(pos, active, config: SimConfig):
+    """Particles sorted by cell, and where each particle's neighbouring cells lie in that order.
 
-    Returns (cand (N, 9C) int32, valid (N, 9C) bool, max cell occupancy () int32).
+    Returns (order (N,) int32: particle indices sorted by cell id, ties by index;
+    begin, end (N, 9) int32: the run [begin, end) of ``order`` in each cell of the particle's
+    3 x 3 stencil (empty outside a wall-bounded grid); the largest cell count () int32).
     """
     n = pos.shape[0]
     nx, ny = config.grid_shape
     n_cells = nx * ny
-    cap = config.cell_capacity
     cx, cy = cell_coords(pos, config)
     cid = jnp.where(active, cx + nx * cy, n_cells)
-    order = jnp.argsort(cid).astype(jnp.int32)
-    sorted_cid = cid[order]
-    bounds = jnp.searchsorted(sorted_cid, jnp.arange(n_cells + 1, dtype=cid.dtype)).astype(jnp.int32)
-    start, count = bounds[:-1], bounds[1:] - bounds[:-1]
-
-    off = jnp.array([-1, 0, 1], jnp.int32)
-    ncx = cx[:, None, None] + off[None, :, None]  # (N, 3, 1)
-    ncy = cy[:, None, None] + off[None, None, :]  # (N, 1, 3)
+    ids = jnp.arange(n, dtype=jnp.int32)
+    if (n_cells + 1) * n < 2**31:  # one int32 key per particle sorts fastest
+        order = jnp.sort(cid * n + ids) % n
+    else:
+        order = jax.lax.sort((cid, ids), num_keys=1, is_stable=True)[1]
+    count = jax.ops.segment_sum(jnp.ones_like(cid), cid, n_cells + 1)
+    start = jnp.cumsum(count) - count
+    off = jnp.asarray(STENCIL, jnp.int32)
+    ncx, ncy = cx[:, None] + off[:, 0], cy[:, None] + off[:, 1]  # (N, 9)
     if config.periodic_x:
         ncx = jnp.mod(ncx, nx)
-        ok_x = jnp.ones_like(ncx, bool)
+        ok = (ncy >= 0) & (ncy < ny)
     else:
-        ok_x = (ncx >= 0) & (ncx < nx)
-    ok = ok_x & (ncy >= 0) & (ncy < ny)
-    ncell = jnp.where(ok, ncx + nx * ncy, 0).reshape(n, 9)
-    ok = ok.reshape(n, 9)
-    lane = jnp.arange(cap, dtype=jnp.int32)
-    at = start[ncell][:, :, None] + lane  # (N, 9, C)
-    valid = ok[:, :, None] & (lane < count[ncell][:, :, None])
-    cand = order[jnp.minimum(at, n - 1)]
-    return cand.reshape(n, 9 * cap), valid.reshape(n, 9 * cap), jnp.max(count)
+        ok = (ncx >= 0) & (ncx < nx) & (ncy >= 0) & (ncy < ny)
+    cell = jnp.where(ok, ncx + nx * ncy, 0)
+    begin = start[cell]
+    end = begin + jnp.where(ok, count[cell], 0)
+    return order, begin, end, jnp.max(count[:n_cells])
 
 
 def build_neighbors(particles: Particles, config: SimConfig):
-    """Neighbour slots (N, K) of every particle, padding N; plus diagnostics."""
+    """Neighbour slots (N, K) int32 of every particle (padding N) and the most partners any
+    particle has (which may exceed K: an overflow the caller flags)."""
     pos, r, active = particles.pos, particles.radius, particles.active
-    n = pos.shape[0]
-    cand, valid, occupancy = neighbor_candidates(pos, active, config)
-    dx = minimum_image_dx(pos[cand, 0] - pos[:, None, 0], config)
-    dy = pos[cand, 1] - pos[:, None, 1]
-    reach = r[:, None] + r[cand] + config.skin
-    rows = jnp.arange(n, dtype=jnp.int32)[:, None]
-    keep = valid & (cand != rows) & active[:, None] & (dx * dx + dy * dy < reach * reach)
-    idx, counts = compact(cand, keep, config.max_neighbors, n)
-    return idx, jnp.max(counts), occupancy
+    n, k = pos.shape[0], config.max_neighbors
+    order, begin, end, densest = cell_runs(pos, active, config)
+    rows = jnp.arange(n, dtype=jnp.int32)
+    slots = jnp.arange(k, dtype=jnp.int32)
+    x, y = pos[:, 0], pos[:, 1]
+    reach0 = r + config.skin
+
+    def lane(lane_no, carry):  # the lane_no-th particle of each of the 9 cells
+        idx, total = carry
+        for b in range(len(STENCIL)):
+            at = begin[:, b] + lane_no
+            j = order[jnp.minimum(at, n - 1)]
+            dx = minimum_image_dx(x[j] - x, config)
+            dy = y[j] - y
+            reach = reach0 + r[j]
+            keep = (at < end[:, b]) & (j != rows) & active & (dx * dx + dy * dy < reach * reach)
+            # the next free slot; a select over the K slots is cheaper than a scatter on XLA:CPU
+            idx = jnp.where(keep[:, None] & (slots == total[:, None]), j[:, None], idx)
+            total = total + keep
+        return idx, total
+
+    idx, total = jax.lax.fori_loop(0, densest, lane, (jnp.full((n, k), n, jnp.int32), jnp.zeros((n,), jnp.int32)))
+    return idx, jnp.max(total)
 
 
 def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
@@ -155,11 +156,10 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
     Returns (Contacts, Diagnostics of this build).
     """
     n, s = particles.n, walls.n
-    idx, need_k, occupancy = build_neighbors(particles, config)
+    idx, need_k = build_neighbors(particles, config)
     pid, sid, need_kw = build_wall_list(particles, walls, config)
     flags = (
         jnp.where(need_k > config.max_neighbors, ErrorCode.NEIGHBOR_OVERFLOW, 0)
-        | jnp.where(occupancy > config.cell_capacity, ErrorCode.CELL_OVERFLOW, 0)
         | jnp.where(need_kw > config.max_wall_contacts, ErrorCode.WALL_OVERFLOW, 0)
     ).astype(jnp.int32)
     new = Contacts(
@@ -175,7 +175,6 @@ def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimC
     diag = Diagnostics(
         flags=flags,
         max_neighbors=need_k.astype(jnp.int32),
-        max_cell_occupancy=occupancy.astype(jnp.int32),
         max_wall_contacts=need_kw.astype(jnp.int32),
         max_displacement=jnp.zeros((), particles.pos.dtype),
         n_rebuilds=jnp.ones((), jnp.int32),

@@ -201,7 +201,6 @@ class SimConfig:
       rebuild every step). Either way a particle past skin/2 sets SKIN_EXCEEDED.
     rebuild_every: steps between neighbour rebuilds with rebuild="fixed".
     max_neighbors: K, neighbour slots per particle.
-    cell_capacity: particles one grid cell can hold.
     max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
     periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
     outflow_y: [m] or None. An open bottom: an active particle whose centre drops below this
@@ -220,7 +219,6 @@ class SimConfig:
     rebuild_every: int = 20
     rebuild: str = "adaptive"
     max_neighbors: int = 8
-    cell_capacity: int = 8
     max_wall_contacts: int = 256
     periodic_x: bool = False
     outflow_y: Optional[float] = None

@@ -138,7 +138,7 @@ def validate_config(config) -> None:
         raise ValueError(f"SimConfig.dt must be > 0 [s]; got {config.dt}")
     if not config.skin > 0:
         raise ValueError(f"SimConfig.skin must be > 0 [m]; got {config.skin}")
-    for name in ("rebuild_every", "max_neighbors", "cell_capacity", "max_wall_contacts"):
+    for name in ("rebuild_every", "max_neighbors", "max_wall_contacts"):
         if int(getattr(config, name)) < 1:
             raise ValueError(f"SimConfig.{name} must be >= 1; got {getattr(config, name)}")
     if config.rebuild not in ("adaptive", "fixed"):

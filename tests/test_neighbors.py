@@ -45,13 +45,30 @@ def test_cell_list_equals_brute_force(phi, periodic):
         cfg = dj.make_config(parts, 1e-6, (0.0, 0.0), (side, side), skin=skin)
     truth = brute_force_pairs(pos, r, active, skin, period_x=period)
     need = int(truth.sum(1).max())
-    cfg = cfg.replace(max_neighbors=need + 2, cell_capacity=64)
-    idx, max_k, occupancy = jax.jit(build_neighbors, static_argnums=1)(parts, cfg)
+    cfg = cfg.replace(max_neighbors=need + 2)
+    idx, max_k = jax.jit(build_neighbors, static_argnums=1)(parts, cfg)
     n = len(r)
     assert int(max_k) == need
-    assert int(occupancy) <= 64
     assert slots_to_set(idx, n) == {(i, j) for i, j in zip(*np.nonzero(truth))}
     assert np.all(np.asarray(idx)[~active] == n)  # padding rows have no neighbours
+
+
+def test_crowded_cells_are_read_whole():
+    # Size ratio 12: the grid cell (2 r_max + skin) holds dozens of small discs; every pair is found.
+    rng = np.random.default_rng(11)
+    small = rng.uniform(0.25e-3, 0.35e-3, 2500)
+    r = np.concatenate([np.full(6, 3e-3), small])
+    side = 0.05
+    pos = rng.uniform(0, side, (len(r), 2))
+    parts = dj.make_discs(pos, r)
+    cfg = dj.make_config(parts, 1e-6, (0.0, 0.0), (side, side), skin=0.2e-3)
+    truth = brute_force_pairs(pos, r, np.ones(len(r), bool), cfg.skin)
+    cfg = cfg.replace(max_neighbors=int(truth.sum(1).max()))
+    nx, ny = cfg.grid_shape
+    cells = np.clip((pos / cfg.cell_size).astype(int), 0, [nx - 1, ny - 1])
+    assert np.bincount(cells[:, 0] + nx * cells[:, 1]).max() > 30
+    idx, max_k = jax.jit(build_neighbors, static_argnums=1)(parts, cfg)
+    assert slots_to_set(idx, len(r)) == {(i, j) for i, j in zip(*np.nonzero(truth))}
 
 
 def clustered(n=40):
@@ -69,17 +86,11 @@ def cluster_run(parts, rebuild_every=10, **cfg_kw):
 
 
 def test_neighbor_overflow_raises_with_the_value_needed():
-    parts, params, cfg, walls = cluster_run(clustered(), max_neighbors=4, cell_capacity=128)
+    parts, params, cfg, walls = cluster_run(clustered(), max_neighbors=4)
     with pytest.raises(dj.SimulationError, match="max_neighbors=4 but") as err:
         dj.run(parts, params, cfg, 100, walls=walls, max_overlap=10.0)
     need = err.value.needed["max_neighbors"]
     assert need > 4 and err.value.code & dj.ErrorCode.NEIGHBOR_OVERFLOW
-
-
-def test_cell_overflow_raises():
-    parts, params, cfg, walls = cluster_run(clustered(), max_neighbors=64, cell_capacity=2)
-    with pytest.raises(dj.SimulationError, match="cell_capacity=2 but"):
-        dj.run(parts, params, cfg, 100, walls=walls, max_overlap=10.0)
 
 
 def settle_obs(state, params):
@@ -96,7 +107,7 @@ def test_growth_gives_the_same_result_as_ample_capacity():
         d = np.linalg.norm(pos[:i] - pos[i], axis=1)
         keep[i] = np.all(d[keep[:i]] > 0.8e-3)
     parts = dj.make_discs(pos[keep], 0.4e-3)
-    parts, params, cfg, walls = cluster_run(parts, rebuild_every=4, max_neighbors=2, cell_capacity=32)
+    parts, params, cfg, walls = cluster_run(parts, rebuild_every=4, max_neighbors=2)
     grown = dj.run(parts, params, cfg, 3000, walls=walls, observe=settle_obs, record_every=100, grow=True, chunk_steps=400)
     assert grown.config.max_neighbors > 2
     # Equal to round-off only: slot arrays of another width sum the same forces in another

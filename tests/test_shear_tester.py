@@ -39,13 +39,20 @@ def test_frictionless_sample_needs_no_shear_force_and_carries_the_load(prepared)
     nu = np.asarray(st.effective_friction(SMALL, jnp.asarray(rec["shear"]), jnp.asarray(rec["normal"])))
     assert np.all(np.abs(nu) < 0.02), nu
     # no friction on the side walls: the plate carries what the lid pushes plus the weight,
-    # and the lid, nearly at rest, passes on the applied load
+    # and the lid passes on the applied load less its damping and inertia (it still descends
+    # while the frictionless sample compacts): m s'' = load - c s' - F along its axis (down)
     states, _ = prepared
     weight = 9.81 * np.asarray(states.particles.mass).sum(1)
     plate_n = -_stage_means(rec["plate"][..., 1])
     lid_n = _stage_means(rec["normal"])
     np.testing.assert_allclose(plate_n, lid_n + weight[:, None], rtol=0.01)
-    np.testing.assert_allclose(lid_n, np.broadcast_to(SMALL.loads, lid_n.shape), rtol=0.15)  # the lid still settles
+    dt_rec = SMALL.record_every * SMALL.dt
+    v = np.gradient(-rec["lid_y"], dt_rec, axis=-1)
+    a = np.gradient(v, dt_rec, axis=-1)
+    servo_c = float(st._geometry(SMALL)[1].servo_c[1])
+    balance = np.asarray(SMALL.loads) - servo_c * _stage_means(v) - SMALL.lid_mass * _stage_means(a)
+    np.testing.assert_allclose(lid_n, balance, rtol=0.01)
+    np.testing.assert_allclose(lid_n, np.broadcast_to(SMALL.loads, lid_n.shape), rtol=0.25)
 
 
 def test_shear_force_is_balanced_by_plate_friction(prepared):
@@ -115,3 +122,4 @@ def test_bad_tester_settings_name_the_field(field, value):
 def test_unsettled_preparation_is_an_error():
     with pytest.raises(ValueError, match="increase prep_time"):
         st.prepare(dataclasses.replace(SMALL, prep_time=5e-4), jax.random.key(0))
+

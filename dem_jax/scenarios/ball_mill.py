@@ -166,8 +166,7 @@ def bed_fill(mill: BallMill, particles) -> float:
 
 def config(mill: BallMill, particles) -> SimConfig:
     lo, hi = _box(mill)
-    return make_config(particles, mill.dt, lo, hi, walls=shell(mill), skin=0.4 * mill.d_min, max_neighbors=16,
-                       cell_capacity=16)
+    return make_config(particles, mill.dt, lo, hi, walls=shell(mill), skin=0.4 * mill.d_min, max_neighbors=16)
 
 
 def mill_bodies(mill: BallMill, speed: float, dtype=None):

@@ -258,7 +258,7 @@ def config_for(cutter: Cutter, particles: Particles, walls) -> SimConfig:
     lo, hi = cutter.domain
     skin = cutter.skin
     cfg = make_config(particles, cutter.dt, lo, hi, skin=skin, walls=walls, rebuild="fixed",
-                      rebuild_every=cutter.rebuild_every, max_neighbors=8, cell_capacity=8,
+                      rebuild_every=cutter.rebuild_every, max_neighbors=8,
                       max_wall_contacts=max(256, particles.n), outflow_y=cutter.floor_y - 0.05)
     return cfg.replace(cell_size=cutter.top_size + skin)  # any particle set of these sizes
 
@@ -370,7 +370,7 @@ def run_members(cutter: Cutter, streams, params=None, devices=None, progress: bo
         cfg = adapted_config(cfg, worst(state.diag))
         if progress:
             print(f"  cutter {cutter.design}: {capacity!r}; again with max_neighbors={cfg.max_neighbors}, "
-                  f"cell_capacity={cfg.cell_capacity}, max_wall_contacts={cfg.max_wall_contacts}", flush=True)
+                  f"max_wall_contacts={cfg.max_wall_contacts}", flush=True)
     rec = {k: np.concatenate([r[k] for r in records], axis=1) for k in records[0]}
     scores = np.array(jax.vmap(lambda s, p: score(cutter, s, p))(state, stack_members(streams)), np.float64)
     failed = {}

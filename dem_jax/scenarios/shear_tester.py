@@ -293,7 +293,7 @@ def _config(tester: ShearTester, particles, walls, lo, hi, rebuild: str) -> SimC
     wall_pairs = int(2 * (2 * tester.width + 2 * tester.fill_height) / tester.d_min) + 64
     config = make_config(
         particles, tester.dt, lo, hi, skin=skin, rebuild=rebuild, rebuild_every=tester.rebuild_every,
-        max_neighbors=8, cell_capacity=8, max_wall_contacts=wall_pairs, contact_model=contact_model(tester),
+        max_neighbors=8, max_wall_contacts=wall_pairs, contact_model=contact_model(tester),
     )
     bound = float(superellipse.bounding_radius(1.0, tester.aspect, tester.sharpness))
     return config.replace(cell_size=tester.d_max * bound + skin)

@@ -145,7 +145,7 @@ def prepare(tumbler: Tumbler, key, progress: bool = False):
     bed = generate.settle(loose, walls, tumbler_params(tumbler), lo, hi, dt=tumbler.dt, max_steps=tumbler.settle_steps,
                           check_every=5_000, progress=progress, bodies=make_bodies([[0.0, 0.0]]))
     bed = bed.replace(material=jnp.where(bed.pos[:, 0] < 0, 1, 0).astype(jnp.int32))
-    cfg = make_config(bed, tumbler.dt, lo, hi, walls=walls, max_neighbors=8, cell_capacity=8)
+    cfg = make_config(bed, tumbler.dt, lo, hi, walls=walls, max_neighbors=8)
     return bed, cfg
 
 
