@@ -2,9 +2,15 @@
 
 LAMMPS (Debian package ``lammps``: ``apt-get install lammps``) runs 2-D
 ``pair_style gran/hooke/history`` with ``fix enforce2d``, ``fix wall/gran`` box walls and
-gravity on ONE core (serial ``lmp``); dem-jax runs the same settled packing (same N, radii,
-positions, density, kn, kt, mu, rebuild interval, skin) in float32 on this machine's cores.
-Both print particle-steps per second; the ratio is ours / LAMMPS.
+gravity; dem-jax runs the same settled packing (same N, radii, positions, density, kn, kt, mu,
+rebuild interval, skin) in float32. Two comparisons, each side by side:
+
+- per core: both pinned to core 0 (``taskset -c 0``; LAMMPS one rank, dem-jax one process);
+- per machine: LAMMPS with one MPI rank per core (``mpirun -np C``), dem-jax one process on
+  all C cores (a single system; XLA:CPU's threads).
+
+Each dem-jax figure is ``benchmarks/throughput.py`` in a subprocess. Prints particle-steps
+per second and the ratio ours / LAMMPS.
 
     python benchmarks/peer_lammps.py --n 4000 16000 --rebuild-every 10 100 [--json]
 
@@ -16,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import re
 import shutil
@@ -26,7 +33,6 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-import throughput  # noqa: E402
 from packing import KN, settled_packing  # noqa: E402
 
 import dem_jax as dj  # noqa: E402
@@ -75,18 +81,35 @@ run {steps}
     (tmp / "in.bench").write_text(script)
 
 
-def run_lammps(n, rebuild_every, steps, lmp="lmp"):
+CORES = len(os.sched_getaffinity(0))
+
+
+def run_lammps(n, rebuild_every, steps, lmp="lmp", ranks=1):
+    """LAMMPS on one pinned core (ranks=1) or with ``ranks`` MPI ranks, one per core."""
     with tempfile.TemporaryDirectory() as d:
         tmp = pathlib.Path(d)
         write_lammps(tmp, n, rebuild_every, steps)
-        out = subprocess.run([lmp, "-in", "in.bench", "-log", "none"], cwd=tmp, capture_output=True, text=True, timeout=3600,
-                             env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+        cmd = [lmp, "-in", "in.bench", "-log", "none"]
+        if ranks == 1:
+            cmd = ["taskset", "-c", "0", *cmd]
+        else:
+            cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks), "--bind-to", "core", *cmd]
+        out = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=3600,
+                             env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "HOME": str(tmp)})
         if out.returncode:
             raise RuntimeError(f"LAMMPS failed:\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
         loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", out.stdout)
         seconds, procs, nsteps, atoms = loops[-1]
         return {"seconds": float(seconds), "procs": int(procs), "steps": int(nsteps), "atoms": int(atoms),
                 "particle_steps_per_s": int(atoms) * int(nsteps) / float(seconds)}
+
+
+def run_ours(n, rebuild_every, steps, pinned: bool) -> float:
+    """dem-jax particle-steps per second (float32) in a subprocess, pinned to core 0 or not."""
+    cmd = [sys.executable, str(pathlib.Path(__file__).parent / "throughput.py"), "--n", str(n), "--rebuild-every",
+           str(rebuild_every), "--dtype", "float32", "--particle-steps", str(n * steps), "--json"]
+    out = subprocess.run((["taskset", "-c", "0"] if pinned else []) + cmd, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["rows"][0]["particle_steps_per_s"]
 
 
 def main(argv=None):
@@ -100,16 +123,21 @@ def main(argv=None):
     if not shutil.which(args.lmp):
         sys.exit("LAMMPS not found: install Debian's package with `apt-get install lammps` (binary `lmp`)")
     rows = []
-    print(f"{'N':>7} {'n_s':>4} {'LAMMPS M/s':>11} {'dem-jax f32 M/s':>16} {'ratio':>6}")
+    print(f"{'N':>7} {'n_s':>4} {'LAMMPS 1 core':>13} {'ours 1 core':>11} {'per core':>8} "
+          f"{f'LAMMPS {CORES} ranks':>15} {f'ours {CORES} cores':>13} {'per machine':>11}   (M particle-steps/s)")
     for n in args.n:
         steps = int(max(500, args.particle_steps // n))
         for ns in args.rebuild_every:
             steps_ns = steps // ns * ns
-            peer = run_lammps(n, ns, steps_ns, args.lmp)
-            ours = throughput.bench(n, np.float32, ns, steps_ns)
-            ratio = ours["particle_steps_per_s"] / peer["particle_steps_per_s"]
-            rows.append({"n": n, "rebuild_every": ns, "lammps": peer, "dem_jax": ours, "ratio": ratio})
-            print(f"{n:>7} {ns:>4} {peer['particle_steps_per_s'] / 1e6:>11.2f} {ours['particle_steps_per_s'] / 1e6:>16.2f} {ratio:>6.2f}", flush=True)
+            row = {"n": n, "rebuild_every": ns, "steps": steps_ns, "cores": CORES}
+            for mode, ranks, pinned in (("per_core", 1, True), ("per_machine", CORES, False)):
+                peer = run_lammps(n, ns, steps_ns, args.lmp, ranks)["particle_steps_per_s"]
+                ours = run_ours(n, ns, steps_ns, pinned)
+                row[mode] = {"lammps": peer, "dem_jax": ours, "ratio": ours / peer}
+            rows.append(row)
+            a, b = row["per_core"], row["per_machine"]
+            print(f"{n:>7} {ns:>4} {a['lammps'] / 1e6:>13.2f} {a['dem_jax'] / 1e6:>11.2f} {a['ratio']:>8.2f} "
+                  f"{b['lammps'] / 1e6:>15.2f} {b['dem_jax'] / 1e6:>13.2f} {b['ratio']:>11.2f}", flush=True)
     if args.json:
         print(json.dumps({"benchmark": "peer_lammps", "rows": rows}))
 

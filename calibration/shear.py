@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dem_jax.compile_options import jit_forward
-from dem_jax.ensemble import stack_members
+from dem_jax.ensemble import dividing_devices, member_sharding, stack_members
 from dem_jax.errors import adapted_config, merged_flags, raise_failed, worst
 from dem_jax.scenarios import shear_tester as st
 from dem_jax.simulate import resize
@@ -60,9 +60,14 @@ class ShearModel:
     def _setup(self):
         self.n_calls = 0  # simulator runs (one per member per evaluation)
         self.adaptations = getattr(self, "adaptations", [])  # config changes made after failed runs
+        # the members sharded over the devices that divide them (use_cpu_cores: one per core)
+        sharding = member_sharding(self.n_members, dividing_devices(self.n_members))
+        if sharding is not None:
+            self.states = jax.device_put(self.states, sharding)
         self._predict = jit_forward(self._members)
         # forward mode batched over the members: the options help it too (1.1-1.3x, benchmarks/calibration_cost.py)
-        self._jacobian = jit_forward(jax.jacfwd(lambda u: _value_and_aux(self._members(u)), has_aux=True))
+        self._jacobian = jit_forward(jax.jacfwd(lambda states, u: _value_and_aux(self._members(states, u)), argnums=1,
+                                                has_aux=True))
 
     def with_space(self, space: ParameterSpace, fixed: Optional[Mapping[str, float]] = None) -> "ShearModel":
         """The same samples (no new preparation) with other fitted parameters."""
@@ -96,14 +101,15 @@ class ShearModel:
         return st.tester_params(self.tester, mu=v["mu"], mu_wall=v.get("mu_wall"), eps=v.get("eps"),
                                 eps_wall=v.get("eps_wall"), kn=v.get("kn"), mu_r=v.get("mu_r"))
 
-    def _members(self, u):
+    def _members(self, states, u):
+        """(nu (M, L), Diagnostics (M,)) of the members ``states`` at u; pure, jittable."""
         params = self.contact_params(u)
 
         def one(state):
             final, rec = st.shear_run(self.tester, state, params, self.config, gradient_memory=self.gradient_memory)
             return st.effective_friction(self.tester, rec["shear"], rec["normal"], self.smooth), final.diag
 
-        return jax.vmap(one)(self.states)
+        return jax.vmap(one)(states)
 
     def _safer(self, diag) -> bool:
         """After a failed run: adapt the config so that the same run can succeed (a capacity
@@ -126,7 +132,7 @@ class ShearModel:
     def _call(self, which: str, u):
         """Run ``_predict`` or ``_jacobian`` at u; on a failed run adapt and retry (up to 3 times)."""
         for _ in range(4):
-            out = getattr(self, which)(jnp.asarray(u))
+            out = getattr(self, which)(self.states, jnp.asarray(u))
             diag = out[1] if which == "_predict" else out[1][1]
             self.n_calls += self.n_members
             if not merged_flags(diag.flags):
@@ -146,7 +152,8 @@ class ShearModel:
 
 
 def _resize_all(states, config):
-    """Resize each member's contact slots to ``config`` (host loop over members)."""
+    """Resize each member's contact slots to ``config`` (host loop over members, on one device)."""
+    states = jax.device_put(states, jax.devices()[0])
     n = states.step.shape[0]
     members = [resize(jax.tree_util.tree_map(lambda a: a[i], states), config) for i in range(n)]
     return stack_members(members)

@@ -81,6 +81,9 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
+    cal.add_argument("--cores", type=_positive_int,
+                     help="CPU cores to run the samples on, one JAX device each, the members sharded over them "
+                          "(default: every core this process may use; 1: one device)")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=["shear-tester"])
     exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
@@ -170,6 +173,9 @@ def _plot(args) -> int:
 def _calibrate(args) -> int:
     import dataclasses
 
+    from .ensemble import use_cpu_cores
+
+    use_cpu_cores(args.cores)  # before JAX starts
     from calibration import job
     from calibration.reference import ReferenceError
     from calibration.transforms import ParameterSpace

@@ -6,14 +6,17 @@ all share one N, and :func:`stack` gives them one set of contact capacities. The
 ``jit(vmap(rollout))`` with ``rebuild="fixed"`` (a batch-wide rebuild schedule; an adaptive
 ``lax.cond`` would turn into a rebuild every step under vmap). With several devices the member
 axis is sharded across them (``jax.sharding``: a 1-D Mesh and NamedSharding(P("members"))):
-the same program, the same numbers, M / D members per device. Multi-host: call
-``jax.distributed.initialize()`` first; ``jax.devices()`` then spans every host.
+the same program, M / D members per device. On a CPU, :func:`use_cpu_cores` (called first
+thing) makes each core a device: XLA:CPU spreads one program over cores poorly, and members
+on separate devices run side by side. Multi-host: call ``jax.distributed.initialize()``
+first; ``jax.devices()`` then spans every host.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from typing import Callable, Optional
 
 import jax
@@ -74,6 +77,29 @@ def stack(states, config: SimConfig):
         config = grown
         resized = [resize(s, config) for s in states]
     return stack_members(resized), config
+
+
+def use_cpu_cores(n: Optional[int] = None) -> int:
+    """Make each of ``n`` CPU cores (default: the cores this process may run on) a JAX CPU
+    device, so that ensembles shard their members over them. Call it before JAX runs its first
+    operation; afterwards, or where ``XLA_FLAGS`` already sets the host device count, it
+    changes nothing. Returns the number of CPU devices in effect (or that will be)."""
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return len(jax.devices("cpu"))
+    n = int(n or len(os.sched_getaffinity(0)))
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except RuntimeError:  # the backends have started: too late to change
+        return len(jax.devices("cpu"))
+    return n
+
+
+def dividing_devices(n_members: int, devices=None) -> list:
+    """The first d of ``devices`` (default all) with d the largest count that divides
+    ``n_members``: the devices an ensemble of that size can be sharded over evenly."""
+    devices = list(jax.devices() if devices is None else devices)
+    d = max(k for k in range(1, len(devices) + 1) if n_members % k == 0)
+    return devices[:d]
 
 
 def member_sharding(n_members: int, devices=None):

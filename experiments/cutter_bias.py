@@ -30,6 +30,7 @@ import numpy as np
 
 import dem_jax as dj
 from dem_jax import plot, stats
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json, write_text
 from dem_jax.scenarios import cutter as ct
 
@@ -106,6 +107,7 @@ def main():
     ap.add_argument("--out", default="results/cutter")
     ap.add_argument("--replot", action="store_true")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.replot:

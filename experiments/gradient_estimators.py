@@ -25,6 +25,7 @@ import numpy as np
 
 from calibration import estimators as est
 from calibration.transforms import ParameterSpace
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st
 
@@ -59,6 +60,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="the job's --quick tester (a smoke run, not a study)")
     ap.add_argument("--out", default="results/gradient_estimators.json")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     if args.reference_members < args.members:
         ap.error("--reference-members must be >= --members")
     tester = st.ShearTester(aspect=args.shape[0], sharpness=args.shape[1])

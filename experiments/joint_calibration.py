@@ -32,6 +32,7 @@ from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from calibration.vibrated_bed import VibratedBedModel
 from dem_jax import plot
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import vibrated_bed as vb
 
@@ -57,6 +58,7 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="results/joint")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     members, iterations = (3, 3) if args.quick else (args.members, args.iterations)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

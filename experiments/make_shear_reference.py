@@ -23,6 +23,7 @@ import numpy as np
 from calibration.reference import SYNTHETIC_REFERENCE, ReferenceData, save_reference
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.scenarios import shear_tester as st
 
 
@@ -38,6 +39,7 @@ def main():
     ap.add_argument("--config", help="a tester settings file (dem-jax show-config shear-tester)")
     ap.add_argument("--out", default=str(SYNTHETIC_REFERENCE))
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     tester = st.read_tester(args.config) if args.config else st.ShearTester()
     if args.shape is not None:
         tester = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])

@@ -23,6 +23,7 @@ from calibration import fit as fitting
 from calibration.reference import SYNTHETIC_REFERENCE, load_reference
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st
 
@@ -36,6 +37,7 @@ def main():
     ap.add_argument("--tol", type=float, default=0.1, help="absolute loss tolerance for 'reached'")
     ap.add_argument("--out", default="results/shear_baseline.json")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     ref = load_reference(args.reference)
     tester = st.ShearTester(loads=ref.loads)
     space = ParameterSpace.of(["mu"])

@@ -21,6 +21,7 @@ import jax
 from calibration.model import members_mean
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st
 
@@ -33,6 +34,7 @@ def main():
     ap.add_argument("--memories", default="25,50,100")
     ap.add_argument("--out", default="results/shear_gradient.json")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     tester = st.ShearTester()
     space = ParameterSpace.of(["mu"])
     model = ShearModel(tester, [jax.random.key(i) for i in range(args.members)], space, fixed={"eps": tester.eps})

@@ -29,6 +29,7 @@ from calibration.model import members_mean
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import plot
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st
 
@@ -57,6 +58,7 @@ def main():
                     help="super-ellipse aspect ratio and sharpness of the particles (default 1 2: discs)")
     ap.add_argument("--out", default="results/shear_nu_scan")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     mus = sorted(args.mu)
     tester = st.ShearTester(mu_r=args.mu_r, aspect=args.shape[0], sharpness=args.shape[1])
     space = ParameterSpace.of(["mu"])

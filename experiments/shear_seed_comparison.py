@@ -22,6 +22,7 @@ from calibration.reference import SEED_REFERENCE, load_reference
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import plot
+from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
 from dem_jax.scenarios import shear_tester as st
 
@@ -32,6 +33,7 @@ def main():
     ap.add_argument("--stage-shear", type=float, default=None, help="[m] chamber travel per load state")
     ap.add_argument("--out", default="results/shear_seed_comparison")
     args = ap.parse_args()
+    use_cpu_cores()  # members side by side, one per core
     tester = st.ShearTester()
     if args.stage_shear:
         tester = dataclasses.replace(tester, stage_shear=args.stage_shear)

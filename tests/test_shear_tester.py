@@ -1,7 +1,11 @@
 """The shear tester scenario: force bookkeeping, the frictionless limit, monotonic friction,
-the averaging windows and the finite gradient memory."""
+the averaging windows, the finite gradient memory and the samples on several devices."""
 
 import dataclasses
+import pathlib
+import subprocess
+import sys
+import textwrap
 
 import jax
 import jax.numpy as jnp
@@ -123,3 +127,35 @@ def test_unsettled_preparation_is_an_error():
     with pytest.raises(ValueError, match="increase prep_time"):
         st.prepare(dataclasses.replace(SMALL, prep_time=5e-4), jax.random.key(0))
 
+
+@pytest.mark.slow
+def test_members_sharded_over_two_devices_give_one_devices_numbers():
+    # Two CPU devices: the model shards its members; nu agrees with one device's, and the
+    # retry after an overflow regroups the samples unchanged.
+    code = textwrap.dedent(f"""
+        import sys
+        from dem_jax.ensemble import use_cpu_cores
+        assert use_cpu_cores(2) == 2
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import numpy as np
+        sys.path.insert(0, {str(pathlib.Path(__file__).parent)!r})
+        from test_shear_tester import SMALL
+        from calibration.shear import ShearModel
+        from calibration.transforms import ParameterSpace
+        keys = [jax.random.key(i) for i in range(2)]
+        space = ParameterSpace.of(("mu",))
+        model = ShearModel(SMALL, keys, space)
+        assert len(model.states.particles.pos.sharding.device_set) == 2
+        u = space.to_unconstrained({{"mu": 0.5}})
+        sharded = model.predict(u).nu
+        one = jax.device_put(model.states, jax.devices()[0])
+        plain = np.asarray(model._predict(one, jax.numpy.asarray(u))[0])
+        np.testing.assert_allclose(sharded, plain, rtol=1e-9)
+        from calibration.shear import _resize_all
+        grown = _resize_all(model.states, model.config.replace(max_neighbors=model.config.max_neighbors + 4))
+        assert np.array_equal(np.asarray(grown.particles.pos), np.asarray(one.particles.pos))
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-3000:]
