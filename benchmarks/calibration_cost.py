@@ -11,6 +11,7 @@ particle-steps per second of ``predict`` and the speed-up; ``--json`` adds a JSO
 Float32, as the job runs (``--float64`` for double precision).
 
     python benchmarks/calibration_cost.py                 # fit mu (the main job), ~4 min
+    python benchmarks/calibration_cost.py --one-core      # also one device pinned to one core
     python benchmarks/calibration_cost.py --fit mu eps --devices 1 2 --repeat 2
 """
 
@@ -70,6 +71,8 @@ def main(argv=None):
     ap.add_argument("--fit", nargs="+", default=["mu"], choices=sorted(START))
     ap.add_argument("--devices", type=int, nargs="+", default=[1, len(os.sched_getaffinity(0))],
                     help="CPU device counts to compare (default: 1 and one per core)")
+    ap.add_argument("--one-core", action="store_true",
+                    help="first a baseline of one device pinned to core 0 (taskset -c 0), row '1 core'")
     ap.add_argument("--repeat", type=int, default=1, help="rounds of processes, alternating the order")
     ap.add_argument("--rounds", type=int, default=2, help="timed calls of each programme in a process")
     ap.add_argument("--float64", action="store_true")
@@ -81,20 +84,25 @@ def main(argv=None):
         return
     best = {}
     forwarded = ["--fit", *args.fit, "--rounds", str(args.rounds)] + (["--float64"] if args.float64 else [])
+    runs = {str(d): (d, []) for d in args.devices}
+    if args.one_core:
+        runs = {"1 core": (1, ["taskset", "-c", "0"]), **runs}
     for r in range(args.repeat):
-        for d in (args.devices if r % 2 == 0 else args.devices[::-1]):
-            out = subprocess.run([sys.executable, __file__, "--one", str(d), *forwarded], capture_output=True, text=True)
+        for label in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
+            d, pin = runs[label]
+            out = subprocess.run([*pin, sys.executable, __file__, "--one", str(d), *forwarded], capture_output=True, text=True)
             if out.returncode:
-                raise SystemExit(f"devices={d}: {out.stderr[-2000:]}")
+                raise SystemExit(f"{label}: {out.stderr[-2000:]}")
             row = json.loads(out.stdout.strip().splitlines()[-1])
-            old = best.get(d)
-            best[d] = row if old is None else {k: min(v, old[k]) if k.endswith(" s") else v for k, v in row.items()}
-    base = best[args.devices[0]]
+            row["label"] = label
+            old = best.get(label)
+            best[label] = row if old is None else {k: min(v, old[k]) if k.endswith(" s") else v for k, v in row.items()}
+    base = best[next(iter(runs))]
     print(f"6 members of the default tester, fit {args.fit}, {'float64' if args.float64 else 'float32'}; "
           f"{len(os.sched_getaffinity(0))} cores")
     print(f"{'devices':>7} {'prepare s':>9} {'predict s':>10} {'M p-steps/s':>12} {'jacobian s':>11} {'speed-up':>9}")
-    for d, row in best.items():
-        print(f"{d:>7} {row['prepare s']:>9.1f} {row['predict s']:>10.2f} {row['work'] / row['predict s'] / 1e6:>12.2f} "
+    for label, row in best.items():
+        print(f"{label:>7} {row['prepare s']:>9.1f} {row['predict s']:>10.2f} {row['work'] / row['predict s'] / 1e6:>12.2f} "
               f"{row['jacobian s']:>11.2f} {base['predict s'] / row['predict s']:>5.2f} / {base['jacobian s'] / row['jacobian s']:.2f}")
     if args.json:
         print(json.dumps({"benchmark": "calibration_cost", "fit": args.fit, "float64": args.float64, "rows": list(best.values())}))

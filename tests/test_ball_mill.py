@@ -31,6 +31,7 @@ def test_charge_fills_the_mill_as_asked():
     assert np.all(r < SMALL.radius * (1 + 0.01))
 
 
+@pytest.mark.slow
 def test_power_draw_is_torque_times_spin_and_positive():
     bed, _ = charge()
     out = bm.power_draw(SMALL, bed, 0.8)

@@ -57,7 +57,8 @@ def ke_obs(state, params):
     return dj.measure.kinetic_energy(state)
 
 
-@pytest.mark.parametrize("vibrate", [pytest.param(True, marks=pytest.mark.slow), False])
+@pytest.mark.slow
+@pytest.mark.parametrize("vibrate", [True, False])
 def test_vibrating_base_gains_energy_or_settles(vibrate):
     parts, params = bed()
     side = dj.make_walls([[W, 0.0], [0.0, H]], [[W, H], [0.0, 0.0]])

@@ -92,6 +92,7 @@ def test_negative_rolling_friction_is_refused():
         _ = floor_run(-0.1, n=10)
 
 
+@pytest.mark.slow
 def test_derivative_with_respect_to_mu_r_matches_central_differences():
     _, _, _, res = floor_run(0.05, v0=0.05, n=20)
     state, cfg = res.state, res.config

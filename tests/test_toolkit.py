@@ -133,6 +133,7 @@ def _shifted_body_state(angle, ref):
     return dj.init_state(parts, floor, params, cfg, bodies), params, cfg
 
 
+@pytest.mark.slow
 def test_collision_intensity_puts_each_contact_loss_at_its_contact_point():
     state, params, cfg = _shifted_body_state(0.0, (0.0, 0.0))
     lo, hi, b = (-0.012, -0.002), (0.008, 0.008), 0.002

@@ -108,7 +108,8 @@ FAST_WRITER = (WRITER.replace("time.sleep(0.5)", "pass").replace("chunk_steps=10
                .replace("    w.append(state)\n", "    print('begin', w.frames, flush=True)\n    w.append(state)\n"))
 
 
-@pytest.mark.parametrize("delay", [0.0, pytest.param(0.0029, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.0, 0.0029])
 def test_writer_killed_during_a_write_leaves_every_completed_frame(tmp_path, delay):
     """The writer does little but write (a frame every 10 steps), and is killed as it
     starts writing frame 20 (delay 0) or a few milliseconds into it."""
