@@ -258,9 +258,10 @@ def sheared_load(theta, n_steps):
     return jnp.mean(rec)
 
 
-# Below the spacing of contact events; the shape's steps are smaller still: the load's second
-# derivative in A and n is large where lever arms sit near a face centre.
-FD_STEP = np.array([1e-5, 1e-5, 1e-5, 3e-8, 3e-8])
+# Below the spacing of contact events (a stick-slip switch lay within 1e-5 of mu in one settled
+# realisation); the shape's steps are smaller still: the load's second derivative in A and n
+# is large where lever arms sit near a face centre.
+FD_STEP = np.array([3e-6, 3e-6, 3e-6, 3e-8, 3e-8])
 
 
 @pytest.mark.slow
