@@ -24,7 +24,7 @@ from . import (
     stats,
     trajectory,
 )
-from .bodies import Bodies, make_bodies, no_bodies
+from .bodies import Bodies, Cables, make_bodies, make_cables, no_bodies
 from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .particles import Particles, make_discs, make_superellipses
@@ -44,7 +44,7 @@ from .timestep import shortest_collision_time, stable_timestep
 from .validate import validate_all
 
 __all__ = [
-    "bodies", "checkpoint", "compile_options", "contact", "ensemble", "fits", "forces", "generate", "geometry", "measure", "particles", "shapes", "stats", "trajectory", "Bodies", "make_bodies", "no_bodies", "join_walls",
+    "bodies", "checkpoint", "compile_options", "contact", "ensemble", "fits", "forces", "generate", "geometry", "measure", "particles", "shapes", "stats", "trajectory", "Bodies", "Cables", "make_bodies", "make_cables", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_superellipses", "make_params", "make_walls", "no_walls",

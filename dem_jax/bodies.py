@@ -12,6 +12,8 @@ Each body b has a reference point and an angle. Its pose at time t:
 cylinder of a centrifugal mill on its arm, seed section 5; with omega = 0 the cylinder keeps
 its orientation, with omega = -W it turns against the arm)
 
+plus, for a free body, the displacement q = (q_x, q_y, q_angle) of its free degrees of freedom,
+
 where tau(t) = t, or with a start-up ramp of ``ramp_time`` T > 0 (velocity and spin rising
 linearly from 0 to v and omega over T, as a mill motor starting): tau = t^2 / (2 T) for
 t < T and t - T / 2 after;
@@ -21,6 +23,13 @@ with a prescribed velocity v, spin omega (about the reference point), vibration 
 force-controlled degree of freedom s along the unit axis u: m s'' = F_contact . u + F_load(t)
 + m g . u - k_servo (s - s_servo) - c_servo s'. F_load is piecewise constant in time (a load
 schedule, such as the shear tester's 400, 300, 200, 100 N). The axis u = 0 means no free DOF.
+
+Free bodies: any of x, y and the angle may instead be free (``free`` (B, 3)), moved by Newton's
+and Euler's laws about the reference point, which is then the body's centre of mass:
+m q_xy'' = F_contact + m g + F_cables, I q_angle'' = T_contact + T_cables (torques about ref).
+The other degrees of freedom keep their prescribed motion. Cables (:class:`Cables`) are
+tension-only spring-dashpots from a point of a body to a fixed anchor whose rest length follows
+a piecewise-linear schedule (a winch paying out or hauling in).
 
 Segments carry local end points (in the body frame) and a body index; segment -1 bodies are
 fixed. ``place`` writes the world geometry and the rigid velocity field into ``Walls``.
@@ -37,6 +46,76 @@ from .struct import pytree_dataclass
 
 
 @pytree_dataclass
+class Cables:
+    """C cables (all (C, ...) arrays; C may be 0), each from a point on a body to a fixed anchor.
+
+    body: (C,) int32, the body the cable pulls. point0: (C, 2) [m] the attachment point at t = 0
+      (world frame, like the segments; it moves rigidly with the body).
+    anchor: (C, 2) [m] the fixed end (a fairlead or a boom sheave).
+    stiffness: (C,) [N/m] and damping: (C,) [N s/m] (per metre of depth, as every 2-D force).
+    times: (C, L) [s] ascending and lengths: (C, L) [m]: the rest length, linear between the
+      knots and constant outside them (a winch schedule; one knot: a fixed length).
+    tension: (C,) [N] the last step's tension, max(0, k stretch + c stretch rate) while taut
+      (stretch = distance - rest length > 0) and 0 while slack: a cable only pulls.
+    """
+
+    body: jnp.ndarray
+    point0: jnp.ndarray
+    anchor: jnp.ndarray
+    stiffness: jnp.ndarray
+    damping: jnp.ndarray
+    times: jnp.ndarray
+    lengths: jnp.ndarray
+    tension: jnp.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.body.shape[0]
+
+
+def make_cables(body, point, anchor, stiffness, damping=0.0, lengths=None, times=None, dtype=None) -> Cables:
+    """Build Cables. body, point (C, 2), anchor (C, 2), stiffness, damping: per cable;
+    lengths (C, L) [m] with times (C, L) [s]: the rest-length schedule (default: each cable's
+    distance at t = 0, constant, so it starts taut at zero tension)."""
+    dtype = dtype or jnp.zeros(()).dtype
+    point = np.asarray(point, np.float64).reshape(-1, 2)
+    c = point.shape[0]
+    anchor = np.broadcast_to(np.asarray(anchor, np.float64), (c, 2))
+    if lengths is None:
+        lengths = np.linalg.norm(anchor - point, axis=1)[:, None]
+    lengths = np.asarray(lengths, np.float64).reshape(c, -1) if c else np.zeros((0, 1))
+    times = np.zeros_like(lengths) if times is None else np.broadcast_to(np.asarray(times, np.float64), lengths.shape)
+    if np.any(np.diff(times, axis=1) <= 0):
+        raise ValueError("Cables.times must be strictly ascending in each row (one row of schedule knots per cable)")
+    if np.any(lengths < 0):
+        raise ValueError(f"Cables.lengths must be >= 0 [m]; got a minimum of {lengths.min()}")
+    k = np.broadcast_to(np.asarray(stiffness, np.float64), (c,))
+    cd = np.broadcast_to(np.asarray(damping, np.float64), (c,))
+    if np.any(k <= 0) or np.any(cd < 0):
+        raise ValueError(f"Cables.stiffness must be > 0 and damping >= 0; got {k.tolist()}, {cd.tolist()}")
+    return Cables(
+        body=jnp.asarray(np.broadcast_to(np.asarray(body), (c,)), jnp.int32), point0=jnp.asarray(point, dtype),
+        anchor=jnp.asarray(anchor, dtype), stiffness=jnp.asarray(k, dtype), damping=jnp.asarray(cd, dtype),
+        times=jnp.asarray(times, dtype), lengths=jnp.asarray(lengths, dtype), tension=jnp.zeros((c,), dtype))
+
+
+def no_cables(dtype=None) -> Cables:
+    return make_cables(np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2)), np.ones(0), dtype=dtype)
+
+
+def winch_lengths(length0: float, times, rates):
+    """(times, lengths): the knots of a rest-length schedule that starts at ``length0`` [m]
+    and changes at ``rates[i]`` [m/s] (negative: hauling in) from ``times[i]`` to
+    ``times[i + 1]`` [s] (the last rate holds to ``times[-1]``, then the length stays)."""
+    times = np.asarray(times, np.float64)
+    rates = np.asarray(rates, np.float64)
+    if rates.shape != (times.size - 1,):
+        raise ValueError(f"winch_lengths: {times.size} times bound {times.size - 1} rates, got {rates.size}")
+    lengths = length0 + np.concatenate([[0.0], np.cumsum(rates * np.diff(times))])
+    return times, lengths
+
+
+@pytree_dataclass
 class Bodies:
     """B rigid bodies (all (B, ...) arrays; B may be 0).
 
@@ -50,7 +129,11 @@ class Bodies:
     load_times: (B, L) [s] ascending switch times; load_values: (B, L) [N] applied force along
       the axis from each switch time on (before the first: load_values[:, 0]).
     servo_k: (B,) [N/m], servo_c: (B,) [N s/m], servo_target: (B,) [m] optional servo on s.
-    s, s_dot, s_acc: (B,) [m, m/s, m/s^2] state of the free DOF.
+    s, s_dot, s_acc: (B,) [m, m/s, m/s^2] state of the force-controlled DOF.
+    free: (B, 3) 1 where x, y, angle is a free degree of freedom, else 0.
+    inertia: (B,) [kg m^2] moment of inertia about the reference point (free angle).
+    q, q_dot, q_acc: (B, 3) [m, m, rad and per s, per s^2] displacement of the free DOFs.
+    cables: the :class:`Cables` pulling on the bodies.
     ref: (B, 2) [m], angle: (B,) [rad], v_ref: (B, 2) [m/s], spin: (B,) [rad/s]: the pose,
       reference-point velocity and angular velocity at the current step (spin = omega once
       any ramp is over).
@@ -78,6 +161,12 @@ class Bodies:
     s: jnp.ndarray
     s_dot: jnp.ndarray
     s_acc: jnp.ndarray
+    free: jnp.ndarray
+    inertia: jnp.ndarray
+    q: jnp.ndarray
+    q_dot: jnp.ndarray
+    q_acc: jnp.ndarray
+    cables: Cables
     ref: jnp.ndarray
     angle: jnp.ndarray
     v_ref: jnp.ndarray
@@ -93,8 +182,14 @@ class Bodies:
 
 def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=None, axis=None, mass=None,
                 load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, ramp_time=None,
-                orbit_radius=None, orbit_omega=None, dtype=None) -> Bodies:
-    """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body)."""
+                orbit_radius=None, orbit_omega=None, free=None, inertia=None, free_vel=None, cables=None,
+                dtype=None) -> Bodies:
+    """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body).
+
+    free: (B, 3) booleans, the free degrees of freedom (x, y, angle); a free body needs
+    ``mass`` > 0 (and ``inertia`` > 0 with a free angle), its ``ref0`` is its centre of mass, and
+    no prescribed motion may act on a free coordinate. free_vel: (B, 3) [m/s, m/s, rad/s] the free
+    DOFs' velocities at t = 0. cables: :class:`Cables` (default none)."""
     dtype = dtype or jnp.zeros(()).dtype
     ref0 = np.asarray(ref0, np.float64).reshape(-1, 2)
     b = ref0.shape[0]
@@ -117,6 +212,13 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     if np.any((norm > 0) & (mass_np <= 0)):
         raise ValueError("Bodies.mass must be > 0 for a body with a force-controlled axis")
     m = jnp.asarray(mass_np, dtype)
+    fr = np.zeros((b, 3)) if free is None else np.broadcast_to(np.asarray(free, bool), (b, 3)).astype(np.float64)
+    inertia_np = z1 if inertia is None else np.broadcast_to(np.asarray(inertia, np.float64), (b,))
+    _check_free(fr, mass_np, inertia_np, norm, vel, omega, vib_amp, orbit_radius, b)
+    fv = np.zeros((b, 3)) if free_vel is None else np.broadcast_to(np.asarray(free_vel, np.float64), (b, 3)) * fr
+    cables = no_cables(dtype) if cables is None else cables
+    if cables.n and (int(np.min(cables.body)) < 0 or int(np.max(cables.body)) >= b):
+        raise ValueError(f"Cables.body must be in [0, {b}) (the number of Bodies); got {np.asarray(cables.body).tolist()}")
     return Bodies(
         ref0=jnp.asarray(ref0, dtype), angle0=arr(angle0, z1), vel=arr(vel, z2), omega=arr(omega, z1),
         vib_amp=arr(vib_amp, z2), vib_freq=arr(vib_freq, z1), ramp_time=arr(ramp_time, z1),
@@ -124,9 +226,34 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
         load_times=jnp.asarray(lt, dtype), load_values=jnp.asarray(lv, dtype),
         servo_k=arr(servo_k, z1), servo_c=arr(servo_c, z1), servo_target=arr(servo_target, z1),
         s=jnp.zeros((b,), dtype), s_dot=jnp.zeros((b,), dtype), s_acc=jnp.zeros((b,), dtype),
+        free=jnp.asarray(fr, dtype), inertia=jnp.asarray(inertia_np, dtype), q=jnp.zeros((b, 3), dtype),
+        q_dot=jnp.asarray(fv, dtype), q_acc=jnp.zeros((b, 3), dtype), cables=cables,
         ref=jnp.asarray(ref0, dtype), angle=arr(angle0, z1), v_ref=arr(vel, z2), spin=arr(omega, z1),
         force=jnp.zeros((b, 2), dtype), torque=jnp.zeros((b,), dtype), power=jnp.zeros((b,), dtype),
     )
+
+
+def _check_free(free, mass, inertia, axis_norm, vel, omega, vib_amp, orbit_radius, b) -> None:
+    """Free DOFs need a mass (and an inertia), and no prescribed motion or axis may act on them."""
+    def coords(v, shape):
+        return np.zeros(shape) if v is None else np.broadcast_to(np.asarray(v, np.float64), shape)
+
+    moving_x = (coords(vel, (b, 2)) != 0) | (coords(vib_amp, (b, 2)) != 0) | (coords(orbit_radius, (b,)) != 0)[:, None]
+    for i in range(b):
+        if not free[i].any():
+            continue
+        if mass[i] <= 0:
+            raise ValueError(f"Bodies.mass: free body {i} needs a mass > 0 [kg per m depth]; got {mass[i]}")
+        if free[i, 2] and inertia[i] <= 0:
+            raise ValueError(f"Bodies.inertia: body {i} has a free angle and needs an inertia > 0 [kg m^2]; got {inertia[i]}")
+        if axis_norm[i] > 0 and free[i, :2].any():
+            raise ValueError(f"Bodies: body {i} has both a force-controlled axis and a free translation; keep one")
+        pinned = [n for n, f, m in zip("xy", free[i, :2], moving_x[i]) if f and m]
+        if free[i, 2] and coords(omega, (b,))[i] != 0:
+            pinned.append("angle")
+        if pinned:
+            raise ValueError(f"Bodies: body {i} has a prescribed motion (vel, vib_amp, orbit or omega) on its free "
+                             f"coordinate(s) {pinned}; give a free coordinate's start velocity in free_vel instead")
 
 
 def no_bodies(dtype=None) -> Bodies:
@@ -148,9 +275,50 @@ def prescribed_pose(bodies: Bodies, t):
 def pose_and_velocity(bodies: Bodies, t):
     """Full pose and rigid velocity at t: (ref, angle, v_ref (B, 2), omega (B,))."""
     (ref, angle), (v_ref, w) = jax.jvp(lambda tt: prescribed_pose(bodies, tt), (t,), (jnp.ones_like(t),))
-    ref = ref + bodies.s[:, None] * bodies.axis
-    v_ref = v_ref + bodies.s_dot[:, None] * bodies.axis
-    return ref, angle, v_ref, w
+    ref = ref + bodies.s[:, None] * bodies.axis + bodies.q[:, :2]
+    v_ref = v_ref + bodies.s_dot[:, None] * bodies.axis + bodies.q_dot[:, :2]
+    return ref, angle + bodies.q[:, 2], v_ref, w + bodies.q_dot[:, 2]
+
+
+def predict(bodies: Bodies, dt):
+    """Advance the force-controlled and free DOFs by a Verlet position step (the accelerations
+    of the last step) and predict their velocities: (bodies with s, q moved, (s_dot, q_dot)
+    predicted). The velocities in ``bodies`` stay those of the last step for the corrector."""
+    b = bodies
+    pred = (b.s_dot + dt * b.s_acc, b.q_dot + dt * b.q_acc)
+    b = b.replace(s=b.s + dt * b.s_dot + 0.5 * dt * dt * b.s_acc, q=b.q + dt * b.q_dot + 0.5 * dt * dt * b.q_acc)
+    return b, pred
+
+
+def rest_length(cables: Cables, t):
+    """((C,) rest lengths [m], (C,) their rates [m/s]) of the cables' schedules at time t."""
+    def lengths_at(tt):
+        return jax.vmap(lambda times, lengths: jnp.interp(tt, times, lengths))(cables.times, cables.lengths)
+
+    return jax.jvp(lengths_at, (t,), (jnp.ones_like(t),))
+
+
+def cable_loads(bodies: Bodies, t):
+    """(force (B, 2) [N], torque (B,) [N m] about each reference point, tension (C,) [N]) of
+    the cables at time t, from the bodies' current pose and rigid velocity."""
+    c = bodies.cables
+    dtype = bodies.ref.dtype
+    if c.n == 0:
+        return jnp.zeros((bodies.n, 2), dtype), jnp.zeros((bodies.n,), dtype), jnp.zeros((0,), dtype)
+    bi = c.body
+    arm = rotate((bodies.angle - bodies.angle0)[bi], c.point0 - bodies.ref0[bi])
+    span = c.anchor - (bodies.ref[bi] + arm)
+    v_point = bodies.v_ref[bi] + bodies.spin[bi][:, None] * jnp.stack([-arm[:, 1], arm[:, 0]], axis=1)
+    dist = jnp.linalg.norm(span, axis=1)
+    unit = span / jnp.where(dist > 0, dist, 1.0)[:, None]
+    length, length_rate = rest_length(c, t)
+    stretch = dist - length
+    stretch_rate = -jnp.sum(unit * v_point, axis=1) - length_rate
+    tension = jnp.where(stretch > 0, jnp.maximum(c.stiffness * stretch + c.damping * stretch_rate, 0.0), 0.0)
+    pull = tension[:, None] * unit
+    force = jax.ops.segment_sum(pull, bi, bodies.n)
+    torque = jax.ops.segment_sum(arm[:, 0] * pull[:, 1] - arm[:, 1] * pull[:, 0], bi, bodies.n)
+    return force, torque, tension
 
 
 def applied_load(bodies: Bodies, t):
@@ -164,16 +332,17 @@ def rotate(angle, v):
     return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
 
-def place(walls, bodies: Bodies, t, s_dot=None):
+def place(walls, bodies: Bodies, t, velocities=None):
     """Move the bodies to time t and place their segments.
 
     Returns (walls with the geometry and rigid velocity field of every moving segment,
-    bodies with ref, angle, v_ref updated). s_dot: (B,) optional velocity of the free DOF for
-    the velocity field (the integrator passes its predicted value).
+    bodies with ref, angle, v_ref, spin updated). velocities: optional (s_dot (B,), q_dot (B, 3))
+    of the force-controlled and free DOFs for the velocity field (the integrator passes its
+    predicted values, see :func:`predict`).
     """
     if bodies.n == 0:
         return walls, bodies
-    b = bodies if s_dot is None else bodies.replace(s_dot=s_dot)
+    b = bodies if velocities is None else bodies.replace(s_dot=velocities[0], q_dot=velocities[1])
     ref, angle, v_ref, w = pose_and_velocity(b, t)
     bodies = bodies.replace(ref=ref, angle=angle, v_ref=v_ref, spin=w)
     if walls.n == 0:

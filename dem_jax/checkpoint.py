@@ -20,15 +20,15 @@ import json
 import jax.numpy as jnp
 import numpy as np
 
-from .bodies import Bodies
+from .bodies import Bodies, Cables, no_cables
 from .contact import get_model, model_names
 from .errors import Diagnostics
 from .io import atomic_path
 from .particles import Particles
 from .state import Contacts, SimConfig, SimState, Walls
 
-FORMAT, VERSION = "dem-jax checkpoint", 2  # 2: particles carry their shape (semi_axes, sharpness, shape)
-CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Diagnostics)}
+FORMAT, VERSION = "dem-jax checkpoint", 3  # 2: particles carry their shape; 3: bodies free DOFs and cables
+CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Cables, Diagnostics)}
 
 
 def _classes() -> dict:
@@ -62,6 +62,10 @@ def _read(group):
     if cls is Particles and "semi_axes" not in group:  # a version-1 file: discs
         r = jnp.asarray(group["radius"][()])
         kw = dict(semi_axes=jnp.stack([r, r], axis=1), sharpness=jnp.full_like(r, 2.0))
+    if cls is Bodies and "cables" not in group:  # a version-2 file: no free DOFs, no cables
+        m = jnp.asarray(group["mass"][()])
+        z = jnp.zeros((m.shape[0], 3), m.dtype)
+        kw = dict(free=z, inertia=jnp.zeros_like(m), q=z, q_dot=z, q_acc=z, cables=no_cables(m.dtype))
     for f in dataclasses.fields(cls):
         if f.metadata.get("static"):
             if f.name in group.attrs:

@@ -24,6 +24,7 @@ class ErrorCode(enum.IntFlag):
     NAN = 16  # a position, velocity or spin became NaN or inf
     ESCAPED = 32  # an active particle left the domain box
     NARROW_PHASE = 64  # a super-ellipse contact's normal search missed its tolerance
+    BODY_ESCAPED = 128  # a free body's reference point (its centre of mass) left the domain box
 
 
 CAPACITY_FIELDS = {
@@ -119,6 +120,12 @@ def describe(diag, config, step_range=None) -> tuple[str, dict]:
             "NARROW_PHASE: the contact normal of a touching super-ellipse pair did not converge in "
             "dem_jax.particles.superellipse.NEWTON_STEPS steps (a contact force would be off); "
             "raise NEWTON_STEPS or START_DIRECTIONS, or lower dt (deep overlaps)."
+        )
+    if flags & ErrorCode.BODY_ESCAPED:
+        lines.append(
+            f"BODY_ESCAPED: a free body's centre of mass left the domain box lo={config.domain_lo}, "
+            f"hi={config.domain_hi}: it was launched, buried or dropped; check its cables (rigging, "
+            "stiffness, winch schedule), its mass and inertia, or enlarge the domain."
         )
     return "simulation error" + where + ":\n  " + "\n  ".join(lines), needed
 

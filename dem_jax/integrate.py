@@ -38,13 +38,17 @@ def wrap_positions(pos, config: SimConfig):
     return pos.at[:, 0].set(x0 + jnp.mod(pos[:, 0] - x0, config.period_x))
 
 
-def update_bodies(b, walls, wall_force, wall_moment, params, t, s_dot_pred, dt):
-    """Loads on each body, and the corrector of its force-controlled DOF (m s'' = F . u + ...).
+def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
+    """Loads on each body, and the corrector of its force-controlled DOF (m s'' = F . u + ...)
+    and of its free DOFs (m q'' = F + m g + F_cables, I q_angle'' = T + T_cables).
 
-    ``b`` holds the predicted s and, in s_dot/s_acc, the values of the previous step.
+    ``b`` holds the moved s, q (:func:`dem_jax.bodies.predict`) and, in s_dot/s_acc and
+    q_dot/q_acc, the values of the previous step; ``predicted`` = (s_dot, q_dot) predicted.
     """
+    s_dot_pred, q_dot_pred = predicted
     force, torque = bodies_mod.body_loads(walls, b, wall_force, wall_moment)
-    free = jnp.any(b.axis != 0, axis=1)
+    cable_force, cable_torque, tension = bodies_mod.cable_loads(b, t)
+    on_axis = jnp.any(b.axis != 0, axis=1)
     f_axis = (
         jnp.sum(force * b.axis, axis=1)
         + bodies_mod.applied_load(b, t)
@@ -52,11 +56,20 @@ def update_bodies(b, walls, wall_force, wall_moment, params, t, s_dot_pred, dt):
         - b.servo_k * (b.s - b.servo_target)
         - b.servo_c * s_dot_pred
     )
-    s_acc = jnp.where(free, f_axis / jnp.where(free, b.mass, 1.0), 0.0)
+    s_acc = jnp.where(on_axis, f_axis / jnp.where(on_axis, b.mass, 1.0), 0.0)
     s_dot = b.s_dot + 0.5 * dt * (b.s_acc + s_acc)
-    v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis
-    power = -(jnp.sum(force * v_ref, axis=1) + torque * b.spin)  # delivered to the particles
-    return b.replace(s_dot=s_dot, s_acc=s_acc, v_ref=v_ref, force=force, torque=torque, power=power)
+    free = b.free > 0
+    load = jnp.concatenate([force + cable_force + b.mass[:, None] * params.gravity,
+                            (torque + cable_torque)[:, None]], axis=1)
+    inertia = jnp.stack([b.mass, b.mass, b.inertia], axis=1)
+    q_acc = jnp.where(free, load / jnp.where(free, inertia, 1.0), 0.0)
+    q_dot = b.q_dot + 0.5 * dt * (b.q_acc + q_acc)
+    dq = q_dot - q_dot_pred
+    v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis + dq[:, :2]
+    spin = b.spin + dq[:, 2]
+    power = -(jnp.sum(force * v_ref, axis=1) + torque * spin)  # delivered to the particles
+    return b.replace(s_dot=s_dot, s_acc=s_acc, q_dot=q_dot, q_acc=q_acc, v_ref=v_ref, spin=spin, force=force,
+                     torque=torque, power=power, cables=b.cables.replace(tension=tension))
 
 
 def step(state: SimState, params, config: SimConfig) -> SimState:
@@ -66,10 +79,9 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     act = p.active
     b, walls = state.bodies, state.walls
     t_new = (state.step + 1).astype(p.pos.dtype) * dt
-    if b.n:  # move the bodies: the free DOF by Verlet, its velocity predicted
-        s_dot_pred = b.s_dot + dt * b.s_acc
-        b = b.replace(s=b.s + dt * b.s_dot + 0.5 * dt * dt * b.s_acc)
-        walls, b = bodies_mod.place(walls, b, t_new, s_dot=s_dot_pred)
+    if b.n:  # move the bodies: the free DOFs by Verlet, their velocities predicted
+        b, predicted = bodies_mod.predict(b, dt)
+        walls, b = bodies_mod.place(walls, b, t_new, predicted)
     acc, alpha = _accelerations(state.force, state.torque, p, params.gravity)
     vel_half = p.vel + 0.5 * dt * acc
     omega_half = p.omega + 0.5 * dt * alpha
@@ -90,7 +102,7 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
         pos, vel_pred, omega_pred, p.replace(angle=angle), walls, state.contacts, params, config, dt
     )
     if b.n:
-        b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, s_dot_pred, dt)
+        b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, predicted, dt)
     acc, alpha = _accelerations(force, torque, p, params.gravity)
     vel = vel_half + 0.5 * dt * acc
     omega = omega_half + 0.5 * dt * alpha
@@ -103,11 +115,15 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     lo = jnp.asarray(config.domain_lo, pos.dtype)
     hi = jnp.asarray(config.domain_hi, pos.dtype)
     inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
+    free = jnp.any(b.free > 0, axis=1)
+    bodies_inside = jnp.all(~free[:, None] | ((b.ref >= lo) & (b.ref <= hi)))
+    finite = finite & jnp.all(jnp.isfinite(b.q) & jnp.isfinite(b.q_dot))
     flags = (
         jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
         | jnp.where(finite, 0, ErrorCode.NAN)
         | jnp.where(inside, 0, ErrorCode.ESCAPED)
         | jnp.where(missed, ErrorCode.NARROW_PHASE, 0)
+        | jnp.where(bodies_inside, 0, ErrorCode.BODY_ESCAPED)
     ).astype(jnp.int32)
     diag = state.diag.replace(
         flags=state.diag.flags | flags,

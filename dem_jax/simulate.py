@@ -51,7 +51,7 @@ def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bo
         particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0
     )
     if bodies.n:
-        bodies = update_bodies(bodies, walls, wall_force, wall_moment, params, t0, bodies.s_dot, 0.0)
+        bodies = update_bodies(bodies, walls, wall_force, wall_moment, params, t0, (bodies.s_dot, bodies.q_dot), 0.0)
     return SimState(
         particles=particles,
         contacts=contacts,
@@ -88,7 +88,7 @@ def needs_rebuild(state: SimState, config: SimConfig):
         return particles_far
     c = state.contacts
     moved = wall_displacement_bound(w, b, c.body_ref, c.body_angle)
-    ahead = wall_displacement_bound(w, b, b.ref - 2.0 * config.dt * b.v_ref, b.angle - 2.0 * config.dt * b.omega)
+    ahead = wall_displacement_bound(w, b, b.ref - 2.0 * config.dt * b.v_ref, b.angle - 2.0 * config.dt * b.spin)
     return particles_far | (moved + ahead > 0.5 * config.skin)
 
 
@@ -420,7 +420,7 @@ def run(
                     config = adapted_config(config, new_state.diag)
                     state = resize(state, config)
                     continue
-                raise_failed(new_state.diag, config, step_range=(start_step, start_step + n))
+                raise_failed(new_state.diag, config, escaped_bodies(new_state, config), (start_step, start_step + n))
             state = new_state
             if callback is not None:
                 callback(state)
@@ -439,6 +439,16 @@ def run(
         m = int(record_every or config.step_unit)
         times = config.dt * (int(state.step) - m * np.arange(n_rec)[::-1])
     return RunResult(state=state, records=out, config=config, times=times, wall_time=time.perf_counter() - t0)
+
+
+def escaped_bodies(state: SimState, config: SimConfig) -> str:
+    """Names the free bodies whose centre of mass is outside the domain ('' when none)."""
+    b = state.bodies
+    if b.n == 0:
+        return ""
+    ref = np.asarray(b.ref, np.float64)
+    out = np.any(np.asarray(b.free) > 0, axis=1) & np.any((ref < config.domain_lo) | (ref > config.domain_hi), axis=1)
+    return "; ".join(f"free body {i} at {ref[i].round(4).tolist()} left the domain" for i in np.flatnonzero(out))
 
 
 def _check_init(state, config, grow):

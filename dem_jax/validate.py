@@ -177,13 +177,41 @@ def validate_timestep(particles, params, config, allow_large_dt: bool = False) -
 def validate_bodies(bodies, walls) -> None:
     if bodies is None:
         return
-    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "orbit_radius", "orbit_omega", "load_values", "servo_k", "servo_c"):
+    for name in ("ref0", "angle0", "vel", "omega", "vib_amp", "vib_freq", "ramp_time", "orbit_radius", "orbit_omega", "load_values", "servo_k", "servo_c",
+                 "mass", "inertia", "q_dot"):
         require_finite(f"Bodies.{name}", getattr(bodies, name))
+    for name in ("point0", "anchor", "stiffness", "damping", "lengths"):
+        require_finite(f"Cables.{name}", getattr(bodies.cables, name))
     if _concrete(bodies.ramp_time) and np.any(np.asarray(bodies.ramp_time) < 0):
         raise ValueError(f"Bodies.ramp_time must be >= 0 [s]; got {np.asarray(bodies.ramp_time).tolist()}")
     body = np.asarray(walls.body)
     if body.size and (body.min() < -1 or body.max() >= bodies.n):
         raise ValueError(f"Walls.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); got {body.min()}..{body.max()}")
+    validate_cables(bodies, walls)
+
+
+def validate_cables(bodies, walls, tolerance: float = 0.05) -> None:
+    """Each cable pulls a body that exists, from a point on it: inside the bounding box of the
+    body's segments at t = 0, grown by ``tolerance`` of its diagonal (a body without segments
+    takes any point)."""
+    c = bodies.cables
+    if c.n == 0 or not _concrete(c.point0):
+        return
+    body, point = np.asarray(c.body), np.asarray(c.point0, np.float64)
+    if body.min() < 0 or body.max() >= bodies.n:
+        raise ValueError(f"Cables.body must be in [0, {bodies.n}) (the number of Bodies); got {body.tolist()}")
+    seg_body = np.asarray(walls.body)
+    ends = np.concatenate([np.asarray(walls.a0, np.float64), np.asarray(walls.b0, np.float64)])
+    for i in range(c.n):
+        mine = np.concatenate([seg_body, seg_body]) == body[i]
+        if not mine.any():
+            continue
+        lo, hi = ends[mine].min(axis=0), ends[mine].max(axis=0)
+        grow = tolerance * np.linalg.norm(hi - lo)
+        if np.any(point[i] < lo - grow) or np.any(point[i] > hi + grow):
+            raise ValueError(
+                f"Cables.point0: cable {i} is attached at {point[i].tolist()}, outside body {body[i]} (its segments span "
+                f"{lo.round(4).tolist()}..{hi.round(4).tolist()} at t = 0); attach it to a point of the body")
 
 
 def validate_wall_overlap(particles, walls, max_overlap: float = 0.05) -> None:
