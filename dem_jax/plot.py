@@ -163,17 +163,18 @@ def frame_shapes(trajectory: dict, k: int):
 
 
 def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str = "", title: str = "", cmap="viridis",
-                  shapes=None):
+                  shapes=None, ax=None):
     """Particles drawn at true size, coloured by ``color`` (N,) (a material index, a speed, a
     force...; default one colour), with wall segments ``walls`` (a Walls, or the arrays (a, b,
     bulge)). Discs by default; ``shapes`` = (semi_axes (N, 2), sharpness (N,), angle (N,))
-    draws each particle's true outline (``shapes=(p.semi_axes, p.sharpness, p.angle)``)."""
+    draws each particle's true outline (``shapes=(p.semi_axes, p.sharpness, p.angle)``).
+    ``ax``: draw into these axes (default a new figure)."""
     from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
 
     plt = _plt()
     pos, radius = np.asarray(pos, float), np.asarray(radius, float)
     keep = np.ones(len(pos), bool) if active is None else np.asarray(active, bool)
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(6, 6)) if ax is None else (ax.figure, ax)
     d = 2 * radius[keep]
     if shapes is None:
         discs = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=pos[keep], offset_transform=ax.transData,

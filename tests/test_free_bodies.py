@@ -195,3 +195,25 @@ def test_bad_free_bodies_and_cables_are_named():
     bodies = dj.make_bodies([[0.0, 0.0]], free=[[1, 1, 0]], mass=[1.0], cables=far)
     with pytest.raises(ValueError, match="cable 0 is attached at .* outside body 0"):
         dj.validate.validate_bodies(bodies, bar((0.0, 0.0)))
+
+
+def test_wire_mass_properties_of_a_square_frame():
+    """A square wire of side a: centre of mass at its centre, I = m a^2 / 3 (four rods)."""
+    from dem_jax.scenarios.dragline import wire_mass_properties
+
+    a, m = 2.0, 3.0
+    pts = np.array([[0, 0], [a, 0], [a, a], [0, a], [0, 0]], float) + [1.0, -1.0]
+    cm, inertia = wire_mass_properties(pts, m)
+    np.testing.assert_allclose(cm, [1.0 + a / 2, -1.0 + a / 2], atol=1e-12)
+    assert inertia == pytest.approx(m * a * a / 3, rel=1e-12)
+
+
+def test_dragline_settings_are_checked_at_the_door():
+    from dem_jax.scenarios.dragline import Dragline
+
+    with pytest.raises(ValueError, match="bucket"):
+        Dragline(bucket="clamshell")
+    with pytest.raises(ValueError, match="lift_time"):
+        Dragline(lift_time=12.0, duration=10.0)
+    with pytest.raises(ValueError, match="sizes"):
+        Dragline(sizes=(0.3, 0.1))
