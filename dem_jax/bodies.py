@@ -10,7 +10,7 @@ Each body b has a reference point and an angle. Its pose at time t:
 
 (the r_o term: the reference point orbits the point ref0 - (r_o, 0) at W rad/s, as the
 cylinder of a centrifugal mill on its arm, seed section 5; with omega = 0 the cylinder keeps
-its orientation, with omega = -W it turns against the arm)
+its orientation, turning at -W relative to the arm; with omega = -W it turns at -W absolute)
 
 plus, for a free body, the displacement q = (q_x, q_y, q_angle) of its free degrees of freedom,
 

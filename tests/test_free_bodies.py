@@ -26,27 +26,6 @@ def bar(ref, half=0.1, body=0):
     return dj.make_walls([ref - [half, 0.0]], [ref + [half, 0.0]], body=body)
 
 
-def test_free_body_falls_and_spins_as_a_rigid_body():
-    """Gravity alone: the centre of mass follows x0 + v0 t + g t^2 / 2, the angle w0 t, and
-    the segment turns rigidly about the centre (velocity Verlet is exact for this motion)."""
-    ref0, v0, w0 = np.array([0.5, 1.5]), np.array([0.3, 1.0]), 2.0
-    bodies = dj.make_bodies([ref0], free=[[1, 1, 1]], mass=[2.0], inertia=[0.1], free_vel=[[*v0, w0]])
-    parts, ledge = far_disc(-0.8, -0.8)
-    walls = dj.join_walls(bar(ref0), ledge)
-    params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)
-    cfg = dj.make_config(parts, 1e-4, (-1.0, -1.0), (2.0, 2.0), walls=walls)
-    n = 4000
-    res = dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, max_overlap=0.2)
-    t = n * cfg.dt
-    b = res.state.bodies
-    ref = ref0 + v0 * t + 0.5 * np.array([0.0, -G]) * t * t
-    np.testing.assert_allclose(np.asarray(b.ref[0]), ref, rtol=0, atol=1e-10)
-    assert float(b.angle[0]) == pytest.approx(w0 * t, abs=1e-10)
-    np.testing.assert_allclose(np.asarray(b.v_ref[0]), v0 + np.array([0.0, -G]) * t, atol=1e-10)
-    a = np.asarray(res.state.walls.a[0])
-    np.testing.assert_allclose(a, ref - 0.1 * np.array([np.cos(w0 * t), np.sin(w0 * t)]), atol=1e-10)
-
-
 def test_particles_and_free_body_exchange_momentum_exactly():
     """No gravity, no cables, no fixed walls: a disc stream hits a free plate that turns and
     recoils; the total linear momentum of particles + body is conserved to round-off."""
@@ -105,35 +84,56 @@ def test_free_plate_comes_to_rest_on_a_bed_with_its_weight_carried():
     assert np.max(np.abs(rec["q_dot"][-10:, :2])) < 1e-3  # at rest
 
 
-def hanging_obs(state, params):
+def one_body_obs(state, params):
     b = state.bodies
-    return {"y": b.ref[0, 1], "v": b.v_ref[0, 1], "tension": b.cables.tension[0]}
+    return {"ref": b.ref[0], "angle": b.angle[0], "v": b.v_ref[0], "tension": b.cables.tension[0],
+            "a": state.walls.a[-1]}
 
 
-def hanging(k, c, lengths, times=(0.0, 1.0, 2.0), n=20_000):
-    """A 1 kg body 1 m below an anchor on one cable whose rest length runs through ``lengths``
-    at ``times`` (three knots in every test, so that they share one compiled program);
-    returns the records every 100 steps of 1e-4 s."""
+def one_body(free=(1, 1, 0), inertia=0.0, free_vel=(0.0, 0.0, 0.0), k=1e3, c=0.0, lengths=(100.0,) * 3,
+             times=(0.0, 1.0, 2.0), n=20_000):
+    """A 1 kg body (a 0.2 m bar centred on it) at the origin on one cable to an anchor 1 m
+    above, whose rest length runs through ``lengths`` at ``times`` (three knots in every test,
+    and the same shapes, so that they share one compiled program); records every 100 steps
+    of 1e-4 s."""
     cables = dj.make_cables([0], [[0.0, 0.0]], [[0.0, 1.0]], k, c, lengths=[lengths], times=[times])
-    bodies = dj.make_bodies([[0.0, 0.0]], free=[[1, 1, 0]], mass=[1.0], cables=cables)
-    parts, ledge = far_disc(1.5, 1.5)
+    bodies = dj.make_bodies([[0.0, 0.0]], free=[free], mass=[1.0], inertia=[inertia], free_vel=[free_vel],
+                            cables=cables)
+    parts, ledge = far_disc(2.5, 5.5)
+    walls = dj.join_walls(ledge, bar((0.0, 0.0)))
     params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)
-    cfg = dj.make_config(parts, 1e-4, (-2.0, -3.0), (2.0, 2.0), walls=ledge)
-    return dj.run(parts, params, cfg, n, walls=ledge, bodies=bodies, observe=hanging_obs, record_every=100).records
+    cfg = dj.make_config(parts, 1e-4, (-3.0, -3.0), (3.0, 6.0), walls=walls)
+    return dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, observe=one_body_obs, record_every=100).records
+
+
+def test_free_body_falls_and_spins_as_a_rigid_body():
+    """Gravity alone (the cable far too long to pull): the centre of mass follows
+    x0 + v0 t + g t^2 / 2, the angle w0 t, and the bar turns rigidly about the centre
+    (velocity Verlet is exact for this motion)."""
+    v0, w0 = np.array([0.3, 9.0]), 2.0
+    rec = one_body(free=(1, 1, 1), inertia=0.1, free_vel=(*v0, w0))
+    t = 1e-2 * np.arange(1, 201)[:, None]
+    ref = v0 * t + 0.5 * np.array([0.0, -G]) * t * t
+    np.testing.assert_allclose(rec["ref"], ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(rec["angle"], w0 * t[:, 0], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(rec["v"], v0 + np.array([0.0, -G]) * t, rtol=0, atol=1e-10)
+    turn = w0 * t
+    np.testing.assert_allclose(rec["a"], ref - 0.1 * np.concatenate([np.cos(turn), np.sin(turn)], axis=1), atol=1e-10)
+    assert np.all(rec["tension"] == 0.0)
 
 
 def test_cable_holds_a_hanging_body_at_its_static_extension():
     k = 1e3
-    rec = hanging(k, 2 * np.sqrt(k * 1.0) * 0.5, [1.0] * 3)  # half critical damping
-    assert rec["y"][-1] == pytest.approx(-G / k, rel=1e-6)
+    rec = one_body(k=k, c=2 * np.sqrt(k * 1.0) * 0.5, lengths=[1.0] * 3)  # half critical damping
+    assert rec["ref"][-1, 1] == pytest.approx(-G / k, rel=1e-6)
     assert rec["tension"][-1] == pytest.approx(G, rel=1e-6)
 
 
 def test_slack_cable_pushes_nothing():
     """A cable 0.5 m longer than the span: the body falls freely until the cable is taut."""
-    rec = hanging(1e3, 10.0, [1.5] * 3)
+    rec = one_body(k=1e3, c=10.0, lengths=[1.5] * 3)
     t = 100 * 1e-4 * np.arange(1, 31)  # to 0.3 s, before it has fallen 0.5 m
-    np.testing.assert_allclose(rec["y"][:30], -0.5 * G * t * t, atol=1e-12)
+    np.testing.assert_allclose(rec["ref"][:30, 1], -0.5 * G * t * t, atol=1e-12)
     assert np.all(rec["tension"][:30] == 0.0) and rec["tension"].max() > 0
 
 
@@ -142,16 +142,16 @@ def test_winch_hauls_the_body_at_the_scheduled_rate():
     and the tension is its weight (no acceleration once steady)."""
     k = 1e5
     times, lengths = winch_lengths(1.0 + G / k, [0.0, 0.5, 3.0], [0.0, -0.2])
-    rec = hanging(k, 2 * np.sqrt(k), lengths, times)
+    rec = one_body(k=k, c=2 * np.sqrt(k), lengths=lengths, times=times)
     late = slice(-50, None)  # t = 1.5 .. 2 s
-    np.testing.assert_allclose(rec["v"][late], 0.2, rtol=1e-6)
+    np.testing.assert_allclose(rec["v"][late, 1], 0.2, rtol=1e-6)
     np.testing.assert_allclose(rec["tension"][late], G, rtol=1e-5)
 
 
 def test_a_dropped_body_is_an_error_naming_it():
     """A cable rigged 5 m too long lets the body fall out of the domain."""
     with pytest.raises(dj.SimulationError, match="free body 0 at .* left the domain"):
-        hanging(1e3, 0.0, [6.0] * 3)
+        one_body(lengths=[6.0] * 3)
 
 
 @pytest.mark.slow

@@ -2,8 +2,11 @@
 
 Geometry (seed, after Hoyer): a cylinder of ``diameter`` 30 cm whose centre moves on a circle
 of ``path_diameter`` 12 cm (the arm turns at ``rpm`` = 1000 about the pivot) while the cylinder
-turns at the same rate the other way (absolute spin -W: one rigid body with a prescribed orbit,
-dem_jax/bodies.py), four flat lifters (``lifter_height`` x ``lifter_width``, ours: the seed gives
+"counter-rotates at the same rate": we read this as relative to the arm, ``spin_ratio`` = -1,
+so that the cylinder's absolute spin W (1 + spin_ratio) is zero and it translates round its
+path (``spin_ratio`` = -2 is the other reading, an absolute spin of -W, which plasters the
+charge round the whole shell); one rigid body with a prescribed orbit (dem_jax/bodies.py),
+four flat lifters (``lifter_height`` x ``lifter_width``, ours: the seed gives
 none), uniform 6 mm discs filling ``loading`` of the cross-section (as a bed at
 ``bed_solid_fraction``). Start-up ramp of ``ramp_revolutions`` arm turns.
 
@@ -44,6 +47,7 @@ class CentrifugalMill:
     diameter: float = 0.30
     path_diameter: float = 0.12
     rpm: float = 1000.0
+    spin_ratio: float = -1.0  # the cylinder's spin relative to the arm's, in the arm frame
     lifters: int = 4
     lifter_height: float = 0.015
     lifter_width: float = 0.006
@@ -140,7 +144,8 @@ def prepare(mill: CentrifugalMill, key=None):
 
 def mill_bodies(mill: CentrifugalMill, dtype=None):
     ramp = mill.ramp_revolutions * 2 * math.pi / mill.omega
-    return make_bodies([[mill.arm, 0.0]], orbit_radius=[mill.arm], orbit_omega=[mill.omega], omega=[-mill.omega],
+    spin = mill.omega * (1.0 + mill.spin_ratio)  # absolute
+    return make_bodies([[mill.arm, 0.0]], orbit_radius=[mill.arm], orbit_omega=[mill.omega], omega=[spin],
                        ramp_time=[ramp], dtype=dtype)
 
 
