@@ -12,7 +12,8 @@ Layout written by :class:`TrajectoryWriter`::
                              attribute shape ("disc" | "superellipse") on particles/all
     active                   fixed (N,) bool (padding rows are False)
   observables/bodies/        force (F, B, 2) [N], torque (F, B) [N m], power (F, B) [W],
-                             ref (F, B, 2) [m], angle (F, B) [rad]; each with step, time
+                             ref (F, B, 2) [m], angle (F, B) [rad]; each with step, time;
+                             with cables, tension (F, C) [N]
   observables/walls/         a, b (F, S, 2) [m]: the segments' end points (moving objects)
   parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
                              walls/ a0, b0, bulge, body, material (the geometry at t = 0)
@@ -40,7 +41,7 @@ LIBVER = ("v110", "v110")
 FIELDS = ("position", "velocity", "force", "orientation")  # the per-frame particle series
 UNITS = {"position": "m", "velocity": "m s-1", "force": "N", "radius": "m", "mass": "kg", "time": "s",
          "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m",
-         "orientation": "rad", "semi_axes": "m"}
+         "orientation": "rad", "semi_axes": "m", "tension": "N"}
 
 
 class TrajectoryWriter:
@@ -102,6 +103,8 @@ class TrajectoryWriter:
             ob = f.require_group("observables/bodies")
             dt = np.asarray(bodies.ref).dtype
             shapes = {"force": (bodies.n, 2), "torque": (bodies.n,), "power": (bodies.n,), "ref": (bodies.n, 2), "angle": (bodies.n,)}
+            if bodies.cables.n:
+                shapes["tension"] = (bodies.cables.n,)
             self._series.update({f"bodies/{k}": self._element(ob, k, s, dt) for k, s in shapes.items()})
         f.swmr_mode = True  # from here on the file on disk is consistent at every instant
         f.flush()
@@ -127,7 +130,7 @@ class TrajectoryWriter:
         if self._bodies:
             b = state.bodies
             values.update({"bodies/force": b.force, "bodies/torque": b.torque, "bodies/power": b.power,
-                           "bodies/ref": b.ref, "bodies/angle": b.angle})
+                           "bodies/ref": b.ref, "bodies/angle": b.angle, "bodies/tension": b.cables.tension})
         for name, g in self._series.items():
             v = g["value"]
             k = v.shape[0]

@@ -40,7 +40,7 @@ SNAPSHOTS = (2.0, 5.0, 7.0, 9.0)  # [s] the seed's Figure 12 frames
 
 
 def summary(out: dict) -> dict:
-    keys = ("drag_coefficient", "peak_drag", "final_mass", "max_pitch_deg", "wall_time")
+    keys = ("drag_coefficient", "peak_drag", "final_mass", "final_load", "max_pitch_deg", "wall_time")
     row = {k: float(out[k]) for k in keys}
     row["max_mass"] = float(np.max(out["mass"]))
     row["mean_drag_tension"] = float(np.mean(out["tension"][:, 0][out["t"] < 6.0]))
@@ -49,6 +49,7 @@ def summary(out: dict) -> dict:
 
 def series(out: dict, every: int = 5) -> dict:
     return {"t": out["t"][::every].tolist(), "drag": out["drag"][::every].tolist(), "mass": out["mass"][::every].tolist(),
+            "load": out["load"][::every].tolist(),
             "angle_deg": np.degrees(out["angle"][::every]).tolist(), "y": out["ref"][::every, 1].tolist()}
 
 
@@ -60,6 +61,7 @@ def figures(report: dict, snaps, walls, radius, out: pathlib.Path) -> None:
         s = c["series"]
         ax.plot(s["t"], s["drag"], color="k", lw=1, label="drag / W")
         ax.plot(s["t"], s["mass"], color="0.55", lw=1.5, label="mass in bucket / m")
+        ax.plot(s["t"], s["load"], color="tab:blue", lw=0.8, alpha=0.7, label="load / W")
         ax.set_title(f"{name}: seed peak {c['seed']['peak_drag']}, M {c['seed']['final_mass']}", fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7)

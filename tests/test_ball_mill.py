@@ -42,6 +42,7 @@ def test_power_draw_is_torque_times_spin_and_positive():
     assert out["power"] > 0 and out["torque"] * omega < 0  # the charge resists the turning mill
 
 
+@pytest.mark.slow
 def test_power_derivatives_match_finite_differences_on_a_short_horizon():
     bed, _ = charge()
     mill = dataclasses.replace(SMALL, measure=0.01)  # ~100 steps: the tangent has not yet grown

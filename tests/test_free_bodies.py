@@ -91,11 +91,11 @@ def one_body_obs(state, params):
 
 
 def one_body(free=(1, 1, 0), inertia=0.0, free_vel=(0.0, 0.0, 0.0), k=1e3, c=0.0, lengths=(100.0,) * 3,
-             times=(0.0, 1.0, 2.0), n=20_000):
+             times=(0.0, 1.0, 2.0), n=20_000, trajectory=None):
     """A 1 kg body (a 0.2 m bar centred on it) at the origin on one cable to an anchor 1 m
     above, whose rest length runs through ``lengths`` at ``times`` (three knots in every test,
     and the same shapes, so that they share one compiled program); records every 100 steps
-    of 1e-4 s."""
+    of 1e-4 s. ``trajectory``: a path to write an H5MD trajectory to, a frame per chunk."""
     cables = dj.make_cables([0], [[0.0, 0.0]], [[0.0, 1.0]], k, c, lengths=[lengths], times=[times])
     bodies = dj.make_bodies([[0.0, 0.0]], free=[free], mass=[1.0], inertia=[inertia], free_vel=[free_vel],
                             cables=cables)
@@ -103,7 +103,13 @@ def one_body(free=(1, 1, 0), inertia=0.0, free_vel=(0.0, 0.0, 0.0), k=1e3, c=0.0
     walls = dj.join_walls(ledge, bar((0.0, 0.0)))
     params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)
     cfg = dj.make_config(parts, 1e-4, (-3.0, -3.0), (3.0, 6.0), walls=walls)
-    return dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, observe=one_body_obs, record_every=100).records
+    writer = None if trajectory is None else dj.trajectory.TrajectoryWriter(trajectory, parts, cfg, walls, bodies)
+    try:
+        return dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, observe=one_body_obs, record_every=100,
+                      callback=None if writer is None else writer.append).records
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def test_free_body_falls_and_spins_as_a_rigid_body():
@@ -122,11 +128,18 @@ def test_free_body_falls_and_spins_as_a_rigid_body():
     assert np.all(rec["tension"] == 0.0)
 
 
-def test_cable_holds_a_hanging_body_at_its_static_extension():
+def test_cable_holds_a_hanging_body_at_its_static_extension(tmp_path):
+    """... and the trajectory file records the cable's tension."""
+    import h5py
+
     k = 1e3
-    rec = one_body(k=k, c=2 * np.sqrt(k * 1.0) * 0.5, lengths=[1.0] * 3)  # half critical damping
+    path = tmp_path / "hanging.h5"
+    rec = one_body(k=k, c=2 * np.sqrt(k * 1.0) * 0.5, lengths=[1.0] * 3, trajectory=path)  # half critical damping
     assert rec["ref"][-1, 1] == pytest.approx(-G / k, rel=1e-6)
     assert rec["tension"][-1] == pytest.approx(G, rel=1e-6)
+    with h5py.File(path, "r") as f:
+        tension = f["observables/bodies/tension/value"][()]
+    assert tension.shape[1] == 1 and tension[-1, 0] == rec["tension"][-1]
 
 
 def test_slack_cable_pushes_nothing():

@@ -26,7 +26,8 @@ motion"); ``rigging_variants`` moves the hitch to show the sensitivity.
 
 Outcomes, each normalised by the bucket's weight W = m g: the drag (the particles' force on the
 bucket against its direction of travel, -F . x), the mass in the bucket (particles whose centres
-lie inside the bucket's outline closed from lip tip to back top, in the bucket frame), their
+lie inside the bucket's outline closed from lip tip to back top, in the bucket frame), the load
+(the particles' force along gravity, heaped material included), their
 linear growth over the filling phase (the drag coefficient: the slope of drag / W in 1/s; the
 peak drag: the fitted line at ``lift_time``), and the final spoil mass.
 
@@ -291,7 +292,9 @@ def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress
     p = res.state.particles
     mass = mass_inside(rec["local"], p.mass, p.active, outline_cm)
     travel = np.asarray([-1.0, 0.0])  # the particles resist the bucket's travel up the slope (+x)
+    down = np.asarray(dl.gravity) / G
     out = {"t": np.asarray(res.times), "drag": np.asarray(rec["force"]) @ travel / dl.weight,
+           "load": np.asarray(rec["force"]) @ down / dl.weight,
            "mass": mass / dl.bucket_mass, "ref": np.asarray(rec["ref"]), "angle": np.asarray(rec["angle"]),
            "tension": np.asarray(rec["tension"]), "wall_time": res.wall_time, "snapshots": []}
     for ts in snapshot_times:
@@ -306,12 +309,14 @@ def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress
 
 def headline(dl: Dragline, series: dict) -> dict:
     """Drag coefficient (the slope of drag / W over the filling phase, from 1 s to the lift,
-    1/s), the peak drag (that line at the lift), the final spoil mass / m (mean of the last
-    second) and the largest bucket pitch [degrees]."""
+    1/s), the peak drag (that line at the lift), the final spoil mass / m inside the outline and
+    the final load / W (the particles' push along gravity, which the ropes carry once the bucket
+    is clear of the ground: the seed's measure from the cable tensions), each the mean of the
+    last second, and the largest bucket pitch [degrees]."""
     t = series["t"]
     fill_phase = (t >= 1.0) & (t <= dl.lift_time)
     slope, icept = np.polyfit(t[fill_phase], series["drag"][fill_phase], 1)
     last = t >= t[-1] - 1.0
     return {"drag_coefficient": float(slope), "peak_drag": float(slope * dl.lift_time + icept),
-            "final_mass": float(np.mean(series["mass"][last])),
+            "final_mass": float(np.mean(series["mass"][last])), "final_load": float(np.mean(series["load"][last])),
             "max_pitch_deg": float(np.degrees(np.max(np.abs(series["angle"]))))}
