@@ -230,3 +230,28 @@ def test_dragline_settings_are_checked_at_the_door():
         Dragline(lift_time=12.0, duration=10.0)
     with pytest.raises(ValueError, match="sizes"):
         Dragline(sizes=(0.3, 0.1))
+
+
+def test_free_bodies_and_cables_round_trip_through_a_checkpoint_group(tmp_path):
+    """Every leaf of a free body on cables is written and read back; a group from before free
+    bodies (no free DOFs, no cables) reads as a body with none."""
+    import h5py
+
+    from dem_jax import checkpoint
+
+    cables = dj.make_cables([0, 0], [[0.1, 0.0], [-0.1, 0.0]], [[0.0, 1.0], [0.5, 1.0]], [1e3, 2e3], 5.0,
+                            lengths=[[1.0, 0.8], [1.2, 1.1]], times=[[0.0, 1.0], [0.0, 2.0]])
+    b = dj.make_bodies([[0.0, 0.0]], free=[[1, 1, 1]], mass=[2.0], inertia=[0.1], free_vel=[[0.1, 0.2, 0.3]],
+                       cables=cables)
+    with h5py.File(tmp_path / "b.h5", "w") as f:
+        checkpoint._write(f.create_group("b"), b)
+    with h5py.File(tmp_path / "b.h5", "r") as f:
+        back = checkpoint._read(f["b"])
+    for x, y in zip(jax.tree_util.tree_leaves(b), jax.tree_util.tree_leaves(back)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    with h5py.File(tmp_path / "b.h5", "a") as f:
+        for name in ("free", "inertia", "q", "q_dot", "q_acc", "cables"):
+            del f["b"][name]
+    with h5py.File(tmp_path / "b.h5", "r") as f:
+        old = checkpoint._read(f["b"])
+    assert old.cables.n == 0 and float(jnp.sum(old.free)) == 0.0 and old.q.shape == (1, 3)
