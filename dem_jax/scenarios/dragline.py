@@ -40,12 +40,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax.numpy as jnp
 import numpy as np
 
 from .. import generate
 from ..bodies import make_bodies, make_cables
 from ..contact import collision_time, make_params
+from ..measure import to_body_frame
 from ..simulate import run
 from ..state import join_walls, make_config, make_walls
 
@@ -256,14 +256,9 @@ def rig(dl: Dragline, particles, dtype=None):
 def observe(state, params):
     """Per record: the bucket's pose, velocity, the particles' force on it, the cable tensions,
     and the particles' positions in the bucket frame (for the mass inside)."""
-    b = state.bodies
-    p = state.particles
-    turn = b.angle[0] - b.angle0[0]
-    c, s = jnp.cos(turn), jnp.sin(turn)
-    d = p.pos - b.ref[0]
-    local = jnp.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
-    return {"ref": b.ref[0], "angle": turn, "v_ref": b.v_ref[0], "force": b.force[0], "tension": b.cables.tension,
-            "local": local}
+    b = state.bodies  # the bucket starts at angle 0, so its frame is that of its outline at t = 0
+    return {"ref": b.ref[0], "angle": b.angle[0], "v_ref": b.v_ref[0], "force": b.force[0], "tension": b.cables.tension,
+            "local": to_body_frame(state, state.particles.pos, 0)}
 
 
 def mass_inside(local, mass, active, outline_cm) -> np.ndarray:
