@@ -173,9 +173,11 @@ def _plot(args) -> int:
 def _calibrate(args) -> int:
     import dataclasses
 
+    from .compile_options import use_compilation_cache
     from .ensemble import use_cpu_cores
 
     use_cpu_cores(args.cores)  # before JAX starts
+    use_compilation_cache()  # a second run reads its compiled programs back
     from calibration import job
     from calibration.reference import ReferenceError
     from calibration.transforms import ParameterSpace

@@ -40,3 +40,34 @@ def forward_options() -> dict:
 def jit_forward(fun, **kwargs):
     """``jax.jit(fun, **kwargs)`` compiled with :func:`forward_options` (for forward runs)."""
     return jax.jit(fun, compiler_options=forward_options(), **kwargs)
+
+
+CACHE_ENV = "DEM_JAX_CACHE"
+
+
+def use_compilation_cache(path=None, min_compile_time_s: float = 1.0):
+    """Keep compiled programs on disk (XLA's persistent compilation cache), so that a program
+    compiled once, in this process or an earlier one, is read back instead of compiled again.
+
+    ``path``: the folder; by default ``$DEM_JAX_CACHE``, else ``$XDG_CACHE_HOME/dem-jax/xla``
+    (``~/.cache/dem-jax/xla``). ``DEM_JAX_CACHE=""`` turns the cache off. A folder already set in
+    ``jax.config`` is kept. Programs that compile in under ``min_compile_time_s`` are not stored.
+    The cache holds at most 4 GiB (least recently used programs go first). Call before the first
+    compile. Returns the folder in use, or None when off. The command line calls it; a script
+    that wants it calls it itself.
+    """
+    if jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    if path is None:
+        path = os.environ.get(CACHE_ENV)
+        if path is None:
+            base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+            path = os.path.join(base, "dem-jax", "xla")
+    if not path:
+        return None
+    path = str(path)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
+    # a size limit also turns on the cache's file lock, which processes sharing the folder need
+    jax.config.update("jax_compilation_cache_max_size", 4 << 30)
+    return path

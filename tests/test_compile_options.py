@@ -1,5 +1,9 @@
 """The forward programs' compiler options: in effect where the engine compiles, the same physics
-as XLA's defaults, and off on request."""
+as XLA's defaults, and off on request; the persistent compilation cache across processes."""
+
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -50,3 +54,28 @@ def test_the_defaults_on_request(monkeypatch):
         assert compile_options.forward_options() == (compile_options.FORWARD_CPU_OPTIONS if jax.default_backend() == "cpu" else {})
     finally:
         compile_options.forward_options.cache_clear()
+
+
+CACHED_PROGRAM = """
+import jax, jax.numpy as jnp
+from dem_jax.compile_options import use_compilation_cache
+print(use_compilation_cache(min_compile_time_s=0))
+jax.config.update("jax_log_compiles", True)  # cache hits go to stderr
+jax.jit(lambda x: jnp.sin(x).sum() * 3.0)(jnp.ones(7)).block_until_ready()
+"""
+
+
+def _cached_program(cache):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    env["DEM_JAX_CACHE"] = cache
+    out = subprocess.run([sys.executable, "-c", CACHED_PROGRAM], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip(), "Persistent compilation cache hit" in out.stderr
+
+
+def test_a_second_process_reads_its_compiled_program_from_the_cache(tmp_path):
+    folder = str(tmp_path / "xla")
+    assert _cached_program(folder) == (folder, False)  # compiled and stored
+    assert list((tmp_path / "xla").glob("*-cache"))
+    assert _cached_program(folder) == (folder, True)  # read back
+    assert _cached_program("") == ("None", False)  # turned off
