@@ -182,14 +182,17 @@ def test_shape_gas_conserves_energy_over_1e5_steps():
     assert drift < 2e-2
 
 
-def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-3, kn=1e5):
+def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-3, contact_time=5e-4):
     """Two equal super-ellipses, body x axes at ``angle`` to the line of centres, meeting head
-    on at 2 v0 (no spin: the contact normal passes through both centres). Returns the
-    recovered restitution."""
+    on at 2 v0 (no spin: the contact normal passes through both centres), the contact beginning
+    half-way through a step (away from the phases of the end-force limit, docs/gotchas.md). kn
+    is set so that the contact lasts ``contact_time``: every eps and angle then runs the same
+    compiled program. Returns the recovered restitution."""
     half = float(se.pair_overlap((a, aspect * a, n, angle), (a, aspect * a, n, angle), 1.0, 0.0)[0] + 1.0) / 2
     m = float(dj.make_superellipses([[0.0, 0.0]], a, aspect, n).mass[0])
-    dt = float(dj.contact.collision_time(kn, m / 2, eps)) / steps_per_collision
-    gap = 2 * 2 * v0 * dt
+    kn = (float(dj.contact.collision_time(1.0, m / 2, eps)) / contact_time) ** 2  # t_c goes like 1 / sqrt(kn)
+    dt = contact_time / steps_per_collision
+    gap = 2.5 * 2 * v0 * dt
     x0 = half + gap / 2
     parts = dj.make_superellipses([[-x0, 0.0], [x0, 0.0]], a, aspect, n, angle=angle, vel=[[v0, 0.0], [-v0, 0.0]])
     params = dj.make_params(kn=kn, mu=0.0, eps=eps, gravity=(0.0, 0.0))
@@ -201,7 +204,7 @@ def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-
 
 
 @pytest.mark.parametrize("angle", [0.0, np.pi / 2])
-@pytest.mark.parametrize("eps", [0.5, pytest.param(0.1, marks=pytest.mark.slow), pytest.param(0.9, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("eps", [0.1, 0.5, 0.9])
 def test_head_on_collision_recovers_restitution_along_either_axis(eps, angle):
     assert head_on(eps, angle) == pytest.approx(eps, rel=0.02)
 
