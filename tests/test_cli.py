@@ -16,8 +16,11 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
+    """One quick job for the tests below: two iterations, and the final evaluations on a larger
+    ensemble of three samples."""
     out = tmp_path_factory.mktemp("quick")
-    rc = cli.main(["calibrate", "shear-tester", "--quick", "--out", str(out), "--no-progress"])
+    rc = cli.main(["calibrate", "shear-tester", "--quick", "--iterations", "2", "--refine-members", "3",
+                   "--out", str(out), "--no-progress"])
     return rc, out
 
 
@@ -83,13 +86,12 @@ def test_bad_arguments_get_clear_errors(tmp_path, capsys, args, needle):
 
 
 @pytest.mark.slow
-def test_refine_members_make_the_final_evaluations(tmp_path, capsys):
+def test_refine_members_make_the_final_evaluations(quick_run):
     """--refine-members: the loop runs the small ensemble, the secants, polish steps and
     final prediction the large one (counted run by run)."""
-    rc = cli.main(["calibrate", "shear-tester", "--quick", "--iterations", "2", "--refine-members", "3",
-                   "--out", str(tmp_path), "--no-progress"])
+    rc, out = quick_run
     assert rc == 0
-    result = json.loads((tmp_path / "result.json").read_text())
+    result = json.loads((out / "result.json").read_text())
     assert result["members"] == 2 and result["refine_members"] == 3
     iterations = result["iterations"]
     # loop: 2 members for the start scale and per iteration, trace: 1 run;
