@@ -2,6 +2,7 @@
 as XLA's defaults, and off on request; the persistent compilation cache across processes."""
 
 import os
+import re
 import subprocess
 import sys
 
@@ -24,6 +25,14 @@ def _bed():
     return jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg), params, cfg
 
 
+def _program(hlo_text):
+    """Compiled HLO text without its source locations (a program read back from the compilation
+    cache lists them in another order)."""
+    blocks = [b for b in hlo_text.split("\n\n")
+              if b.split("\n", 1)[0] not in ("FileNames", "FunctionNames", "FileLocations", "StackFrames")]
+    return re.sub(r", metadata=\{[^{}]*\}", "", "\n\n".join(blocks))
+
+
 @pytest.mark.slow
 def test_run_compiles_with_the_forward_options_and_matches_the_defaults():
     state, params, cfg = _bed()
@@ -32,7 +41,7 @@ def test_run_compiles_with_the_forward_options_and_matches_the_defaults():
     lowered = chunk.lower(state, params)
     opts = compile_options.forward_options()
     # the run's programme is the one compiled with the options (not the default one)
-    assert lowered.compile().as_text() == lowered.compile(compiler_options=opts).as_text()
+    assert _program(lowered.compile().as_text()) == _program(lowered.compile(compiler_options=opts).as_text())
     if jax.default_backend() == "cpu":
         assert opts == compile_options.FORWARD_CPU_OPTIONS  # this XLA knows the option
     fast, _ = chunk(state, params)
