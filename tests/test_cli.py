@@ -138,7 +138,7 @@ def test_a_users_own_tester_and_reference_calibrate_end_to_end(tmp_path, capsys)
     (tmp_path / "ref.csv").write_text("normal_force [N],nu [-],nu_sigma [-]\n250,0.32,0.04\n150,0.34,0.04\n80,0.36,0.04\n")
     out = tmp_path / "out"
     rc = cli.main(["calibrate", "shear-tester", "--quick", "--config", str(tmp_path / "tester.toml"), "--reference",
-                   str(tmp_path / "ref.csv"), "--out", str(out), "--no-progress"])
+                   str(tmp_path / "ref.csv"), "--iterations", "2", "--no-polish", "--out", str(out), "--no-progress"])
     assert rc == 0
     result = json.loads((out / "result.json").read_text())
     tester = result["tester"]

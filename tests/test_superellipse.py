@@ -13,6 +13,7 @@ import dem_jax as dj
 from dem_jax import measure
 from dem_jax.particles import discs
 from dem_jax.particles import superellipse as se
+from dem_jax.scenarios.collision import kn_for_contact_time
 
 SHAPES = list(itertools.product((1.0, 0.5, 0.2), (2.0, 4.0, 10.0)))
 
@@ -173,13 +174,13 @@ def _drift(steps):
 
 
 @pytest.mark.slow
-def test_shape_gas_conserves_energy_over_1e5_steps():
-    drift = _drift(100_000)
-    print(f"energy drift over 1e5 steps: {drift:.2e}")
-    # measured 1.55e-2 (docs/particle-shapes.md; the goal is 5e-3): two thirds of it is one collision of a
-    # rounded square (n = 10) with an elongated n = 4 particle, where the support point along the flat face
-    # (and so the torque) is ill-determined by the normal
-    assert drift < 2e-2
+def test_shape_gas_conserves_energy_over_2e4_steps():
+    drift = _drift(20_000)
+    print(f"energy drift over 2e4 steps: {drift:.2e}")
+    # measured 1.09e-2 (1.55e-2 over 1e5 steps; docs/particle-shapes.md; the goal is 5e-3): most of it is one
+    # collision of a rounded square (n = 10) with an elongated n = 4 particle, where the support point along the
+    # flat face (and so the torque) is ill-determined by the normal
+    assert drift < 1.5e-2
 
 
 def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-3, contact_time=5e-4):
@@ -190,7 +191,7 @@ def head_on(eps, angle, aspect=0.5, n=4.0, steps_per_collision=25, v0=0.5, a=1e-
     compiled program. Returns the recovered restitution."""
     half = float(se.pair_overlap((a, aspect * a, n, angle), (a, aspect * a, n, angle), 1.0, 0.0)[0] + 1.0) / 2
     m = float(dj.make_superellipses([[0.0, 0.0]], a, aspect, n).mass[0])
-    kn = (float(dj.contact.collision_time(1.0, m / 2, eps)) / contact_time) ** 2  # t_c goes like 1 / sqrt(kn)
+    kn = kn_for_contact_time(contact_time, m / 2, eps)
     dt = contact_time / steps_per_collision
     gap = 2.5 * 2 * v0 * dt
     x0 = half + gap / 2

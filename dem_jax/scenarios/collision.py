@@ -28,11 +28,17 @@ def _contact_duration(gap, dt):
     return (t_out - t_in) * dt
 
 
+def kn_for_contact_time(contact_time, m_eff, eps) -> float:
+    """The normal stiffness [N/m per m of depth] with which a contact of effective mass m_eff
+    [kg/m] and restitution eps lasts ``contact_time`` [s] (t_c goes like 1 / sqrt(kn) at fixed
+    mass and eps, the damping being set from eps)."""
+    return (float(collision_time(1.0, m_eff, eps)) / contact_time) ** 2
+
+
 def _stiffness(kn, contact_time, m_eff, eps):
-    """(kn, t_c): ``kn`` as given, or scaled so that the contact lasts ``contact_time`` (t_c goes
-    like 1 / sqrt(kn) at fixed mass and eps, the damping being set from eps)."""
+    """(kn, t_c): ``kn`` as given, or the one whose contact lasts ``contact_time``."""
     if contact_time is not None:
-        kn = (float(collision_time(1.0, m_eff, eps)) / contact_time) ** 2
+        kn = kn_for_contact_time(contact_time, m_eff, eps)
     return kn, float(collision_time(kn, m_eff, eps))
 
 
