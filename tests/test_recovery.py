@@ -1,8 +1,8 @@
 """The main job finds the friction a reference was made at.
 
 The reference is the job's own quick ensemble (the quick tester, particle sets 0 and 1) run at
-mu = 0.7: its loss is zero there, so a job started at mu = 1.0 must come back to 0.7 whatever the
-scatter between particle sets. Recovery against other particle sets, where that scatter sets the
+mu = 0.7: its loss is zero there, so a job started at mu = 1.0 must come back near 0.7 whatever the
+scatter between particle sets (the two samples' nu is rough in mu, so within 0.05, not exactly). Recovery against other particle sets, where that scatter sets the
 precision, is a study of tens of minutes (the synthetic-reference rows of docs/calibration.md)."""
 
 import json
