@@ -123,26 +123,36 @@ def centroid(state: SimState, select, weight: str = "mass"):
     return jnp.sum(w[:, None] * p.pos, axis=0) / jnp.maximum(jnp.sum(w), jnp.finfo(p.pos.dtype).tiny)
 
 
-def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 0.0, weights=None):
-    """Segregation of two species: 0 perfectly mixed, 1 perfectly segregated (DESIGN.md).
+def segregation_index(pos, value, active, lo, hi, bin_size: float, smooth: float = 0.0, weights=None):
+    """The seed's mixing or segregation index (section 3.2): 0 mixed, 1 fully segregated.
 
-    The local fraction phi_g of species 1 in square bins g of ``bin_size`` [m] over lo..hi,
-    its occupancy-weighted standard deviation sigma about the global fraction Phi, scaled by
-    the fully segregated value sqrt(Phi (1 - Phi)):  I = sigma / sqrt(Phi (1 - Phi)). (A random
-    mixture of n particles per bin gives about 1 / sqrt(n), not 0.)
+    The local mean v_g of a particle property ``value`` (a size, a density, a species 0/1) in
+    square bins g of ``bin_size`` [m] over lo..hi; the occupancy-weighted standard deviation of
+    v_g about the global mean V, scaled by its value for fully segregated material (every bin
+    one particle's value: the standard deviation of the values themselves),
+
+        I = sqrt(sum_g n_g (v_g - V)^2 / sum_g n_g) / sqrt(sum_i w_i (v_i - V)^2 / sum_i w_i).
+
+    For two species (value 0/1) this is sigma(phi_g) / sqrt(Phi (1 - Phi)), phi_g the local
+    fraction of species 1. A random mixture of n particles per bin gives about 1 / sqrt(n),
+    not 0.
 
     With ``smooth`` = l > 0 [m] each particle counts in every bin centre g with the Gaussian
     weight exp(-|x - g|^2 / (2 l^2)) instead of only in its own bin: a smooth function of the
     positions, for gradients; it tends to the binned form as l -> 0 (keep l above ~bin / 20
     in float32: the weights of a bin's own particles must not underflow).
 
-    pos: (N, 2) [m]; species: (N,) 0/1 (or a fraction in [0, 1]); active: (N,) bool;
-    weights: (N,) per-particle weight (mass for a mass fraction; default 1, by number).
+    pos: (N, 2) [m]; value: (N,) the property (any unit: the index has none); active: (N,)
+    bool; weights: (N,) per-particle weight (mass for mass-weighted local means; default 1,
+    by number).
     """
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     nx, ny = (int(v) for v in np.maximum(1, np.ceil((hi - lo) / bin_size)))
     w = jnp.where(active, 1.0 if weights is None else weights, 0.0).astype(pos.dtype)
-    a = w * jnp.asarray(species, pos.dtype)
+    total = jnp.maximum(jnp.sum(w), jnp.finfo(pos.dtype).tiny)
+    v = jnp.asarray(value, pos.dtype)
+    v = v - jnp.sum(w * v) / total  # about the global mean: no cancellation in the variances
+    a = w * v
     if smooth > 0:
         gx = jnp.asarray(lo[0] + bin_size * (np.arange(nx) + 0.5), pos.dtype)
         gy = jnp.asarray(lo[1] + bin_size * (np.arange(ny) + 0.5), pos.dtype)
@@ -155,13 +165,20 @@ def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 
         cell = jnp.clip(c[:, 0], 0, nx - 1) + nx * jnp.clip(c[:, 1], 0, ny - 1)
         n_g = jax.ops.segment_sum(w, cell, nx * ny)
         a_g = jax.ops.segment_sum(a, cell, nx * ny)
-    total = jnp.sum(w)
-    phi = jnp.sum(a) / total
     occupied = n_g > 0
-    local = jnp.where(occupied, a_g / jnp.where(occupied, n_g, 1.0), phi)
-    ratio = jnp.sum(n_g * (local - phi) ** 2) / jnp.maximum(jnp.sum(n_g), jnp.finfo(pos.dtype).tiny) / (phi * (1 - phi))
+    local = jnp.where(occupied, a_g / jnp.where(occupied, n_g, 1.0), 0.0)
+    spread = jnp.sum(w * v * v) / total
+    ratio = jnp.sum(n_g * local**2) / jnp.maximum(jnp.sum(n_g), jnp.finfo(pos.dtype).tiny) / \
+        jnp.where(spread > 0, spread, 1.0)
     ok = ratio > 0
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, ratio, 1.0)), 0.0)  # double where: finite gradient at 0
+
+
+def mixing_index(pos, species, active, lo, hi, bin_size: float, smooth: float = 0.0, weights=None):
+    """Segregation of two species (``species`` (N,) 0/1, or a fraction in [0, 1]): the
+    :func:`segregation_index` of the species, sigma(phi_g) / sqrt(Phi (1 - Phi)) with phi_g
+    the local fraction of species 1 (by number, or by ``weights``, e.g. mass)."""
+    return segregation_index(pos, species, active, lo, hi, bin_size, smooth, weights)
 
 
 # --- the seed's measurement toolkit (section 3) -------------------------------------------

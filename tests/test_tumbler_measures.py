@@ -70,3 +70,27 @@ def test_mixing_index_segregated_mixed_random_and_smooth():
     act2[i >= 8] = False
     assert index((i >= 8).astype(float)) == 1.0 and np.isfinite(
         float(measure.mixing_index(jnp.asarray(pos), ((j >= 8)).astype(float), act2, (0, 0), (16, 16), 2.0)))
+
+
+def test_segregation_index_by_size_and_by_density_mass_weighted():
+    pos, i, j = lattice()
+    act = np.ones(len(pos), bool)
+    rng = np.random.default_rng(2)
+
+    def index(value, weights=None, smooth=0.0):
+        return float(measure.segregation_index(jnp.asarray(pos), value, act, (0, 0), (16, 16), 2.0, smooth,
+                                               None if weights is None else jnp.asarray(weights)))
+
+    for big, small in ((0.08, 0.02), (3600.0, 1600.0)):  # the seed's sizes [m] and densities [kg/m^3]
+        layered = np.where(j >= 8, big, small)  # the large (or heavy) ones on top
+        mass = np.where(j >= 8, 5.0, 1.0)
+        assert index(layered) == pytest.approx(1.0, abs=1e-12)
+        assert index(layered, weights=mass) == pytest.approx(1.0, abs=1e-12)
+        assert index(np.where((i + j) % 2, big, small)) == pytest.approx(0.0, abs=1e-12)
+        mixed = rng.permutation(layered)
+        assert 0.2 < index(mixed) < 0.8  # 4 per bin: about 1 / sqrt(4)
+        assert index(mixed, smooth=0.1) == pytest.approx(index(mixed), rel=1e-4)
+    # a size distribution sorted into bins of one size each is fully segregated; shuffled it is not
+    sizes = rng.uniform(0.02, 0.08, (8, 8))[i // 2, j // 2]
+    assert index(sizes) == pytest.approx(1.0, abs=1e-9)
+    assert index(rng.permutation(sizes)) < 0.8
