@@ -286,6 +286,7 @@ def settle(
     dt: Optional[float] = None,
     progress: bool = False,
     bodies=None,
+    periodic_x: bool = False,
 ) -> Particles:
     """Relax a loose fill under gravity inside ``walls`` until it is at rest.
 
@@ -297,6 +298,7 @@ def settle(
       domain_lo, domain_hi: (x, y) [m] the box of the cell grid (must hold the fill).
       dt: [s] default dem_jax.stable_timestep for these particles and params.
       bodies: the bodies that segments of ``walls`` belong to (held still: give them no motion).
+      periodic_x: the domain is periodic in x (SimConfig.periodic_x).
     Raises:
       ValueError when the fill is still moving after ``max_steps`` (raise max_steps or tol, or
       add damping: lower eps).
@@ -312,7 +314,8 @@ def settle(
     if not g > 0:
         raise ValueError("settle: params.gravity is zero; nothing makes the fill settle")
     threshold = tol * m * g * d
-    config = make_config(particles, dt or stable_timestep(particles, params), domain_lo, domain_hi, walls=walls)
+    config = make_config(particles, dt or stable_timestep(particles, params), domain_lo, domain_hi, walls=walls,
+                         periodic_x=periodic_x)
     state, done = particles, 0
     while done < max_steps:
         res = run(state, params, config, check_every, walls=walls, bodies=bodies if done == 0 else None, grow=True,

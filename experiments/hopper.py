@@ -72,7 +72,9 @@ def figures(h: H.SlotHopper, fills: list, out: pathlib.Path) -> None:
     layers = np.floor(np.asarray(bed.pos[:, 1]) / (4 * h.d_max)) % 2  # horizontal bands of the settled bed
     walls = H.hopper_walls(h)
     t = first["out"]["t"]
-    shots = [0.0, 0.25 * h.duration, 0.5 * h.duration, h.duration]
+    left = (rec["pos"][:, :, 1] > 0).sum(axis=1)  # discs still in the hopper
+    t_empty = t[np.argmax(left < 0.05 * left[0])] if (left < 0.05 * left[0]).any() else t[-1]
+    shots = [0.0, 0.25 * t_empty, 0.5 * t_empty, 0.75 * t_empty]
     fig, axes = plt.subplots(1, len(shots), figsize=(3.2 * len(shots), 5.2))
     for ax, ts in zip(axes, shots):
         k = int(np.argmin(np.abs(t - ts)))
@@ -133,6 +135,9 @@ def seed_case(args, out: pathlib.Path) -> None:
     report["times"] = [f["analysis"]["times"] for f in fills]
     print({k: report[k] for k in ("slot_rate_trend", "steady_rate", "wall_share_of_weight", "bulk_density")}, flush=True)
     write_json(out / "hopper.json", report)
+    a0 = fills[0]["analysis"]
+    np.savez_compressed(out / "lines.npz", t=a0["t"], crossing_rate=a0["crossing_rate"], band_rate=a0["band_rate"],
+                        band_speed=a0["band_speed"], heights=np.array(h.heights))
     figures(h, fills, out)
 
 

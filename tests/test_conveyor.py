@@ -1,0 +1,70 @@
+"""The periodic belt slice of the seed's idler-induced segregation (section 8): the belt's
+shape and surface speed, a layer carried at the belt's speed, the idler passages in the
+particles' heights, and a belt that cannot hang so deep refused at the door."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from dem_jax.particles import make_discs
+from dem_jax.scenarios import conveyor as C
+
+
+def test_a_belt_sagging_deeper_than_its_spacing_allows_is_refused_naming_the_setting():
+    with pytest.raises(ValueError, match="sag=1.0 m"):
+        C.Conveyor(sag=1.0, idler_spacing=3.0)
+    with pytest.raises(ValueError, match="idler_diameter"):
+        C.Conveyor(idler_diameter=2.0)
+    with pytest.raises(ValueError, match="size_ratio"):
+        C.Conveyor(size_ratio=0.5)
+
+
+def test_the_belt_hangs_in_its_catenary_and_its_surface_moves_at_the_belt_speed():
+    c = C.Conveyor()
+    w = C.belt_walls(c)
+    a, b, vel = (np.asarray(x, np.float64) for x in (w.a, w.b, w.vel))
+    om, cen, bulge = (np.asarray(x, np.float64) for x in (w.omega, w.center, w.bulge))
+    straight = bulge == 0
+    # the catenary: sag deep at mid-span, at the idlers' tops at the ends, a to b in the travel direction
+    assert c.belt_height(0.5 * c.idler_spacing) == pytest.approx(-c.sag, rel=1e-9)
+    assert c.belt_height(0.0) == pytest.approx(0.0, abs=1e-9) and c.belt_height(c.idler_spacing) == pytest.approx(0.0, abs=1e-9)
+    assert np.min(a[:, 1]) == pytest.approx(-c.sag, rel=0.01)
+    assert np.all(b[:, 0] > a[:, 0])
+    # every straight piece moves along itself at the belt speed; the arcs over the idlers spin with it
+    t = (b - a)[straight] / np.linalg.norm((b - a)[straight], axis=1, keepdims=True)
+    assert np.allclose(vel[straight], c.belt_speed * t, rtol=1e-6)
+    top = cen[~straight] + [0.0, c.idler_radius]
+    surface = -om[~straight, None] * (top - cen[~straight])[:, ::-1] * [1.0, -1.0]
+    assert np.allclose(surface, [c.belt_speed, 0.0], atol=1e-6)
+    # joined end to end over the span and a little beyond it on each side (the periodic copy)
+    order = np.argsort(a[:, 0])
+    assert np.allclose(a[order][1:], b[order][:-1], atol=1e-6)
+    assert a[order][0, 0] < 0 and b[order][-1, 0] > c.idler_spacing
+    assert c.wrap_angle == pytest.approx(math.atan(4 * c.sag / c.idler_spacing), rel=0.01)  # shallow catenary
+
+
+@pytest.mark.slow
+def test_a_layer_at_rest_on_a_flat_belt_is_brought_to_the_belt_speed_and_carried_rigidly():
+    c = C.Conveyor.small(sag=0.0, duration=1.0)
+    d, n = c.d_large, int(c.idler_spacing / c.d_large)
+    pitch = c.idler_spacing / n  # three touching hexagonal rows round the period: a crystal that cannot roll
+    pos = [((i + 0.5 + 0.5 * (r % 2)) * pitch, (0.5 + r * math.sqrt(3) / 2 * 1.001) * d + 1e-4) for r in range(3)
+           for i in range(n)]
+    out = C.simulate(c, make_discs(np.array(pos), 0.5 * d, density=c.density))
+    v = np.asarray(out["final"].vel)
+    # friction brings the layer up to speed within v / (mu g) = 0.2 s; then it moves as one (a lone disc
+    # would not: it ends rolling backwards at a third of the belt's speed)
+    assert out["vx"][0] < 0.5 * c.belt_speed
+    assert out["vx"][-1] == pytest.approx(c.belt_speed, rel=0.01)
+    assert np.std(v[:, 0]) < 0.01 * c.belt_speed and np.std(v[:, 1]) < 0.01 * c.belt_speed
+
+
+@pytest.mark.slow
+def test_the_particles_heights_oscillate_with_the_idler_period():
+    c = C.Conveyor.small(duration=3.0)
+    out = C.simulate(c, C.prepare(c, jax.random.key(1)))
+    period = c.idler_spacing / c.belt_speed
+    assert C.passage_period(out["t"], out["y"]) == pytest.approx(period, rel=0.05)
+    assert out["vx"].mean() == pytest.approx(c.belt_speed, rel=0.02)
