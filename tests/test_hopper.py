@@ -44,6 +44,15 @@ def test_beverloo_fit_recovers_the_law_it_was_made_from():
         H.beverloo_fit(D[:2], W[:2], d, rho)
 
 
+def test_steady_rate_is_the_slope_after_the_start_until_most_has_left():
+    t = np.linspace(0.0, 4.0, 401)
+    discharged = np.minimum(t, 0.1) * 50.0 + np.maximum(t - 0.1, 0.0) * 300.0  # a start-up, then 300 kg/s per m
+    discharged = np.minimum(discharged, 1000.0)  # an empty hopper: nothing more leaves
+    assert H.steady_rate(t, discharged, total=1000.0) == pytest.approx(300.0, rel=1e-9)
+    with pytest.raises(ValueError, match="run longer"):
+        H.steady_rate(t[:20], discharged[:20], total=1000.0)
+
+
 @pytest.fixture(scope="module")
 def drained():
     h = H.SlotHopper.small(duration=0.8)
