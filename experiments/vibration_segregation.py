@@ -9,8 +9,8 @@ shared by every setting: common random numbers).
     python experiments/vibration_segregation.py --case density --sweep --duration 10
     python experiments/vibration_segregation.py --case size --duration 2     # a quick check
 
-Writes results/vibration_segregation/{<case>.json, <case>_snapshots.png, <case>_index.png}
-and, with --sweep, {<case>_sweep.json, <case>_sweep.png}. Scalings:
+Writes results/vibration_segregation/{<case>.json, <case>_series.npz, <case>_snapshots.png,
+<case>_index.png} and, with --sweep, {<case>_sweep.json, <case>_sweep_series.npz, <case>_sweep.png}. Scalings:
 dem_jax/scenarios/vibration_segregation.py.
 """
 
@@ -68,6 +68,7 @@ def one_case(args, out: pathlib.Path) -> None:
                         "quarters": [mean_sem(series[:, min(len(t) - 1, int(q * len(t)))]) for q in (0.25, 0.5, 0.75)]}
     print({k: v for k, v in report.items() if k not in ("box", "seed")}, flush=True)
     write_json(out / f"{box.kind}.json", report)
+    np.savez_compressed(out / f"{box.kind}_series.npz", t=t, separation=sep, index=index)
     fig = plot.plot_curves(t, {"segregation index": (index.mean(0), None, "-"),
                                "separation (y_a - y_b) / H": (sep.mean(0), None, "-")},
                            xlabel="t [s]", title=f"{box.kind} segregation, mean of {args.members} beds")
@@ -98,6 +99,8 @@ def sweep(args, out: pathlib.Path) -> None:
               "run_s": time.perf_counter() - t0}
     print(report["rows"], report["d_rate_d_amplitude"], report["d_rate_d_frequency"], flush=True)
     write_json(out / f"{box.kind}_sweep.json", report)
+    np.savez_compressed(out / f"{box.kind}_sweep_series.npz", t=res["t"], separation=res["separation"],
+                        index=res["index"], settings=res["settings"])
     fig = plot.plot_curves([r["gamma"] for r in rows], {"rate": ([r["rate"] for r in rows],
                                                                  [r["rate_sem"] for r in rows], "o")},
                            xlabel="Gamma = A (2 pi f)^2 / g", ylabel="segregation rate [1/s]",

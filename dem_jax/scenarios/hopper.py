@@ -107,7 +107,7 @@ class SlotHopper:
 
     @classmethod
     def small(cls, **kw) -> "SlotHopper":
-        """A small, quick case for tests: about 350 discs of 1-1.4 cm, a 7 cm slot."""
+        """A small, quick case for tests: about 400 discs of 1-1.4 cm, a 7 cm slot."""
         base = dict(width=0.2, outlet=0.07, fill_height=0.2, d_min=0.010, d_max=0.014, kn=1.2e6, duration=1.0,
                     drop=0.08, record_interval=0.002)
         base.update(kw)
@@ -161,11 +161,12 @@ class SlotHopper:
     def heights(self) -> tuple:
         """[m] the sample lines' heights unless ``sample_heights`` is given: the seed's four
         (the slot, halfway up the convergent section, the transition, 80 % up the bed) and one
-        half a slot width below the slot (the seed quotes the speed "just below the opening")."""
+        half a slot width below the slot (the seed quotes the speed "just below the opening"; at
+        most half way down to the outflow)."""
         if self.sample_heights is not None:
             return tuple(float(h) for h in self.sample_heights)
         h = self.transition
-        return (0.0, 0.5 * h, h, h + 0.8 * self.fill_height, -0.5 * self.outlet)
+        return (0.0, 0.5 * h, h, h + 0.8 * self.fill_height, -0.5 * min(self.outlet, self.drop))
 
     def line(self, height: float) -> tuple:
         """((x0, y), (x1, y)) [m] the sample line at ``height``, left to right."""
