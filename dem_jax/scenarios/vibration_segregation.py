@@ -70,7 +70,7 @@ class ShakenBox:
     kn: float = 1e6
     steps_per_collision: int = 20
     duration: float = 80.0  # [s] of shaking
-    rebuild_every: int = 20
+    rebuild_every: int = 10
     bin_diameters: float = 1.5  # index bins, in diameters of the larger species
     height: Optional[float] = None  # [m] inside height of the box; default: the bed and its throw
 
