@@ -33,10 +33,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import generate, measure
-from ..contact import ContactParams, collision_time, make_params
+from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .timing import disc_step, record_plan
 
 G = 9.81
 SETTLED_FRACTION = 0.82
@@ -133,16 +134,15 @@ class Conveyor:
 
     @property
     def dt(self) -> float:
-        m = self.density * math.pi / 4 * self.d_small**2
-        return float(collision_time(self.kn, m / 2, 1.0)) / self.steps_per_collision
+        return disc_step(self.kn, self.density, self.d_small, self.steps_per_collision)
 
     @property
     def record_every(self) -> int:
-        return max(1, int(round(self.record_interval / self.dt)))
+        return record_plan(self.duration, self.record_interval, self.dt)[0]
 
     @property
     def n_steps(self) -> int:
-        return int(math.ceil(self.duration / (self.dt * self.record_every))) * self.record_every
+        return record_plan(self.duration, self.record_interval, self.dt)[1]
 
     @property
     def bed_area(self) -> float:

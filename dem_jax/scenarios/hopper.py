@@ -44,10 +44,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import generate, measure, shapes
-from ..contact import ContactParams, collision_time, make_params
+from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .timing import disc_step, record_plan
 
 G = 9.81
 SETTLED_FRACTION = 0.82  # the solid fraction of a settled 2-D bed of these discs (for sizing the fill)
@@ -175,16 +176,15 @@ class SlotHopper:
 
     @property
     def dt(self) -> float:
-        m = self.density * math.pi * (self.d_min / 2) ** 2
-        return float(collision_time(self.kn, m / 2, 1.0)) / self.steps_per_collision
+        return disc_step(self.kn, self.density, self.d_min, self.steps_per_collision)
 
     @property
     def record_every(self) -> int:
-        return max(1, int(round(self.record_interval / self.dt)))
+        return record_plan(self.duration, self.record_interval, self.dt)[0]
 
     @property
     def n_steps(self) -> int:
-        return int(math.ceil(self.duration / (self.dt * self.record_every))) * self.record_every
+        return record_plan(self.duration, self.record_interval, self.dt)[1]
 
     def domain(self):
         return (-0.5 * self.width - self.d_max, -self.drop - 2 * self.d_max), \
