@@ -37,14 +37,14 @@ from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
-from .timing import disc_step, record_plan
+from .timing import RecordPlan, disc_step
 
 G = 9.81
 SETTLED_FRACTION = 0.82
 
 
 @dataclasses.dataclass(frozen=True)
-class Conveyor:
+class Conveyor(RecordPlan):
     """The belt, the idlers, the ore and the run plan (SI units, masses per metre of depth;
     defaults: our reading of the seed's case, see the module doc)."""
 
@@ -135,14 +135,6 @@ class Conveyor:
     @property
     def dt(self) -> float:
         return disc_step(self.kn, self.density, self.d_small, self.steps_per_collision)
-
-    @property
-    def record_every(self) -> int:
-        return record_plan(self.duration, self.record_interval, self.dt)[0]
-
-    @property
-    def n_steps(self) -> int:
-        return record_plan(self.duration, self.record_interval, self.dt)[1]
 
     @property
     def bed_area(self) -> float:

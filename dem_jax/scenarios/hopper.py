@@ -48,14 +48,14 @@ from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
-from .timing import disc_step, record_plan
+from .timing import RecordPlan, disc_step
 
 G = 9.81
 SETTLED_FRACTION = 0.82  # the solid fraction of a settled 2-D bed of these discs (for sizing the fill)
 
 
 @dataclasses.dataclass(frozen=True)
-class SlotHopper:
+class SlotHopper(RecordPlan):
     """The hopper, its material and the run plan (SI units, masses per metre of depth;
     defaults: our reading of the seed's case, see the module doc)."""
 
@@ -177,14 +177,6 @@ class SlotHopper:
     @property
     def dt(self) -> float:
         return disc_step(self.kn, self.density, self.d_min, self.steps_per_collision)
-
-    @property
-    def record_every(self) -> int:
-        return record_plan(self.duration, self.record_interval, self.dt)[0]
-
-    @property
-    def n_steps(self) -> int:
-        return record_plan(self.duration, self.record_interval, self.dt)[1]
 
     def domain(self):
         return (-0.5 * self.width - self.d_max, -self.drop - 2 * self.d_max), \

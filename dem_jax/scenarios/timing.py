@@ -19,3 +19,16 @@ def record_plan(duration: float, interval: float, dt: float) -> tuple[int, int]:
     at least ``duration`` [s] in whole records."""
     every = max(1, int(round(interval / dt)))
     return every, int(math.ceil(duration / (dt * every))) * every
+
+
+class RecordPlan:
+    """``record_every`` and ``n_steps`` for a scenario with ``duration`` and ``record_interval``
+    [s] and a ``dt`` (a mixin of the scenarios' frozen dataclasses)."""
+
+    @property
+    def record_every(self) -> int:
+        return record_plan(self.duration, self.record_interval, self.dt)[0]
+
+    @property
+    def n_steps(self) -> int:
+        return record_plan(self.duration, self.record_interval, self.dt)[1]
