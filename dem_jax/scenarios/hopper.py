@@ -278,9 +278,9 @@ def analyse(hopper: SlotHopper, out: dict, window: float = 0.1) -> dict:
       crossed each line downwards (net) per second; "band_rate" and "band_speed" (W, L) the
       window means of the kernel estimates (a last part window is left out); "crossed" (L,)
       [kg/m] the net mass that crossed each line over the run; "band_mass" (L,) [kg/m] the
-      kernel estimate of it (band_rate integrated over the run); "lost_above" (L,) [kg/m] the drop in mass above it over the run
-      (equal to "crossed" within the crossings :func:`measure.flow_through_line` sees: the
-      mass balance); "discharged" (R,) [kg/m] the mass that has left the hopper through the
+      kernel estimate of it (band_rate integrated over the run); "lost_above" (L,) [kg/m] the
+      drop in mass above it over the run (equal to "crossed" within the crossings
+      :func:`measure.flow_through_line` sees: the mass balance); "discharged" (R,) [kg/m] the mass that has left the hopper through the
       slot at each record; "bulk_density" [kg/m^3] of the settled bed above the transition.
     """
     t, rec, mass = out["t"], out["records"], jnp.asarray(out["mass"])
