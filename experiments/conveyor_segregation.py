@@ -36,7 +36,7 @@ def run_one(c: C.Conveyor, key, snapshots=None) -> dict:
     bed = C.prepare(c, key)
     t_prep = time.perf_counter() - t0
     shots = []
-    out = C.simulate(c, bed, callback=(lambda s: shots.append(jax.tree_util.tree_map(np.asarray, s.particles)))
+    out = C.simulate(c, bed, progress=True, callback=(lambda s: shots.append(jax.tree_util.tree_map(np.asarray, s.particles)))
                      if snapshots else None)
     t_run = time.perf_counter() - t0 - t_prep
     t = out["t"]
