@@ -58,7 +58,7 @@ def one_fill(h: H.SlotHopper, key) -> dict:
     return {"analysis": a, "out": out, "bed": bed}
 
 
-def covered(a: dict, h: H.SlotHopper, line: int) -> np.ndarray:
+def covered(a: dict, line: int) -> np.ndarray:
     """Windows after the start-up (the first 0.2 s) in which the bed's surface is still above
     ``line`` (its crossing rate has not yet fallen below half the slot's)."""
     rate = a["crossing_rate"]
@@ -107,7 +107,7 @@ def seed_case(args, out: pathlib.Path) -> None:
         rates, speeds, band, ends, peaks = [], [], [], [], []
         for f in fills:
             a = f["analysis"]
-            sel = covered(a, h, line)
+            sel = covered(a, line)
             if not sel.any():  # uncovered before the start-up ended
                 sel = a["crossing_rate"][:, line] > 0.5 * a["crossing_rate"][:, 0]
             rates.append(a["crossing_rate"][sel, line].mean())
@@ -125,7 +125,7 @@ def seed_case(args, out: pathlib.Path) -> None:
         print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
     a0 = fills[0]["analysis"]
     slot = a0["crossing_rate"][:, 0]
-    sel = covered(a0, h, 2)
+    sel = covered(a0, 2)
     report["slot_rate_trend"] = {"first_s": float(a0["t"][sel].min()), "last_s": float(a0["t"][sel].max()),
                                  "rate_first": float(slot[sel][:3].mean()), "rate_last": float(slot[sel][-3:].mean())}
     report["steady_rate"], report["steady_rate_sem"] = mean_sem([f["analysis"]["steady_rate"] for f in fills])

@@ -313,10 +313,11 @@ def simulate(box: ShakenBox, beds, settings=None, chunk_seconds: float = 10.0, d
     params = box_params(box, dtype=dtype)
     cfg = config_for(box, beds[0])
     states = []
-    for A, f in settings:
+    for k, (A, f) in enumerate(settings):
         walls, bodies = shaken_walls(box, A, f, dtype=dtype)
         for bed in beds:
-            validate_all(bed, walls, params, cfg, max_overlap=0.1, bodies=bodies)
+            if k == 0:  # the settings differ only in the shaking, checked above
+                validate_all(bed, walls, params, cfg, max_overlap=0.1, bodies=bodies)
             states.append(init_state(bed, walls, params, cfg, bodies))
     state, cfg = stack(states, cfg)
     observe = make_observe(box)
