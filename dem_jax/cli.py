@@ -3,7 +3,9 @@
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
                                  [--mu-r R] [--shape A,N] [--config TESTER.toml]
-  dem-jax show-config shear-tester
+  dem-jax run ball-mill|tumbler|hopper|shear-tester|cutter [--config F] [--quick] [--members M] [--seed S]
+                                 [--out DIR] [--resume] [--frames K]
+  dem-jax show-config ball-mill|tumbler|hopper|shear-tester|cutter [--quick]
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -12,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 
@@ -84,8 +87,23 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--cores", type=_positive_int,
                      help="CPU cores to run the samples on, one JAX device each, the members sharded over them "
                           "(default: every core this process may use; 1: one device)")
+    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter"]  # dem_jax.scenarios.catalog.SCENARIOS
+    rn = sub.add_parser("run", help="run a scenario into a folder: trajectory, outcomes, figures (resumable)")
+    rn.add_argument("scenario", choices=names)
+    rn.add_argument("--config", metavar="FILE.toml", help="the scenario's settings, with units (`dem-jax show-config "
+                    "NAME` prints the defaults; keys left out keep them, or --quick's)")
+    rn.add_argument("--quick", action="store_true", help="a small, fast version of the scenario (minutes)")
+    rn.add_argument("--members", type=_positive_int, default=1, help="realisations (particle sets), run one after "
+                    "another; outcomes.json has their mean and standard error (default 1)")
+    rn.add_argument("--seed", type=int, default=0, help="the first member's particle-set key (default 0)")
+    rn.add_argument("--out", help="output folder (default: results/run-NAME)")
+    rn.add_argument("--resume", action="store_true", help="continue the interrupted run in --out (same settings)")
+    rn.add_argument("--frames", type=_positive_int, default=50, help="segments per member, each ending with a "
+                    "checkpoint and a trajectory frame (default 50)")
+    rn.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
-    show.add_argument("scenario", choices=["shear-tester"])
+    show.add_argument("scenario", choices=names)
+    show.add_argument("--quick", action="store_true", help="the settings of `dem-jax run NAME --quick`")
     exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
     exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])
@@ -110,12 +128,55 @@ def main(argv=None) -> int:
         return _plot(args)
     if args.command == "export":
         return _export(args)
+    if args.command == "run":
+        return _run(args)
     if args.command == "show-config":
-        from .scenarios import shear_tester as st
+        from .scenarios.catalog import SCENARIOS
+        from .scenarios.files import settings_text
 
-        print(st.tester_text(), end="")
+        spec = SCENARIOS[args.scenario]
+        if args.scenario == "shear-tester" and not args.quick:
+            from .scenarios import shear_tester as st
+
+            print(st.tester_text(), end="")
+        else:
+            print(settings_text(spec.quick() if args.quick else spec.settings(), spec.schema,
+                                f"dem-jax {spec.name}: {spec.summary}"), end="")
         return 0
     return 2
+
+
+def _run(args) -> int:
+    from .compile_options import use_compilation_cache
+
+    use_compilation_cache()
+    from .errors import SimulationError
+    from .runner import RunFolderError, run_scenario
+    from .scenarios.catalog import SCENARIOS
+    from .scenarios.files import read_settings, settings_text
+
+    spec = SCENARIOS[args.scenario]
+    out = args.out or f"results/run-{spec.name}"
+    try:
+        settings = spec.quick() if args.quick else spec.settings()
+        if args.config is not None:
+            settings = read_settings(args.config, spec.settings, spec.schema, base=settings)
+        text = settings_text(settings, spec.schema, f"dem-jax {spec.name}: {spec.summary}")
+        result = run_scenario(spec, settings, out, members=args.members, seed=args.seed, frames=args.frames,
+                              resume=args.resume, progress=not args.no_progress, settings_text=text)
+    except (RunFolderError, ValueError, OSError) as e:
+        print(f"dem-jax run {spec.name}: error: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:
+        print(f"dem-jax run {spec.name}: the run failed: {e}\nthe last checkpoint is in {out}; change the settings "
+              "and start a new run", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"dem-jax run {spec.name}: interrupted; continue with --resume --out {out}", file=sys.stderr)
+        return 130
+    print(json.dumps(result.summary.get("mean", {}), indent=1))
+    print(f"wrote {out}/outcomes.json, member_*/trajectory.h5, " + ", ".join(str(p) for p in result.figures))
+    return 0
 
 
 def _export(args) -> int:

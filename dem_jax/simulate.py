@@ -382,13 +382,7 @@ def run(
             state = resize(state, config)
             state, config = _check_init(state, config, grow)
     else:
-        from .state import no_walls
-
-        walls = no_walls(particles_or_state.pos.dtype) if walls is None else walls
-        bodies = no_bodies(particles_or_state.pos.dtype) if bodies is None else bodies
-        validate_all(particles_or_state, walls, params, config, allow_large_dt, max_overlap, bodies)
-        state = _compiled_init(config)(particles_or_state, walls, params, bodies)
-        state, config = _check_init(state, config, grow)
+        state, config = start_state(particles_or_state, params, config, walls, bodies, grow, allow_large_dt, max_overlap)
 
     unit = math.lcm(config.step_unit, int(record_every or config.step_unit))
     if n_steps % unit:
@@ -439,6 +433,20 @@ def run(
         m = int(record_every or config.step_unit)
         times = config.dt * (int(state.step) - m * np.arange(n_rec)[::-1])
     return RunResult(state=state, records=out, config=config, times=times, wall_time=time.perf_counter() - t0)
+
+
+def start_state(particles: Particles, params, config: SimConfig, walls: Optional[Walls] = None,
+                bodies: Optional[Bodies] = None, grow: bool = False, allow_large_dt: bool = False,
+                max_overlap: float = 0.05) -> tuple[SimState, SimConfig]:
+    """The checked initial state of a run (the door checks of :func:`run`, then the first
+    neighbour build, capacities grown to fit when ``grow``): (state, config)."""
+    from .state import no_walls
+
+    walls = no_walls(particles.pos.dtype) if walls is None else walls
+    bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
+    validate_all(particles, walls, params, config, allow_large_dt, max_overlap, bodies)
+    state = _compiled_init(config)(particles, walls, params, bodies)
+    return _check_init(state, config, grow)
 
 
 def escaped_bodies(state: SimState, config: SimConfig) -> str:

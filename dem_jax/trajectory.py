@@ -109,6 +109,34 @@ class TrajectoryWriter:
         f.swmr_mode = True  # from here on the file on disk is consistent at every instant
         f.flush()
 
+    @classmethod
+    def reopen(cls, path, upto_step: int) -> "TrajectoryWriter":
+        """Continue the trajectory ``path`` (written by this class, possibly by a killed run):
+        keep its completed frames up to step ``upto_step`` and append after them."""
+        import h5py
+
+        recover(path)  # a clean, closed file of the completed frames
+        self = cls.__new__(cls)
+        self.file = f = h5py.File(path, "r+", libver=LIBVER)
+        self._series = _series(f)
+        self.fields = tuple(name for name in FIELDS if name in self._series)
+        self.dt = float(json.loads(f["parameters"].attrs["config"])["dt"])
+        self._walls, self._bodies = "observables/walls" in f, "observables/bodies" in f
+        steps = next(iter(self._series.values()))["step"][()]
+        self.frames = int(np.searchsorted(steps, upto_step, side="right"))
+        for g in self._series.values():
+            for d in (g["step"], g["time"], g["value"]):
+                d.resize(self.frames, axis=0)
+        f.swmr_mode = True
+        f.flush()
+        return self
+
+    @property
+    def last_step(self) -> int:
+        """The step of the last frame written (-1 before the first)."""
+        steps = next(iter(self._series.values()))["step"]
+        return int(steps[-1]) if steps.shape[0] else -1
+
     def _element(self, parent, name, shape, dtype):
         g = parent.create_group(name)
         g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(256,))
@@ -219,7 +247,7 @@ def recover(path) -> int:
         if "h5md" not in src or "particles/all" not in src:
             raise ValueError(f"{path}: not an H5MD trajectory (no h5md/ or particles/all/ group)")
         frames = _completed_frames(_series(src).values())
-        with h5py.File(tmp, "w") as dst:
+        with h5py.File(tmp, "w", libver=LIBVER) as dst:
             for k, v in src.attrs.items():
                 dst.attrs[k] = v
             for name in src:

@@ -37,6 +37,7 @@ from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
+from .files import Key
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 
@@ -230,3 +231,39 @@ def power_jacobian(mill: BallMill, state: SimState, params: ContactParams, cfg: 
 
         raise ValueError(f"power_jacobian: the run set {ErrorCode(int(flags))!r}; grow the config with power_draw first")
     return float(value), tuple(float(v) for v in jac)
+
+
+@dataclasses.dataclass(frozen=True)
+class MillRun:
+    """The ball mill (:class:`BallMill`) and its speed, a fraction
+    of the critical speed."""
+
+    mill: BallMill = BallMill()
+    speed: float = 0.8
+
+    def __post_init__(self):
+        if not 0 < self.speed < 3:
+            raise ValueError(f"MillRun: speed={self.speed} must be a fraction of the critical speed in (0, 3)")
+
+
+_M = "mill."
+MILL_FILE = (
+    Key("mill", "diameter", _M + "diameter", "length", "m", "shell diameter"),
+    Key("mill", "lifters", _M + "lifters", "count", "", "lifter bars"),
+    Key("mill", "lifter_height", _M + "lifter_height", "length", "m", "lifter height"),
+    Key("mill", "lifter_width", _M + "lifter_width", "length", "m", "lifter width"),
+    Key("mill", "critical_rpm", _M + "critical_rpm", "number", "", "critical speed [rpm]"),
+    Key("run", "speed", "speed", "number", "", "mill speed as a fraction of critical"),
+    Key("charge", "fill", _M + "fill", "number", "", "fraction of the mill's area the settled charge fills"),
+    Key("charge", "sizes", _M + "sizes", "size-fractions", "cm", "[ball diameter, fraction by number] pairs"),
+    Key("charge", "density", _M + "density", "density", "kg/m^3", "ball density"),
+    Key("contact", "mu", _M + "mu", "number", "", "friction (balls and liner)"),
+    Key("contact", "eps", _M + "eps", "number", "", "restitution (balls and liner)"),
+    Key("contact", "kn", _M + "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "spin_up", _M + "spin_up", "number", "", "revolutions before measuring"),
+    Key("run", "measure", _M + "measure", "number", "", "revolutions measured"),
+    Key("numerics", "steps_per_collision", _M + "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "record_every", _M + "record_every", "count", "", "steps between records"),
+    Key("numerics", "settle_steps", _M + "settle_steps", "count", "", "most steps to settle the charge"),
+)
+"""The settings file of ``dem-jax run ball-mill`` (:mod:`dem_jax.scenarios.files`)."""

@@ -44,6 +44,7 @@ from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params
 from ..particles import Particles
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .files import Key
 
 G = 9.81
 DESIGNS = {"A": ("outside", 60.0), "B": ("symmetric", 40.0)}  # bevel, tip angle [deg]
@@ -412,3 +413,27 @@ def _run_schedule(cutter: Cutter, initial, params, cfg, devices, progress):
             break
     return state, records, flags, done, cfg
 
+
+CUTTER_FILE = (
+    Key("cutter", "design", "design", "text", "", "A (outside bevel, 60 deg tip) or B (symmetric, 40 deg)"),
+    Key("cutter", "cutter_speed", "cutter_speed", "speed", "m/s", "cutter speed across the stream"),
+    Key("cutter", "aperture", "aperture", "length", "mm", "clear slot width"),
+    Key("cutter", "slot_angle", "slot_angle", "number", "", "slot from the vertical [deg]"),
+    Key("cutter", "drop", "drop", "length", "m", "cutter edges below the belt"),
+    Key("cutter", "slot_depth", "slot_depth", "length", "m", "edges to the bucket's floor"),
+    Key("stream", "top_size", "top_size", "length", "mm", "largest particle diameter"),
+    Key("stream", "size_ratio", "size_ratio", "number", "", "smallest over top size (uniform in between)"),
+    Key("stream", "belt_speed", "belt_speed", "speed", "m/s", "belt speed"),
+    Key("stream", "belt_length", "belt_length", "length", "m", "length of the ore layer"),
+    Key("stream", "layer_depth", "layer_depth", "length", "mm", "depth of the ore layer"),
+    Key("stream", "layer_fraction", "layer_fraction", "number", "", "loose solid fraction of the layer"),
+    Key("stream", "density", "density", "density", "kg/m^3", "ore density"),
+    Key("contact", "mu", "mu", "number", "", "friction"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "records", "records", "count", "", "records over the crossing"),
+    Key("run", "linger", "linger", "time", "s", "run on after the cutter has left the stream"),
+    Key("run", "max_linger", "max_linger", "time", "s", "at most this much longer while particles are in flight"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+)
+"""The settings file of ``dem-jax run cutter`` (:mod:`dem_jax.scenarios.files`)."""

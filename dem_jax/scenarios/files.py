@@ -10,11 +10,16 @@ and the key, before any simulation.
 
     tester = read_settings("my_tester.toml", ShearTester, SHEAR_TESTER_FILE)
     print(settings_text(ShearTester(), SHEAR_TESTER_FILE))   # the file of the defaults
+
+A key's field may be a dotted path (``"mill.diameter"``: the field ``diameter`` of the
+dataclass in the field ``mill``), and a key with ``many`` takes a list of values
+(``loads = ["400 N", "300 N"]``, a tuple in the dataclass).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 import tomllib
 from pathlib import Path
@@ -29,7 +34,7 @@ UNITS = {
     "time": {"s": 1.0, "ms": 1e-3},
     "mass": {"kg": 1.0, "g": 1e-3},
 }
-PLAIN = ("number", "count")  # kinds written without a unit
+PLAIN = ("number", "count", "text")  # kinds written without a unit
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S+)\s*$")
 
 
@@ -41,7 +46,7 @@ class Key(NamedTuple):
     """One ``[section] name`` of a file: the dataclass field it sets, the kind of quantity
     (a key of :data:`UNITS`, or "number", "count"), the unit it is written in by
     :func:`settings_text`, and a short description. ``optional``: the field may be None
-    (the key left out)."""
+    (the key left out). ``many``: a list of such values (a tuple field)."""
 
     section: str
     name: str
@@ -50,9 +55,26 @@ class Key(NamedTuple):
     unit: str = ""
     doc: str = ""
     optional: bool = False
+    many: bool = False
 
 
 def _value(where: str, key: Key, raw):
+    if key.kind == "size-fractions":
+        pairs = raw if isinstance(raw, list) else None
+        if not pairs or not all(isinstance(p, list) and len(p) == 2 for p in pairs):
+            raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r}: must be a list of [size, fraction] "
+                                f"pairs, e.g. [[\"4 cm\", 0.5], [\"3 cm\", 0.5]]")
+        size, frac = key._replace(kind="length"), key._replace(kind="number")
+        return tuple((_value(where, size, d), _value(where, frac, f)) for d, f in pairs)
+    if key.many:
+        if not isinstance(raw, list) or not raw:
+            raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r}: must be a list of values, e.g. "
+                                f"[{_format(key._replace(many=False), 1.0 if key.kind not in PLAIN else 1)}]")
+        return tuple(_value(where, key._replace(many=False), v) for v in raw)
+    if key.kind == "text":
+        if not isinstance(raw, str):
+            raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r}: must be a string in quotes")
+        return raw
     if key.kind in PLAIN:
         ok = isinstance(raw, int) if key.kind == "count" else isinstance(raw, (int, float))
         if not ok or isinstance(raw, bool):
@@ -73,7 +95,7 @@ def _value(where: str, key: Key, raw):
     if unit not in units:
         raise SettingsError(f"{where}: {key.section}.{key.name} = {raw!r}: the unit of a {key.kind} is one of "
                             f"{list(units)}")
-    return number * units[unit]
+    return float(f"{number * units[unit]:.15g}")  # "1.8 mm" is 0.0018, not 0.0018000000000000002
 
 
 def read_settings(path, cls, schema: tuple[Key, ...], base=None):
@@ -102,14 +124,41 @@ def read_settings(path, cls, schema: tuple[Key, ...], base=None):
                 raise SettingsError(f"{where}: unknown key {section}.{name}; [{section}] has {names}")
             changes[key.field] = _value(where, key, raw)
     try:
-        return dataclasses.replace(base if base is not None else cls(), **changes)
+        return _replaced(base if base is not None else cls(), changes)
     except (TypeError, ValueError) as e:
         fields = {k.field: f"{k.section}.{k.name}" for k in schema}
-        named = [f"{fields[f]} ({f})" for f in changes if re.search(rf"\b{f}\b", str(e))]
+        named = [f"{fields[f]} ({f.split('.')[-1]})" for f in changes if re.search(rf"\b{f.split('.')[-1]}\b", str(e))]
         raise SettingsError(f"{where}: {'; '.join(named) + ': ' if named else ''}{e}") from None
 
 
+def _replaced(instance, changes: dict):
+    """``instance`` with the (dotted) fields of ``changes`` replaced, nested dataclasses too."""
+    top, nested = {}, {}
+    for path, value in changes.items():
+        head, _, rest = path.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            top[head] = value
+    for head, inner in nested.items():
+        top[head] = _replaced(getattr(instance, head), inner)
+    return dataclasses.replace(instance, **top)
+
+
+def _get(instance, path: str):
+    for name in path.split("."):
+        instance = getattr(instance, name)
+    return instance
+
+
 def _format(key: Key, value) -> str:
+    if key.kind == "size-fractions":
+        size = key._replace(kind="length")
+        return "[" + ", ".join(f"[{_format(size, d)}, {f!r}]" for d, f in value) + "]"
+    if key.many:
+        return "[" + ", ".join(_format(key._replace(many=False), v) for v in value) + "]"
+    if key.kind == "text":
+        return json.dumps(value)
     if key.kind in PLAIN:
         return repr(value)
     return f'"{value / UNITS[key.kind][key.unit]:.6g} {key.unit}"'
@@ -121,14 +170,16 @@ def settings_text(instance, schema: tuple[Key, ...], title: str = "") -> str:
     lines = [f"# {title}" if title else "# dem-jax settings",
              "# Dimensional values are strings with a unit; keys left out keep their defaults.", ""]
     section = None
-    for key in schema:
+    order = {k.section: i for i, k in reversed(list(enumerate(schema)))}  # each section where it first appears
+    for key in sorted(schema, key=lambda k: order[k.section]):
         if key.section != section:
             if section is not None:
                 lines.append("")
             lines.append(f"[{key.section}]")
             section = key.section
-        value = getattr(instance, key.field)
-        units = f" [{', '.join(UNITS[key.kind])}]" if key.kind not in PLAIN else ""
+        value = _get(instance, key.field)
+        kind = "length" if key.kind == "size-fractions" else key.kind
+        units = f" [{', '.join(UNITS[kind])}]" if kind not in PLAIN else ""
         comment = f"  # {key.doc}{units}" if key.doc or units else ""
         if value is None and key.optional:
             lines.append(f"# {key.name} = ...{comment}")

@@ -48,6 +48,7 @@ from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .files import Key
 from .timing import RecordPlan, disc_step
 
 G = 9.81
@@ -344,3 +345,27 @@ def beverloo_fit(outlet, rate, d: float, bulk_density: float):
 
     (C, k), _ = curve_fit(law, D, W, p0=(1.0, 1.5), bounds=([0.0, 0.0], [10.0, 0.99 * D.min() / d]))
     return {"C": float(C), "k": float(k), "residuals": W - law(D, C, k)}
+
+
+HOPPER_FILE = (
+    Key("hopper", "width", "width", "length", "m", "width of the vertical section"),
+    Key("hopper", "outlet", "outlet", "length", "m", "slot width"),
+    Key("hopper", "half_angle", "half_angle", "number", "", "convergent walls from the vertical [deg]"),
+    Key("hopper", "drop", "drop", "length", "m", "below the slot, where particles leave the run"),
+    Key("bed", "fill_height", "fill_height", "length", "m", "settled bed above the transition"),
+    Key("bed", "d_min", "d_min", "length", "mm", "smallest disc diameter"),
+    Key("bed", "d_max", "d_max", "length", "mm", "largest disc diameter (uniform in between)"),
+    Key("bed", "density", "density", "density", "kg/m^3", "disc density"),
+    Key("bed", "loose_fraction", "loose_fraction", "number", "", "solid fraction of the poured fill"),
+    Key("contact", "mu", "mu", "number", "", "disc-disc friction"),
+    Key("contact", "mu_wall", "mu_wall", "number", "", "disc-wall friction"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "duration", "duration", "time", "s", "discharge time"),
+    Key("run", "record_interval", "record_interval", "time", "ms", "time between records"),
+    Key("run", "sample_heights", "sample_heights", "length", "m", "heights of the sample lines (left out: the "
+        "seed's four and one below the slot)", optional=True, many=True),
+    Key("run", "band", "band", "number", "", "width of the sample lines' kernel, in top sizes"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+)
+"""The settings file of ``dem-jax run hopper`` (:mod:`dem_jax.scenarios.files`)."""

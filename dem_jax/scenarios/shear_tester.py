@@ -216,14 +216,47 @@ SHEAR_TESTER_FILE = (
 it: they are the reference's."""
 
 
+@dataclasses.dataclass(frozen=True)
+class TesterRun:
+    """The shear tester (:class:`~dem_jax.scenarios.shear_tester.ShearTester`) run at one
+    friction ``mu`` (particles) and ``mu_wall`` (plate and chamber; None: mu)."""
+
+    tester: ShearTester = ShearTester()
+    mu: float = 0.75
+    mu_wall: Optional[float] = None
+
+    def __post_init__(self):
+        if not self.mu >= 0 or (self.mu_wall is not None and not self.mu_wall >= 0):
+            raise ValueError(f"TesterRun: mu={self.mu}, mu_wall={self.mu_wall} must be >= 0")
+
+
+TESTER_RUN_FILE = tuple(k._replace(field="tester." + k.field) for k in SHEAR_TESTER_FILE) + (
+    Key("run", "loads", "tester.loads", "force", "N", "normal load of each state, in order", many=True),
+    Key("run", "mu", "mu", "number", "", "particle friction"),
+    Key("run", "mu_wall", "mu_wall", "number", "", "plate and chamber friction (left out: mu)", optional=True),
+)
+"""The settings file of ``dem-jax run shear-tester``: the tester's keys and a [run] section
+(the friction and the loads of the run; a calibration fits the friction and takes its loads
+from the reference)."""
+
+
 def read_tester(path, base: ShearTester = ShearTester()) -> ShearTester:
-    """The tester of a TOML settings file (keys left out keep ``base``'s values)."""
-    return read_settings(path, ShearTester, SHEAR_TESTER_FILE, base)
+    """The tester of a TOML settings file (keys left out keep ``base``'s values); a [run]
+    section is read and checked, its loads kept (a calibration replaces them with the
+    reference's), its friction left out (a calibration fits it)."""
+    return read_run(path, TesterRun(tester=base)).tester
+
+
+def read_run(path, base: "TesterRun" = None) -> "TesterRun":
+    """The :class:`TesterRun` of a TOML settings file (``dem-jax run shear-tester --config``)."""
+    return read_settings(path, TesterRun, TESTER_RUN_FILE, base)
 
 
 def tester_text(tester: ShearTester = ShearTester()) -> str:
-    """The settings file of ``tester`` (``dem-jax show-config shear-tester``)."""
-    return settings_text(tester, SHEAR_TESTER_FILE, "dem-jax shear tester (the loads come from the reference file)")
+    """The settings file of ``tester`` with a [run] section (``dem-jax show-config shear-tester``)."""
+    return settings_text(TesterRun(tester=tester), TESTER_RUN_FILE,
+                         "dem-jax shear tester ([run] is for `dem-jax run`; a calibration fits mu and takes the "
+                         "loads from the reference)")
 
 
 def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, mu_r=None, dtype=None):

@@ -35,6 +35,7 @@ from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
+from .files import Key
 
 
 @dataclasses.dataclass(frozen=True)
@@ -221,3 +222,22 @@ def outcome_jacobian(tumbler: Tumbler, particles, cfg: SimConfig, gradient_memor
     jac = np.asarray(jac)
     return ({"gamma": float(value[0]), "period": float(value[1])},
             {"gamma": tuple(jac[0]), "period": tuple(jac[1])})
+
+
+TUMBLER_FILE = (
+    Key("drum", "diameter", "diameter", "length", "m", "drum diameter"),
+    Key("drum", "rpm", "rpm", "number", "", "rotation rate [rpm]"),
+    Key("drum", "arcs", "arcs", "count", "", "arcs that make the drum's wall"),
+    Key("bed", "fill", "fill", "number", "", "bed height over the drum diameter"),
+    Key("bed", "d_mean", "d_mean", "length", "mm", "mean disc diameter"),
+    Key("bed", "d_spread", "d_spread", "number", "", "+- fraction of d_mean (uniform sizes)"),
+    Key("bed", "density", "density", "density", "kg/m^3", "disc density"),
+    Key("contact", "mu", "mu", "number", "", "friction (discs and wall)"),
+    Key("contact", "eps", "eps", "number", "", "restitution (discs and wall)"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "revolutions", "revolutions", "number", "", "revolutions run"),
+    Key("run", "records_per_revolution", "records_per_revolution", "count", "", "records per revolution"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "settle_steps", "settle_steps", "count", "", "most steps to settle the bed"),
+)
+"""The settings file of ``dem-jax run tumbler`` (:mod:`dem_jax.scenarios.files`)."""

@@ -1,0 +1,271 @@
+"""The scenarios ``dem-jax run`` knows: each a settings dataclass with its TOML keys, and the
+steps of :class:`dem_jax.runner.Scenario` (prepare, plan, outcomes, figures) written with the
+scenario module's own functions.
+
+    from dem_jax.scenarios.catalog import SCENARIOS
+    from dem_jax.runner import run_scenario
+    spec = SCENARIOS["tumbler"]
+    run_scenario(spec, spec.quick(), "results/tumbler-run", members=2)
+
+Outcomes (outcomes.json, per member):
+- ball-mill: ``power`` [W/m] and ``torque`` [N m/m] over the measured revolutions, ``fill``.
+- tumbler: the centroid fit's ``gamma`` [1/rev] and ``period`` [rev], the final ``mixing`` index.
+- hopper: ``steady_rate`` [kg/s per m], the mass ``crossed`` and ``lost_above`` each line [kg/m],
+  ``discharged`` [kg/m], ``wall_share`` of the bed's weight the walls carry, ``bulk_density``.
+- shear-tester: ``nu`` per load state, beside the ``loads`` [N].
+- cutter: the sample's ``score`` (100 x its mass-weighted mean size over the stream's),
+  ``sampled`` and ``unresolved`` particle counts.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import fits, plot
+from ..runner import Plan
+from ..simulate import start_state
+from . import ball_mill as bm
+from . import cutter as ct
+from . import hopper as hp
+from . import shear_tester as st
+from . import tumbler as tb
+
+# ---- ball mill -----------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def _tumbler_observe(tumbler: tb.Tumbler):
+    return tb.make_observe(tumbler)  # one function per tumbler: its compiled program is reused
+
+
+@functools.lru_cache(maxsize=None)
+def _hopper_observe(hopper: hp.SlotHopper):
+    return hp.make_observe(hopper)
+
+
+@functools.lru_cache(maxsize=None)
+def _cutter_observe(cutter: ct.Cutter, config):
+    return ct.make_observe(cutter, config)
+
+
+class _Base:
+    """Defaults of :class:`dem_jax.runner.Scenario`: no extension, figures of the records."""
+
+    def extend(self, settings, records: dict, steps_done: int) -> int:
+        return 0
+
+    def _snapshot(self, member: dict, folder: Path, name: str = "snapshot.png", color=None) -> Path:
+        s = member["final"]
+        p = s.particles
+        shapes = None if p.shape == "disc" else (p.semi_axes, p.sharpness, p.angle)
+        fig = plot.plot_snapshot(p.pos, p.radius, color, s.walls, p.active, title=f"{self.name}: the final state",
+                                 shapes=shapes)
+        plot.save(fig, folder / name)
+        return folder / name
+
+
+class BallMillRun(_Base):
+    name, settings, summary = "ball-mill", bm.MillRun, "power draw of a ball mill with lifters (seed, section 9)"
+    schema = bm.MILL_FILE
+
+    def quick(self):
+        small = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
+                            sizes=((0.04, 0.5), (0.03, 0.5)), kn=1e6, spin_up=0.25, measure=0.25, settle_steps=30_000)
+        return bm.MillRun(mill=small)
+
+    def prepare(self, s: bm.MillRun, key, progress: bool):
+        bed, _ = bm.prepare(s.mill, key, progress)
+        params = bm.mill_params(s.mill)
+        state, config = start_state(bed, params, bm.config(s.mill, bed), bm.shell(s.mill), bm.mill_bodies(s.mill, s.speed),
+                                    grow=True, max_overlap=0.2)
+        return state, params, config
+
+    def plan(self, s: bm.MillRun, state, config) -> Plan:
+        n = s.mill.steps(s.speed, s.mill.spin_up) + s.mill.steps(s.speed, s.mill.measure)
+        return Plan(n, bm.mill_observe, s.mill.record_every, max_overlap=0.2)
+
+    def outcomes(self, s: bm.MillRun, start, final, records, config) -> dict:
+        k = s.mill.steps(s.speed, s.mill.spin_up) // s.mill.record_every
+        return {"power": float(records["power"][k:].mean()), "torque": float(records["torque"][k:].mean()),
+                "fill": bm.bed_fill(s.mill, start.particles), "n_balls": int(start.particles.n)}
+
+    def figures(self, s: bm.MillRun, members: list, folder: Path) -> list:
+        rev = lambda t: t * abs(s.mill.omega(s.speed)) / (2 * math.pi)  # noqa: E731
+        t = members[0]["records"]["time"]
+        fig = plot.plot_series(rev(t), {f"member {i}": m["records"]["power"] / 1e3 for i, m in enumerate(members)},
+                               xlabel="revolutions", ylabel="power [kW/m]", title=f"ball mill at {s.speed:g} of critical")
+        plot.save(fig, folder / "power.png")
+        return [folder / "power.png", self._snapshot(members[0], folder)]
+
+
+# ---- tumbler -------------------------------------------------------------------------------
+
+class TumblerRun(_Base):
+    name, settings, summary = "tumbler", tb.Tumbler, "mixing of two colours in a rotating drum (seed, section 10)"
+    schema = tb.TUMBLER_FILE
+
+    def quick(self):
+        return tb.Tumbler.scaled(diameter=0.05, d_mean=0.8e-3, revolutions=0.5, settle_steps=60_000)
+
+    def prepare(self, s: tb.Tumbler, key, progress: bool):
+        bed, cfg = tb.prepare(s, key, progress)
+        params = tb.tumbler_params(s)
+        state, config = start_state(bed, params, cfg, tb._shell(s), tb.tumbler_bodies(s), grow=True, max_overlap=0.2)
+        return state, params, config
+
+    def plan(self, s: tb.Tumbler, state, config) -> Plan:
+        return Plan(s.n_steps, _tumbler_observe(s), s.record_every, max_overlap=0.2)
+
+    def outcomes(self, s: tb.Tumbler, start, final, records, config) -> dict:
+        t = tb.times(s)
+        fit = fits.fit_decaying_sinusoid(t, records["centroid"], steps=60)
+        return {"gamma": float(fit["gamma"]), "period": float(fit["period"]), "mixing": float(records["mixing"][-1]),
+                "n_discs": int(start.particles.n)}
+
+    def figures(self, s: tb.Tumbler, members: list, folder: Path) -> list:
+        t = tb.times(s)
+        series = {}
+        for i, m in enumerate(members):
+            series[f"centroid, member {i}"] = m["records"]["centroid"]
+            series[f"mixing index, member {i}"] = m["records"]["mixing"]
+        fig = plot.plot_series(t, series, xlabel="revolutions", title="tumbler: colour centroid and mixing")
+        plot.save(fig, folder / "mixing.png")
+        return [folder / "mixing.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+
+
+# ---- slot hopper ---------------------------------------------------------------------------
+
+class HopperRun(_Base):
+    name, settings, summary = "hopper", hp.SlotHopper, "discharge of a slot hopper through sample lines (seed, section 11)"
+    schema = hp.HOPPER_FILE
+
+    def quick(self):
+        return hp.SlotHopper.small()
+
+    def prepare(self, s: hp.SlotHopper, key, progress: bool):
+        bed = hp.fill(s, key, progress)
+        params = hp.hopper_params(s, dtype=bed.pos.dtype)
+        state, config = start_state(bed, params, hp.config_for(s, bed), hp.hopper_walls(s, dtype=bed.pos.dtype),
+                                    grow=True, max_overlap=0.15)
+        return state, params, config
+
+    def plan(self, s: hp.SlotHopper, state, config) -> Plan:
+        return Plan(s.n_steps, _hopper_observe(s), s.record_every, max_overlap=0.15)
+
+    def _analysis(self, s: hp.SlotHopper, start, records) -> tuple[dict, dict]:
+        out = {"t": records["time"], "records": records, "mass": np.asarray(start.particles.mass),
+               "pos0": np.asarray(start.particles.pos)}
+        return out, hp.analyse(s, out)
+
+    def outcomes(self, s: hp.SlotHopper, start, final, records, config) -> dict:
+        out, a = self._analysis(s, start, records)
+        pos, mass = records["pos"], out["mass"]
+        inside = (pos[:, :, 1] > 0) @ mass
+        share = -records["wall_force"][:, :, 1].sum(axis=1) / (hp.G * np.maximum(inside, 1e-30))
+        return {"steady_rate": hp.steady_rate(out["t"], a["discharged"], mass.sum()),
+                "heights": [float(y) for y in s.heights], "crossed": a["crossed"].tolist(),
+                "lost_above": a["lost_above"].tolist(), "discharged": float(a["discharged"][-1]),
+                "wall_share": float(np.mean(share[inside > 0.5 * inside[0]])), "bulk_density": a["bulk_density"],
+                "n_discs": int(start.particles.n)}
+
+    def figures(self, s: hp.SlotHopper, members: list, folder: Path) -> list:
+        plt = plot._plt()
+        _, a = self._analysis(s, members[0]["start"], members[0]["records"])
+        fig, (ax_v, ax_m) = plt.subplots(1, 2, figsize=(11, 4))
+        for line, y in enumerate(s.heights):
+            ax_v.plot(a["t"], a["band_speed"][:, line], label=f"y = {y:.3g} m")
+            ax_m.plot(a["t"], a["crossing_rate"][:, line], label=f"y = {y:.3g} m")
+        ax_v.set(xlabel="t [s]", ylabel="mean downward speed [m/s]", title="speed through the sample lines")
+        ax_m.set(xlabel="t [s]", ylabel="mass flow rate [kg/s per m]", title="mass flow through the sample lines")
+        for ax in (ax_v, ax_m):
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        plot.save(fig, folder / "lines.png")
+        return [folder / "lines.png", self._snapshot(members[0], folder)]
+
+
+# ---- shear tester --------------------------------------------------------------------------
+
+
+class ShearTesterRun(_Base):
+    name, settings, summary = "shear-tester", st.TesterRun, "effective friction of a sheared sample under loads (seed, section 12)"
+    schema = st.TESTER_RUN_FILE
+
+    def quick(self):
+        return st.TesterRun(tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015,
+                                               loads=(200.0, 100.0)))
+
+    def prepare(self, s: st.TesterRun, key, progress: bool):
+        state, config = st.prepare(s.tester, key, progress)
+        return state, st.tester_params(s.tester, mu=s.mu, mu_wall=s.mu_wall), config
+
+    def plan(self, s: st.TesterRun, state, config) -> Plan:
+        return Plan(s.tester.n_steps, st.shear_observe, s.tester.record_every)
+
+    def outcomes(self, s: st.TesterRun, start, final, records, config) -> dict:
+        nu = np.asarray(st.effective_friction(s.tester, records["shear"], records["normal"]))
+        return {"loads": list(s.tester.loads), "nu": nu.tolist(), "n_particles": int(start.particles.n)}
+
+    def figures(self, s: st.TesterRun, members: list, folder: Path) -> list:
+        rec = members[0]["records"]
+        x = 1e3 * s.tester.shear_speed * rec["time"]
+        stage = 1e3 * s.tester.shear_speed * s.tester.steps_per_stage * s.tester.dt
+        edges = stage * np.arange(1, len(s.tester.loads))
+        fig = plot.plot_shear_trace(x, rec["shear"], rec["normal"], edges, title=f"shear tester at mu = {s.mu:g}")
+        plot.save(fig, folder / "shear_trace.png")
+        return [folder / "shear_trace.png", self._snapshot(members[0], folder)]
+
+
+# ---- sampling cutter -----------------------------------------------------------------------
+
+class CutterRun(_Base):
+    name, settings, summary = "cutter", ct.Cutter, "bias of a cross-stream sampling cutter (seed, section 4)"
+    schema = ct.CUTTER_FILE
+
+    def quick(self):
+        return ct.Cutter.small()
+
+    def prepare(self, s: ct.Cutter, key, progress: bool):
+        layer = ct.stream(s, key)
+        walls, bodies = ct.cutter_walls(s)
+        params = ct.cutter_params(s)
+        state, config = start_state(layer, params, ct.config_for(s, layer, walls), walls, bodies, grow=True)
+        return state, params, config
+
+    def plan(self, s: ct.Cutter, state, config) -> Plan:
+        return Plan(s.n_steps, _cutter_observe(s, config), s.record_every)
+
+    def extend(self, s: ct.Cutter, records: dict, steps_done: int) -> int:
+        """Run on by ``linger`` while particles are neither sampled nor gone, and moved in or out
+        of the sample during the last ``linger``, for at most ``max_linger``."""
+        extra = int(math.ceil(s.linger / s.dt / s.record_every)) * s.record_every
+        if records["active"][-1] == records["sampled"][-1] or steps_done >= s.n_steps + s.max_linger / s.dt:
+            return 0
+        if steps_done > s.n_steps:
+            last = slice(-(extra // s.record_every), None)
+            if np.all(records["active"][last] == records["active"][last][0]) and \
+                    np.all(records["sampled"][last] == records["sampled"][last][0]):
+                return 0
+        return extra
+
+    def outcomes(self, s: ct.Cutter, start, final, records, config) -> dict:
+        score = float(ct.score(s, final, start.particles))
+        sampled = int(records["sampled"][-1])
+        return {"score": score, "sampled": sampled, "unresolved": int(records["active"][-1]) - sampled,
+                "n_particles": int(np.sum(np.asarray(start.particles.active)))}
+
+    def figures(self, s: ct.Cutter, members: list, folder: Path) -> list:
+        rec = members[0]["records"]
+        fig = plot.plot_series(rec["time"], {k: rec[k] for k in ("sampled", "left", "active")}, xlabel="t [s]",
+                               ylabel="particles", title=f"cutter {s.design}: where the particles are")
+        plot.save(fig, folder / "counts.png")
+        d = 2 * np.asarray(members[0]["final"].particles.radius)
+        return [folder / "counts.png", self._snapshot(members[0], folder, color=d)]
+
+
+SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun(), ShearTesterRun(), CutterRun())}
+"""Every scenario ``dem-jax run`` runs, by its command-line name."""
