@@ -39,41 +39,43 @@ def arc_center_radius(ax, ay, bx, by, bulge):
     return cx, cy, radius
 
 
-def closest_point(px, py, ax, ay, bx, by, bulge):
+def closest_point(px, py, ax, ay, bx, by, bulge, xp=jnp):
     """Closest point of segment a-b (line or arc) to p, with broadcasting.
 
     Returns (qx, qy, feature): feature is INTERIOR, END_A or END_B (int32). A projection that
     lands within a round-off band (64 machine epsilons of the chord) of an end point counts as
     that end point: two segments meeting at a joint then agree that a particle over the joint
     touches the shared point, where round-off could otherwise put it inside both.
+    ``xp``: the array module, ``jax.numpy`` (traced, differentiable) or ``numpy`` (the host's
+    door checks: no programs to compile).
     """
     ex, ey = bx - ax, by - ay
     l2 = ex * ex + ey * ey
-    band = 64 * jnp.finfo(jnp.result_type(px, ax, float)).eps
+    band = 64 * xp.finfo(xp.result_type(px, ax, float)).eps
     # straight line: clamp the projection parameter
     s = ((px - ax) * ex + (py - ay) * ey) / l2
-    line_feature = jnp.where(s <= band, END_A, jnp.where(s >= 1 - band, END_B, INTERIOR))
-    s = jnp.clip(s, 0.0, 1.0)
+    line_feature = xp.where(s <= band, END_A, xp.where(s >= 1 - band, END_B, INTERIOR))
+    s = xp.clip(s, 0.0, 1.0)
     lx, ly = ax + s * ex, ay + s * ey
     # arc: radial projection onto the circle, kept when it lies on the arc's side of the chord
     is_arc = bulge != 0
-    beta = jnp.where(is_arc, bulge, 1.0)  # double where: finite gradients for straight segments
+    beta = xp.where(is_arc, bulge, 1.0)  # double where: finite gradients for straight segments
     cx, cy, radius = arc_center_radius(ax, ay, bx, by, beta)
     dx, dy = px - cx, py - cy
     d2 = dx * dx + dy * dy
     ok = d2 > 0
-    d = jnp.sqrt(jnp.where(ok, d2, 1.0))
-    ux, uy = jnp.where(ok, dx / d, 1.0), jnp.where(ok, dy / d, 0.0)
+    d = xp.sqrt(xp.where(ok, d2, 1.0))
+    ux, uy = xp.where(ok, dx / d, 1.0), xp.where(ok, dy / d, 0.0)
     rx, ry = cx + radius * ux, cy + radius * uy
-    off_ends = jnp.minimum((rx - ax) ** 2 + (ry - ay) ** 2, (rx - bx) ** 2 + (ry - by) ** 2) > band * band * l2
+    off_ends = xp.minimum((rx - ax) ** 2 + (ry - ay) ** 2, (rx - bx) ** 2 + (ry - by) ** 2) > band * band * l2
     on_arc = ((ex * (ry - ay) - ey * (rx - ax)) * beta < 0) & off_ends
     near_a = (px - ax) ** 2 + (py - ay) ** 2 <= (px - bx) ** 2 + (py - by) ** 2
-    arc_x = jnp.where(on_arc, rx, jnp.where(near_a, ax, bx))
-    arc_y = jnp.where(on_arc, ry, jnp.where(near_a, ay, by))
-    arc_feature = jnp.where(on_arc, INTERIOR, jnp.where(near_a, END_A, END_B))
-    qx = jnp.where(is_arc, arc_x, lx)
-    qy = jnp.where(is_arc, arc_y, ly)
-    feature = jnp.where(is_arc, arc_feature, line_feature).astype(jnp.int32)
+    arc_x = xp.where(on_arc, rx, xp.where(near_a, ax, bx))
+    arc_y = xp.where(on_arc, ry, xp.where(near_a, ay, by))
+    arc_feature = xp.where(on_arc, INTERIOR, xp.where(near_a, END_A, END_B))
+    qx = xp.where(is_arc, arc_x, lx)
+    qy = xp.where(is_arc, arc_y, ly)
+    feature = xp.where(is_arc, arc_feature, line_feature).astype(xp.int32)
     return qx, qy, feature
 
 

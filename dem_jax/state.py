@@ -288,7 +288,8 @@ def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     p = np.asarray(particles.pos, np.float64)
     a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
     px, py = p[:, None, 0], p[:, None, 1]
-    qx, qy, _ = geometry.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None])
+    qx, qy, _ = geometry.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None],
+                                          xp=np)
     d = np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)
     r = np.asarray(particles.radius, np.float64)[:, None]
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))

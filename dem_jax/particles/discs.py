@@ -218,7 +218,7 @@ def wall_candidates(particles: Particles, walls, block: int = 4096) -> tuple[np.
     for start in range(0, act.size, block):
         i = act[start:start + block]
         px, py = pos[i, None, 0], pos[i, None, 1]
-        qx, qy, _ = closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None])
+        qx, qy, _ = closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None], xp=np)
         ii, ss = np.nonzero(np.hypot(np.asarray(qx) - px, np.asarray(qy) - py) < r[i, None])
         rows.append(i[ii])
         cols.append(ss)
@@ -234,7 +234,7 @@ def max_initial_wall_overlap(particles: Particles, walls) -> tuple[float, int, i
         return 0.0, -1, -1
     pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
     a, b, bulge = (np.asarray(x, np.float64)[seg] for x in (walls.a, walls.b, walls.bulge))
-    qx, qy, _ = closest_point(pos[i, 0], pos[i, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1], bulge)
+    qx, qy, _ = closest_point(pos[i, 0], pos[i, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1], bulge, xp=np)
     frac = (r[i] - np.hypot(np.asarray(qx) - pos[i, 0], np.asarray(qy) - pos[i, 1])) / r[i]
     k = int(np.argmax(frac))
     return float(frac[k]), int(i[k]), int(seg[k])
