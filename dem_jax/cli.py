@@ -3,9 +3,9 @@
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
                                  [--mu-r R] [--shape A,N] [--config TESTER.toml]
-  dem-jax run ball-mill|tumbler|hopper|shear-tester|cutter [--config F] [--quick] [--members M] [--seed S]
+  dem-jax run ball-mill|tumbler|hopper|shear-tester|cutter|shaken-box|conveyor [--config F] [--quick] [--members M] [--seed S]
                                  [--out DIR] [--resume] [--frames K]
-  dem-jax show-config ball-mill|tumbler|hopper|shear-tester|cutter [--quick]
+  dem-jax show-config NAME [--quick]
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -87,7 +87,7 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--cores", type=_positive_int,
                      help="CPU cores to run the samples on, one JAX device each, the members sharded over them "
                           "(default: every core this process may use; 1: one device)")
-    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter"]  # dem_jax.scenarios.catalog.SCENARIOS
+    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor"]  # catalog.SCENARIOS
     rn = sub.add_parser("run", help="run a scenario into a folder: trajectory, outcomes, figures (resumable)")
     rn.add_argument("scenario", choices=names)
     rn.add_argument("--config", metavar="FILE.toml", help="the scenario's settings, with units (`dem-jax show-config "
@@ -151,9 +151,9 @@ def _run(args) -> int:
 
     use_compilation_cache()
     from .errors import SimulationError
-    from .runner import RunFolderError, run_scenario
     from .scenarios.catalog import SCENARIOS
     from .scenarios.files import read_settings, settings_text
+    from .scenarios.runner import RunFolderError, run_scenario
 
     spec = SCENARIOS[args.scenario]
     out = args.out or f"results/run-{spec.name}"
@@ -255,6 +255,10 @@ def _calibrate(args) -> int:
         changes = {"seed": args.seed, "polish": not args.no_polish}
         if args.config is not None:
             changes["tester"] = st.read_tester(args.config, base=settings.tester)
+            if st.run_section(args.config):
+                print(f"dem-jax calibrate: note: {args.config}: [run] ({', '.join(st.run_section(args.config))}) is for "
+                      "`dem-jax run`; the calibration fits the friction and takes its loads from the reference",
+                      file=sys.stderr)
         if args.mu_r is not None:
             if not args.mu_r >= 0:
                 raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")

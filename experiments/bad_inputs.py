@@ -27,6 +27,11 @@ w("bad_unit.toml", '[chamber]\nwidth = 0.04\n')
 w("typo.toml", '[chamber]\nwidht = "40 mm"\n')
 w("range.toml", '[particles]\naspect = 0.05\n')
 w("noref.csv", "normal_force [N],nu [-]\n400,0.5\n")
+w("fast_mill.toml", '[run]\nspeed = 4.0\n')
+w("mill_typo.toml", '[mill]\nlifter = 8\n')
+os.makedirs("held")
+w("held/settings.toml", "# a run started with other settings\n")
+w("held/run.json", "{}")
 cases = [
  ("reference in kN where N was meant", ["calibrate","shear-tester","--quick","--reference","kN.csv","--out","o"]),
  ("loads of 0.4 N (below the sample weight scale)", ["calibrate","shear-tester","--quick","--reference","tiny.csv","--out","o"]),
@@ -42,6 +47,12 @@ cases = [
  ("export of a non-HDF5 file", ["export","junk.h5","--format","vtk"]),
  ("export to a .vtu name", ["export","junk.h5","--format","vtk","--out","x.vtu"]),
  ("plot of a non-HDF5 file", ["plot","junk.h5"]),
+ ("run: a mill faster than 3 x critical", ["run","ball-mill","--config","fast_mill.toml","--out","o"]),
+ ("run: a misspelt key", ["run","ball-mill","--config","mill_typo.toml","--out","o"]),
+ ("run: a folder that holds a run", ["run","tumbler","--quick","--out","held"]),
+ ("run: --resume with other settings", ["run","tumbler","--quick","--out","held","--resume"]),
+ ("run: --resume where no run is", ["run","tumbler","--quick","--out","nothing","--resume"]),
+ ("run: --out inside a file", ["run","tumbler","--quick","--out","a_file/sub"]),
 ]
 for what, args in cases:
     t = time.perf_counter()

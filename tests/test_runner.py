@@ -1,4 +1,4 @@
-"""Resumable scenario runs (dem_jax.runner): a run paused, or killed between the files of a
+"""Resumable scenario runs (dem_jax.scenarios.runner): a run paused, or killed between the files of a
 segment, and resumed equals the run never stopped, bit for bit; the folder is checked before
 any simulation."""
 
@@ -12,8 +12,8 @@ import pytest
 
 import dem_jax as dj
 from dem_jax.checkpoint import load_checkpoint
-from dem_jax.runner import Plan, RunFolderError, run_scenario
 from dem_jax.scenarios.files import Key
+from dem_jax.scenarios.runner import Plan, RunFolderError, run_scenario
 from dem_jax.simulate import start_state
 from dem_jax.trajectory import TrajectoryWriter, read_trajectory
 

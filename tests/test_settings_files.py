@@ -54,3 +54,50 @@ def test_the_calibration_refuses_a_bad_tester_file_before_any_simulation(tmp_pat
     rc = cli.main(["calibrate", "shear-tester", "--quick", "--config", str(path), "--out", str(tmp_path / "out"),
                    "--no-progress"])
     assert rc == 2 and "tester.toml" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+NAMES = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor"]
+
+
+def test_the_command_line_knows_every_scenario_of_the_catalog():
+    from dem_jax.scenarios.catalog import SCENARIOS
+
+    assert sorted(SCENARIOS) == sorted(NAMES)
+    with pytest.raises(SystemExit):
+        cli.parser().parse_args(["run", "mixer"])
+    for name in NAMES:
+        assert cli.parser().parse_args(["run", name]).scenario == name
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("quick", [False, True])
+def test_every_scenarios_printed_settings_read_back(tmp_path, capsys, name, quick):
+    from dem_jax.scenarios.catalog import SCENARIOS
+    from dem_jax.scenarios.files import read_settings
+
+    spec = SCENARIOS[name]
+    assert cli.main(["show-config", name] + (["--quick"] if quick else [])) == 0
+    path = tmp_path / f"{name}.toml"
+    path.write_text(capsys.readouterr().out)
+    assert read_settings(path, spec.settings, spec.schema) == (spec.quick() if quick else spec.settings())
+
+
+@pytest.mark.parametrize("name, text, needle", [
+    ("shear-tester", '[run]\nloads = "400 N"\n', "run.loads = '400 N': must be a list of values"),
+    ("shear-tester", '[run]\nloads = ["400 kN"]\n', "load 400000 N is outside"),
+    ("ball-mill", '[charge]\nsizes = [["4 cm"]]\n', "must be a list of [size, fraction] pairs"),
+    ("ball-mill", '[charge]\nsizes = [[0.04, 0.5]]\n', "charge.sizes = 0.04 has no unit"),
+    ("ball-mill", '[run]\nspeed = 4.0\n', "run.speed (speed)"),
+    ("cutter", '[cutter]\ndesign = 3\n', "cutter.design = 3: must be a string in quotes"),
+    ("hopper", '[run]\nsample_heights = ["5 m"]\n', "sample_heights"),
+    ("shaken-box", '[box]\nkind = "shape"\n', "ShakenBox.kind must be one of"),
+    ("shaken-box", '[box]\nheight = "0.3 m"\n[shaking]\namplitude = "5 cm"\nfrequency = 8.0\n', "throws discs"),
+    ("conveyor", '[belt]\nsag = "1 m"\n', "no tensioned belt hangs so deep"),
+])
+def test_bad_scenario_files_are_refused_before_any_simulation(tmp_path, capsys, name, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert cli.main(["run", name, "--quick", "--config", str(path), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "bad.toml" in err and not out.exists()

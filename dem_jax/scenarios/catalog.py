@@ -1,9 +1,9 @@
 """The scenarios ``dem-jax run`` knows: each a settings dataclass with its TOML keys, and the
-steps of :class:`dem_jax.runner.Scenario` (prepare, plan, outcomes, figures) written with the
+steps of :class:`dem_jax.scenarios.runner.Scenario` (prepare, plan, outcomes, figures) written with the
 scenario module's own functions.
 
     from dem_jax.scenarios.catalog import SCENARIOS
-    from dem_jax.runner import run_scenario
+    from dem_jax.scenarios.runner import run_scenario
     spec = SCENARIOS["tumbler"]
     run_scenario(spec, spec.quick(), "results/tumbler-run", members=2)
 
@@ -15,6 +15,10 @@ Outcomes (outcomes.json, per member):
 - shear-tester: ``nu`` per load state, beside the ``loads`` [N].
 - cutter: the sample's ``score`` (100 x its mass-weighted mean size over the stream's),
   ``sampled`` and ``unresolved`` particle counts.
+- shaken-box: the ``separation_rate`` [1/s] of the signed separation (its start and end values),
+  the segregation index at the start and the end.
+- conveyor: the separation's rate per metre travelled, its start and end, the index, the
+  strongest fluctuation's ``period`` [s], the bed's mean ``speed`` [m/s].
 """
 
 from __future__ import annotations
@@ -26,13 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from .. import fits, plot
-from ..runner import Plan
 from ..simulate import start_state
 from . import ball_mill as bm
+from . import conveyor as cv
 from . import cutter as ct
 from . import hopper as hp
 from . import shear_tester as st
 from . import tumbler as tb
+from . import vibration_segregation as vs
+from .runner import Plan
 
 # ---- ball mill -----------------------------------------------------------------------------
 
@@ -48,12 +54,22 @@ def _hopper_observe(hopper: hp.SlotHopper):
 
 
 @functools.lru_cache(maxsize=None)
+def _box_observe(box: vs.ShakenBox):
+    return vs.make_observe(box)
+
+
+@functools.lru_cache(maxsize=None)
+def _conveyor_observe(conveyor: cv.Conveyor):
+    return cv.make_observe(conveyor)
+
+
+@functools.lru_cache(maxsize=None)
 def _cutter_observe(cutter: ct.Cutter, config):
     return ct.make_observe(cutter, config)
 
 
 class _Base:
-    """Defaults of :class:`dem_jax.runner.Scenario`: no extension, figures of the records."""
+    """Defaults of :class:`dem_jax.scenarios.runner.Scenario`: no extension, figures of the records."""
 
     def extend(self, settings, records: dict, steps_done: int) -> int:
         return 0
@@ -196,8 +212,7 @@ class ShearTesterRun(_Base):
     schema = st.TESTER_RUN_FILE
 
     def quick(self):
-        return st.TesterRun(tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015,
-                                               loads=(200.0, 100.0)))
+        return st.TesterRun(tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015))
 
     def prepare(self, s: st.TesterRun, key, progress: bool):
         state, config = st.prepare(s.tester, key, progress)
@@ -267,5 +282,84 @@ class CutterRun(_Base):
         return [folder / "counts.png", self._snapshot(members[0], folder, color=d)]
 
 
-SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun(), ShearTesterRun(), CutterRun())}
+# ---- vibration segregation ---------------------------------------------------------------
+
+
+class ShakenBoxRun(_Base):
+    name, settings, summary = ("shaken-box", vs.ShakenBox,
+                               "segregation by size or density in a vertically shaken box (seed, section 7)")
+    schema = vs.SHAKEN_BOX_FILE
+
+    def quick(self):
+        return vs.ShakenBox.size_case(width=0.33, rows_a=2, depth_b=0.04, duration=2.0)
+
+    def prepare(self, s: vs.ShakenBox, key, progress: bool):
+        bed = vs.prepare(s, key, progress)
+        walls, bodies = vs.shaken_walls(s, dtype=bed.pos.dtype)
+        params = vs.box_params(s, dtype=bed.pos.dtype)
+        state, config = start_state(bed, params, vs.config_for(s, bed), walls, bodies, grow=True, max_overlap=0.1)
+        return state, params, config
+
+    def plan(self, s: vs.ShakenBox, state, config) -> Plan:
+        return Plan(s.n_steps, _box_observe(s), s.record_every, max_overlap=0.1)
+
+    def outcomes(self, s: vs.ShakenBox, start, final, records, config) -> dict:
+        t, sep = records["time"], records["separation"]
+        return {"separation_rate": vs.separation_rate(t, sep), "separation_start": float(sep[0]),
+                "separation_end": float(sep[-1]), "index_start": float(records["index"][0]),
+                "index_end": float(records["index"][-1]), "gamma": s.gamma, "n_discs": int(start.particles.n)}
+
+    def figures(self, s: vs.ShakenBox, members: list, folder: Path) -> list:
+        series = {}
+        for i, m in enumerate(members):
+            series[f"separation, member {i}"] = m["records"]["separation"]
+            series[f"index, member {i}"] = m["records"]["index"]
+        fig = plot.plot_series(members[0]["records"]["time"], series, xlabel="t [s]",
+                               title=f"shaken box ({s.kind}): Gamma = {s.gamma:.2f}")
+        plot.save(fig, folder / "segregation.png")
+        return [folder / "segregation.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+
+
+# ---- conveyor belt -------------------------------------------------------------------------
+
+
+class ConveyorRun(_Base):
+    name, settings, summary = ("conveyor", cv.Conveyor,
+                               "segregation of a binary ore on a belt over idlers (seed, section 8)")
+    schema = cv.CONVEYOR_FILE
+
+    def quick(self):
+        return cv.Conveyor.small()
+
+    def prepare(self, s: cv.Conveyor, key, progress: bool):
+        bed = cv.prepare(s, key, progress)
+        params = cv.conveyor_params(s, bed.pos.dtype)
+        state, config = start_state(bed, params, cv.config_for(s, bed), cv.belt_walls(s, dtype=bed.pos.dtype),
+                                    grow=True, max_overlap=0.1)
+        return state, params, config
+
+    def plan(self, s: cv.Conveyor, state, config) -> Plan:
+        return Plan(s.n_steps, _conveyor_observe(s), s.record_every, max_overlap=0.1)
+
+    def outcomes(self, s: cv.Conveyor, start, final, records, config) -> dict:
+        t, sep = records["time"], records["separation"]
+        return {"distance": float(t[-1] * s.belt_speed), "separation_start": float(sep[0]),
+                "separation_end": float(sep[-1]), "separation_rate": float(np.polyfit(t * s.belt_speed, sep, 1)[0]),
+                "index_start": float(records["index"][0]), "index_end": float(records["index"][-1]),
+                "period": cv.passage_period(t, records["y"]), "speed": float(np.mean(records["vx"])),
+                "n_particles": int(start.particles.n)}
+
+    def figures(self, s: cv.Conveyor, members: list, folder: Path) -> list:
+        series = {}
+        for i, m in enumerate(members):
+            series[f"separation, member {i}"] = m["records"]["separation"]
+            series[f"index, member {i}"] = m["records"]["index"]
+        fig = plot.plot_series(members[0]["records"]["time"] * s.belt_speed, series, xlabel="distance travelled [m]",
+                               title=f"conveyor belt at {s.belt_speed:g} m/s, D = {s.size_ratio:g}")
+        plot.save(fig, folder / "segregation.png")
+        return [folder / "segregation.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+
+
+SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun(), ShearTesterRun(), CutterRun(),
+                                          ShakenBoxRun(), ConveyorRun())}
 """Every scenario ``dem-jax run`` runs, by its command-line name."""

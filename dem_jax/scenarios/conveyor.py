@@ -37,6 +37,7 @@ from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from .files import Key
 from .timing import RecordPlan, disc_step
 
 G = 9.81
@@ -267,3 +268,25 @@ def passage_period(t, heights) -> float:
         a, b, cc = np.log(power[k - 1: k + 2])
         k = k + 0.5 * (a - cc) / (a - 2 * b + cc)
     return float(1.0 / (k * (freq[1] - freq[0])))
+
+
+CONVEYOR_FILE = (
+    Key("belt", "belt_speed", "belt_speed", "speed", "m/s", "belt speed"),
+    Key("belt", "idler_spacing", "idler_spacing", "length", "m", "distance between idlers (the periodic slice)"),
+    Key("belt", "idler_diameter", "idler_diameter", "length", "cm", "idler diameter"),
+    Key("belt", "sag", "sag", "length", "cm", "the belt's catenary sag between idlers"),
+    Key("ore", "depth", "depth", "length", "cm", "settled depth of the ore"),
+    Key("ore", "d_large", "d_large", "length", "mm", "diameter of the large particles"),
+    Key("ore", "size_ratio", "size_ratio", "number", "", "D: large over small diameter"),
+    Key("ore", "mass_ratio", "mass_ratio", "number", "", "M: mass of the large over the small ones, in all"),
+    Key("ore", "density", "density", "density", "kg/m^3", "particle density"),
+    Key("contact", "mu", "mu", "number", "", "friction (particles and belt)"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "duration", "duration", "time", "s", "belt time run (x belt speed = distance travelled)"),
+    Key("run", "record_interval", "record_interval", "time", "ms", "time between records"),
+    Key("run", "bin_diameters", "bin_diameters", "number", "", "segregation index bins, in large diameters"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "segments_per_span", "segments_per_span", "count", "", "wall segments of the belt per span"),
+)
+"""The settings file of ``dem-jax run conveyor`` (:mod:`dem_jax.scenarios.files`)."""

@@ -33,17 +33,18 @@ from typing import Callable, Optional, Protocol
 
 import numpy as np
 
-from .checkpoint import load_checkpoint, save_checkpoint
-from .io import atomic_path, check_writable, write_json, write_text
-from .simulate import run
-from .state import SimConfig, SimState
-from .trajectory import TrajectoryWriter
+from ..checkpoint import load_checkpoint, save_checkpoint
+from ..io import atomic_path, check_writable, write_json, write_text
+from ..simulate import run
+from ..state import SimConfig, SimState
+from ..trajectory import TrajectoryWriter
+from .files import settings_text as schema_text
 
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
     """The measured run from a prepared state: ``n_steps`` steps, ``observe(state, params)``
-    recorded every ``record_every`` steps (a multiple of the config's rebuild unit or a divisor
+    (a dict of arrays) recorded every ``record_every`` steps (a multiple of the config's rebuild unit or a divisor
     of it), ``max_overlap``: the door check's largest initial overlap (fraction of the radius)."""
 
     n_steps: int
@@ -55,8 +56,9 @@ class Plan:
 class Scenario(Protocol):
     """What ``dem-jax run`` needs of a scenario.
 
-    name: the command-line name. settings: its frozen dataclass; schema: the TOML keys
-    (:mod:`dem_jax.scenarios.files`). quick(): the settings of a small, fast version.
+    name: the command-line name; summary: one line of what it is. settings: its frozen
+    dataclass; schema: the TOML keys (:mod:`dem_jax.scenarios.files`). quick(): the settings
+    of a small, fast version.
     prepare(settings, key, progress) -> (state, params, config): the start, particles settled
     and bodies set, state.step a multiple of the config's rebuild unit.
     plan(settings, state, config) -> Plan. extend(settings, records, steps_done) -> int: steps
@@ -115,8 +117,6 @@ def run_scenario(scenario: Scenario, settings, out, members: int = 1, seed: int 
     Raises RunFolderError (folder), ValueError (settings, from the scenario), and
     SimulationError (a failed run: the last checkpoint stays for inspection).
     """
-    from .scenarios.files import settings_text as schema_text
-
     if members < 1 or frames < 1:
         raise ValueError(f"members={members} and frames={frames} must be >= 1")
     folder = Path(out)
@@ -148,7 +148,10 @@ def _claim_folder(folder: Path, text: str, meta: dict, resume: bool) -> None:
         if settings_file.read_text(encoding="utf-8") != text:
             raise RunFolderError(f"{folder}: the run here was started with other settings ({settings_file}); resume "
                                  "it with that file (--config), or start a new run in another folder")
-        old = json.loads(meta_file.read_text(encoding="utf-8"))
+        try:
+            old = json.loads(meta_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            raise RunFolderError(f"{meta_file}: unreadable ({e}); the run cannot be resumed, start a new one") from None
         if old != meta:
             diff = {k: (old.get(k), v) for k, v in meta.items() if old.get(k) != v}
             raise RunFolderError(f"{folder}: the run here was started with {', '.join(f'{k}={a}' for k, (a, _) in diff.items())}, "
@@ -180,10 +183,10 @@ def _run_member(scenario: Scenario, settings, folder: Path, key_seed: int, frame
         raise ValueError(f"{scenario.name}: the plan's {plan.n_steps} steps are not whole units of {unit} steps")
     segment = unit * math.ceil(plan.n_steps / unit / frames)
     step0 = int(start.step)
-    state, records = start, []
+    state = start
     if checkpoint.exists():
         state, config, params = load_checkpoint(checkpoint)
-        records = _load_records(folder / "records", int(state.step))
+    records = _load_records(folder / "records", int(state.step))  # and those of a segment cut short removed
     if finished.exists():
         outcomes = json.loads(finished.read_text(encoding="utf-8"))
         return {"records": _timed(records, plan, config), "outcomes": outcomes, "start": start, "final": state}

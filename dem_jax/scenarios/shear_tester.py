@@ -252,6 +252,14 @@ def read_run(path, base: "TesterRun" = None) -> "TesterRun":
     return read_settings(path, TesterRun, TESTER_RUN_FILE, base)
 
 
+def run_section(path) -> list:
+    """The keys a (readable) settings file sets in its [run] section."""
+    import tomllib
+
+    with open(path, "rb") as f:
+        return sorted(tomllib.load(f).get("run", {}))
+
+
 def tester_text(tester: ShearTester = ShearTester()) -> str:
     """The settings file of ``tester`` with a [run] section (``dem-jax show-config shear-tester``)."""
     return settings_text(TesterRun(tester=tester), TESTER_RUN_FILE,

@@ -42,6 +42,7 @@ from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params
 from ..particles import Particles, make_discs
 from ..state import SimConfig, SimState, box_walls, make_config
+from .files import Key
 
 G = 9.81
 SETTLED_FRACTION = 0.82
@@ -343,3 +344,28 @@ def simulate(box: ShakenBox, beds, settings=None, chunk_seconds: float = 10.0, d
         out["final"] = [jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), state.particles)
                         for i in range(len(states))]
     return out
+
+
+SHAKEN_BOX_FILE = (
+    Key("box", "kind", "kind", "text", "", "\"size\": large discs in a bed under small ones; \"density\": a mixture"),
+    Key("box", "width", "width", "length", "m", "inside width"),
+    Key("box", "height", "height", "length", "m", "inside height (left out: the bed and its throw)", optional=True),
+    Key("shaking", "amplitude", "amplitude", "length", "cm", "vertical amplitude"),
+    Key("shaking", "frequency", "frequency", "number", "", "frequency [Hz]"),
+    Key("particles", "d_a", "d_a", "length", "cm", "diameter of species a (large, or heavy)"),
+    Key("particles", "d_b", "d_b", "length", "cm", "diameter of species b"),
+    Key("particles", "rho_a", "rho_a", "density", "kg/m^3", "density of species a"),
+    Key("particles", "rho_b", "rho_b", "density", "kg/m^3", "density of species b"),
+    Key("particles", "rows_a", "rows_a", "count", "", "size case: hexagonal rows of species a on the floor"),
+    Key("particles", "depth_b", "depth_b", "length", "cm", "size case: settled depth of species b above them"),
+    Key("particles", "bed_depth", "bed_depth", "length", "cm", "density case: settled depth of the mixture"),
+    Key("particles", "fraction_a", "fraction_a", "number", "", "density case: species a's share by number"),
+    Key("contact", "mu", "mu", "number", "", "friction (particles and walls)"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "duration", "duration", "time", "s", "time shaken"),
+    Key("run", "bin_diameters", "bin_diameters", "number", "", "segregation index bins, in diameters of the larger species"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "rebuild_every", "rebuild_every", "count", "", "steps between neighbour rebuilds"),
+)
+"""The settings file of ``dem-jax run shaken-box`` (:mod:`dem_jax.scenarios.files`)."""
