@@ -24,6 +24,7 @@ not depend at all (every member's derivative exactly 0), are errors naming the p
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Callable, Mapping
 
@@ -94,9 +95,19 @@ def _call(outcome, space: ParameterSpace):
     return lambda x, member: _split(outcome({n: x[i] for i, n in enumerate(space.names)}, member))
 
 
+@functools.lru_cache(maxsize=32)
+def _vmapped(outcome: Callable, space: ParameterSpace):
+    """The jitted, vmapped outcome (one per outcome function: a second estimate of the same
+    outcome at the same batch size reuses its program)."""
+    return jax.jit(jax.vmap(_call(outcome, space)))
+
+
 def _batched(outcome: Callable, space: ParameterSpace, what: str):
     """f(x (B, P), members (B, ...)) -> (B, L), one vmapped, jitted call; raises on failed runs."""
-    run = jax.jit(jax.vmap(_call(outcome, space)))
+    try:
+        run = _vmapped(outcome, space)
+    except TypeError:  # an outcome that cannot be hashed
+        run = jax.jit(jax.vmap(_call(outcome, space)))
 
     def f(xs, members):
         value, flags = run(xs, members)

@@ -39,8 +39,10 @@ from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
 
+@functools.partial(jax.jit, static_argnames=("config",))
 def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
-    """Build the contact slots and the initial forces (springs start at zero). Jittable."""
+    """Build the contact slots and the initial forces (springs start at zero). Jitted (one
+    program per config and shapes; called under a trace it is traced with it)."""
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
     walls, bodies = place(walls, bodies, t0)
