@@ -4,7 +4,6 @@ particles' heights, and a belt that cannot hang so deep refused at the door."""
 
 import math
 
-import jax
 import numpy as np
 import pytest
 
@@ -61,10 +60,4 @@ def test_a_layer_at_rest_on_a_flat_belt_is_brought_to_the_belt_speed_and_carried
     assert np.std(v[:, 0]) < 0.01 * c.belt_speed and np.std(v[:, 1]) < 0.01 * c.belt_speed
 
 
-@pytest.mark.slow
-def test_the_particles_heights_oscillate_with_the_idler_period():
-    c = C.Conveyor.small(duration=3.0)
-    out = C.simulate(c, C.prepare(c, jax.random.key(1)))
-    period = c.idler_spacing / c.belt_speed
-    assert C.passage_period(out["t"], out["y"]) == pytest.approx(period, rel=0.05)
-    assert out["vx"].mean() == pytest.approx(c.belt_speed, rel=0.02)
+# The heights' oscillation with the idler period: tests/test_run_command.py (dem-jax run conveyor --quick).

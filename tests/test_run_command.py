@@ -33,7 +33,8 @@ def _run(name, out, subprocess_run: bool = False):
     summary = json.loads((out / "outcomes.json").read_text())
     (member,) = summary["members"]
     for figure in {"ball-mill": ["power.png"], "tumbler": ["mixing.png"], "hopper": ["lines.png"],
-                   "shear-tester": ["shear_trace.png"], "cutter": ["counts.png"]}[name] + ["snapshot.png"]:
+                   "shear-tester": ["shear_trace.png"], "cutter": ["counts.png"], "shaken-box": ["segregation.png"],
+                   "conveyor": ["segregation.png"]}[name] + ["snapshot.png"]:
         assert (out / figure).stat().st_size > 10_000
     traj = read_trajectory(out / "member_0" / "trajectory.h5")
     assert len(traj["step"]) >= 5 and np.all(np.diff(traj["step"]) > 0)
@@ -66,6 +67,20 @@ def test_shear_tester_friction(tmp_path):
     m = _run("shear-tester", tmp_path / "tester")
     assert m["loads"] == [400.0, 300.0, 200.0, 100.0]
     assert all(0.1 < nu < 0.8 for nu in m["nu"])
+
+
+def test_shaken_box_starts_with_the_large_discs_below(tmp_path):
+    m = _run("shaken-box", tmp_path / "box")
+    assert m["separation_start"] < -0.3  # the hexagonal bed of large discs under the small ones
+    assert np.isfinite(m["separation_rate"]) and 0 < m["index_end"] <= 1.0
+
+
+def test_conveyor_heights_oscillate_with_the_idler_period(tmp_path):
+    m = _run("conveyor", tmp_path / "belt")
+    c = SCENARIOS["conveyor"].quick()
+    assert m["period"] == pytest.approx(c.idler_spacing / c.belt_speed, rel=0.05)
+    assert m["speed"] == pytest.approx(c.belt_speed, rel=0.02)
+    assert m["distance"] == pytest.approx(c.duration * c.belt_speed, rel=1e-6)
 
 
 @pytest.fixture(scope="module")
