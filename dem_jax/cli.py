@@ -3,8 +3,8 @@
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
                                  [--mu-r R] [--shape A,N] [--config TESTER.toml]
-  dem-jax run ball-mill|tumbler|hopper|shear-tester|cutter|shaken-box|conveyor [--config F] [--quick] [--members M] [--seed S]
-                                 [--out DIR] [--resume] [--frames K]
+  dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K]
+      NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
   dem-jax show-config NAME [--quick]
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
@@ -87,7 +87,8 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--cores", type=_positive_int,
                      help="CPU cores to run the samples on, one JAX device each, the members sharded over them "
                           "(default: every core this process may use; 1: one device)")
-    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor"]  # catalog.SCENARIOS
+    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor", "centrifugal-mill",
+             "dragline"]  # dem_jax.scenarios.catalog.SCENARIOS
     rn = sub.add_parser("run", help="run a scenario into a folder: trajectory, outcomes, figures (resumable)")
     rn.add_argument("scenario", choices=names)
     rn.add_argument("--config", metavar="FILE.toml", help="the scenario's settings, with units (`dem-jax show-config "

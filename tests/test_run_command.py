@@ -34,7 +34,8 @@ def _run(name, out, subprocess_run: bool = False):
     (member,) = summary["members"]
     for figure in {"ball-mill": ["power.png"], "tumbler": ["mixing.png"], "hopper": ["lines.png"],
                    "shear-tester": ["shear_trace.png"], "cutter": ["counts.png"], "shaken-box": ["segregation.png"],
-                   "conveyor": ["segregation.png"]}[name] + ["snapshot.png"]:
+                   "conveyor": ["segregation.png"], "centrifugal-mill": ["profile.png"],
+                   "dragline": ["fill.png"]}[name] + ["snapshot.png"]:
         assert (out / figure).stat().st_size > 10_000
     traj = read_trajectory(out / "member_0" / "trajectory.h5")
     assert len(traj["step"]) >= 5 and np.all(np.diff(traj["step"]) > 0)
@@ -81,6 +82,16 @@ def test_conveyor_heights_oscillate_with_the_idler_period(tmp_path):
     assert m["period"] == pytest.approx(c.idler_spacing / c.belt_speed, rel=0.05)
     assert m["speed"] == pytest.approx(c.belt_speed, rel=0.02)
     assert m["distance"] == pytest.approx(c.duration * c.belt_speed, rel=1e-6)
+
+
+def test_centrifugal_mill_draws_power(tmp_path):
+    m = _run("centrifugal-mill", tmp_path / "cmill")
+    assert m["power"] > 0 and 0 <= m["steadiness"] < 1
+
+
+def test_dragline_bucket_fills(tmp_path):
+    m = _run("dragline", tmp_path / "dragline")
+    assert m["drag_coefficient"] > 0 and m["final_mass"] > 0 and m["peak_drag"] > 0
 
 
 @pytest.fixture(scope="module")

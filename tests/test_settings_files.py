@@ -56,7 +56,8 @@ def test_the_calibration_refuses_a_bad_tester_file_before_any_simulation(tmp_pat
     assert rc == 2 and "tester.toml" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
-NAMES = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor"]
+NAMES = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor", "centrifugal-mill",
+         "dragline"]
 
 
 def test_the_command_line_knows_every_scenario_of_the_catalog():

@@ -19,6 +19,10 @@ Outcomes (outcomes.json, per member):
   the segregation index at the start and the end.
 - conveyor: the separation's rate per metre travelled, its start and end, the index, the
   strongest fluctuation's ``period`` [s], the bed's mean ``speed`` [m/s].
+- centrifugal-mill: the ``steadiness`` of the charge's profile in the arm frame (0: fixed),
+  ``torque`` [N m/m] and ``power`` [W/m] over the measured revolutions.
+- dragline: the ``drag_coefficient`` [1/s], ``peak_drag`` / W, ``final_mass`` / bucket mass,
+  ``final_load`` / W and the largest pitch [deg] (:func:`dragline.headline`).
 """
 
 from __future__ import annotations
@@ -32,8 +36,10 @@ import numpy as np
 from .. import fits, plot
 from ..simulate import start_state
 from . import ball_mill as bm
+from . import centrifugal_mill as cm
 from . import conveyor as cv
 from . import cutter as ct
+from . import dragline as dg
 from . import hopper as hp
 from . import shear_tester as st
 from . import tumbler as tb
@@ -360,6 +366,88 @@ class ConveyorRun(_Base):
         return [folder / "segregation.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
 
 
+# ---- centrifugal mill ----------------------------------------------------------------------
+
+
+class CentrifugalMillRun(_Base):
+    name, settings, summary = ("centrifugal-mill", cm.CentrifugalMill,
+                               "charge profiles and power of a centrifugal mill (seed, section 5)")
+    schema = cm.CENTRIFUGAL_MILL_FILE
+
+    def quick(self):
+        return cm.CentrifugalMill(diameter=0.15, path_diameter=0.06, lifter_height=0.008, spin_up=1.5, measure=1.0)
+
+    def prepare(self, s: cm.CentrifugalMill, key, progress: bool):
+        charge = cm.prepare(s, key)
+        params = cm.mill_params(s)
+        state, config = start_state(charge, params, cm.config_for(s, charge), cm.shell(s), cm.mill_bodies(s),
+                                    grow=True, max_overlap=0.2)
+        return state, params, config
+
+    def plan(self, s: cm.CentrifugalMill, state, config) -> Plan:
+        return Plan(s.steps(s.spin_up) + s.steps(s.measure), cm.observe, s.record_every, max_overlap=0.2)
+
+    def outcomes(self, s: cm.CentrifugalMill, start, final, records, config) -> dict:
+        k = s.steps(s.spin_up) // s.record_every
+        return {"steadiness": cm.steadiness(records["local"][k:]), "torque": float(records["torque"][k:].mean()),
+                "power": float(records["power"][k:].mean()), "n_discs": int(start.particles.n)}
+
+    def figures(self, s: cm.CentrifugalMill, members: list, folder: Path) -> list:
+        plt = plot._plt()
+        rec = members[0]["records"]
+        k = s.steps(s.spin_up) // s.record_every
+        occ = cm.profile(rec["local"][k:], s.radius)
+        fig, ax = plt.subplots(figsize=(5, 5))
+        ax.imshow(occ.T, origin="lower", extent=[-s.radius, s.radius, -s.radius, s.radius], cmap="viridis")
+        ax.set(xlabel="x along the arm [m]", ylabel="y [m]", title=f"charge profile in the arm frame, loading {s.loading:g}")
+        plot.save(fig, folder / "profile.png")
+        return [folder / "profile.png", self._snapshot(members[0], folder)]
+
+
+# ---- dragline ------------------------------------------------------------------------------
+
+
+class DraglineRun(_Base):
+    name, settings, summary = ("dragline", dg.Dragline,
+                               "a free dragline bucket on cables filling in overburden (seed, section 6)")
+    schema = dg.DRAGLINE_FILE
+
+    def quick(self):
+        return dg.Dragline(bed_length=10.0, bed_depth=1.2, sizes=(0.15, 0.25), duration=4.0, lift_time=2.5,
+                           settle_steps=30_000)
+
+    def prepare(self, s: dg.Dragline, key, progress: bool):
+        bed, _ = dg.prepare(s, key, progress)
+        walls, bodies, _ = dg.rig(s, bed)
+        params = dg.params(s)
+        state, config = start_state(bed, params, dg.config_for(s, bed, walls), walls, bodies, grow=True, max_overlap=0.2)
+        return state, params, config
+
+    def plan(self, s: dg.Dragline, state, config) -> Plan:
+        return Plan(s.n_steps, dg.observe, s.record_every, max_overlap=0.2)
+
+    def _series(self, s: dg.Dragline, start, records) -> dict:
+        p = start.particles
+        _, _, outline_cm = dg.rig(s, p)
+        mass = dg.mass_inside(records["local"], p.mass, p.active, outline_cm)
+        down = np.asarray(s.gravity) / dg.G
+        return {"t": records["time"], "drag": records["force"] @ np.asarray([-1.0, 0.0]) / s.weight,
+                "load": records["force"] @ down / s.weight, "mass": mass / s.bucket_mass, "angle": records["angle"]}
+
+    def outcomes(self, s: dg.Dragline, start, final, records, config) -> dict:
+        out = dg.headline(s, self._series(s, start, records))
+        out["n_particles"] = int(start.particles.n)
+        return out
+
+    def figures(self, s: dg.Dragline, members: list, folder: Path) -> list:
+        series = self._series(s, members[0]["start"], members[0]["records"])
+        fig = plot.plot_series(series["t"], {"drag / W": series["drag"], "load / W": series["load"],
+                                             "spoil mass / bucket mass": series["mass"]},
+                               xlabel="t [s]", title=f"dragline ({s.bucket}): drag, load and fill")
+        plot.save(fig, folder / "fill.png")
+        return [folder / "fill.png", self._snapshot(members[0], folder)]
+
+
 SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun(), ShearTesterRun(), CutterRun(),
-                                          ShakenBoxRun(), ConveyorRun())}
+                                          ShakenBoxRun(), ConveyorRun(), CentrifugalMillRun(), DraglineRun())}
 """Every scenario ``dem-jax run`` runs, by its command-line name."""

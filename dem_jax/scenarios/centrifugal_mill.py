@@ -36,6 +36,7 @@ from ..contact import collision_time, make_params
 from ..particles import make_discs
 from ..simulate import run
 from ..state import make_config
+from .files import Key
 
 RPM = 2 * math.pi / 60
 
@@ -185,12 +186,17 @@ def steadiness(local, sectors: int = 36) -> float:
     return float(np.sum(std) / np.sum(mean))
 
 
+def config_for(mill: CentrifugalMill, particles):
+    """The run's config: a skin of 0.4 diameters, 12 neighbour slots."""
+    lo, hi = _box(mill)
+    return make_config(particles, mill.dt, lo, hi, walls=shell(mill), skin=0.4 * mill.particle_diameter, max_neighbors=12)
+
+
 def simulate(mill: CentrifugalMill, particles, mu=None, eps=None, progress: bool = False) -> dict:
     """Spin up and measure: the records after spin-up (arm-frame positions, torque, power),
     the profile, its steadiness, and the mean torque [N m/m] and power [W/m]."""
     walls = shell(mill)
-    lo, hi = _box(mill)
-    cfg = make_config(particles, mill.dt, lo, hi, walls=walls, skin=0.4 * mill.particle_diameter, max_neighbors=12)
+    cfg = config_for(mill, particles)
     n_spin, n_meas = mill.steps(mill.spin_up), mill.steps(mill.measure)
     res = run(particles, mill_params(mill, mu, eps), cfg, n_spin + n_meas, walls=walls, bodies=mill_bodies(mill),
               observe=observe, record_every=mill.record_every, grow=True, progress=progress, max_overlap=0.2)
@@ -200,3 +206,27 @@ def simulate(mill: CentrifugalMill, particles, mu=None, eps=None, progress: bool
             "steadiness": steadiness(rec["local"]), "torque": float(rec["torque"].mean()),
             "power": float(rec["power"].mean()), "power_series": rec["power"], "t": np.asarray(res.times)[k:],
             "last": rec["local"][-1], "wall_time": res.wall_time}
+
+
+
+CENTRIFUGAL_MILL_FILE = (
+    Key("mill", "diameter", "diameter", "length", "cm", "cylinder diameter"),
+    Key("mill", "path_diameter", "path_diameter", "length", "cm", "diameter of the cylinder's centre's path"),
+    Key("mill", "rpm", "rpm", "number", "", "arm speed [rpm]"),
+    Key("mill", "spin_ratio", "spin_ratio", "number", "", "the cylinder's spin over the arm's, in the arm frame"),
+    Key("mill", "lifters", "lifters", "count", "", "flat lifters"),
+    Key("mill", "lifter_height", "lifter_height", "length", "mm", "lifter height"),
+    Key("mill", "lifter_width", "lifter_width", "length", "mm", "lifter width"),
+    Key("charge", "loading", "loading", "number", "", "fraction of the cylinder the charge fills"),
+    Key("charge", "particle_diameter", "particle_diameter", "length", "mm", "disc diameter"),
+    Key("charge", "density", "density", "density", "kg/m^3", "disc density"),
+    Key("contact", "mu", "mu", "number", "", "friction"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "ramp_revolutions", "ramp_revolutions", "number", "", "arm revolutions of the start-up ramp"),
+    Key("run", "spin_up", "spin_up", "number", "", "arm revolutions before measuring (ramp included)"),
+    Key("run", "measure", "measure", "number", "", "arm revolutions measured"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "record_every", "record_every", "count", "", "steps between records"),
+)
+"""The settings file of ``dem-jax run centrifugal-mill`` (:mod:`dem_jax.scenarios.files`)."""

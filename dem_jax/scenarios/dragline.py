@@ -48,6 +48,7 @@ from ..contact import collision_time, make_params
 from ..measure import to_body_frame
 from ..simulate import run
 from ..state import join_walls, make_config, make_walls
+from .files import Key
 
 G = 9.81
 TAKE_UP = 1.0  # [s]
@@ -272,6 +273,12 @@ def mass_inside(local, mass, active, outline_cm) -> np.ndarray:
     return np.array([float(np.sum(m[path.contains_points(np.asarray(q))])) for q in local])
 
 
+def config_for(dl: Dragline, particles, walls):
+    """The run's config: a skin of 0.4 smallest diameters, 16 neighbour slots."""
+    lo, hi = dl.domain
+    return make_config(particles, dl.dt, lo, hi, walls=walls, skin=0.4 * dl.sizes[0], max_neighbors=16)
+
+
 def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress: bool = False) -> dict:
     """Drag and lift the bucket through the bed. Returns the time series (t [s], drag / W,
     mass in the bucket / m_bucket, the bucket's position, angle [rad], cable tensions [N/m]),
@@ -279,8 +286,7 @@ def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress
     for each of ``snapshot_times`` [s], the particles' and the bucket outline's world positions."""
     pr = params(dl, mu, eps)
     walls, bodies, outline_cm = rig(dl, particles)
-    lo, hi = dl.domain
-    cfg = make_config(particles, dl.dt, lo, hi, walls=walls, skin=0.4 * dl.sizes[0], max_neighbors=16)
+    cfg = config_for(dl, particles, walls)
     res = run(particles, pr, cfg, dl.n_steps, walls=walls, bodies=bodies, observe=observe,
               record_every=dl.record_every, grow=True, progress=progress, max_overlap=0.2)
     rec = res.records
@@ -315,3 +321,29 @@ def headline(dl: Dragline, series: dict) -> dict:
     return {"drag_coefficient": float(slope), "peak_drag": float(slope * dl.lift_time + icept),
             "final_mass": float(np.mean(series["mass"][last])), "final_load": float(np.mean(series["load"][last])),
             "max_pitch_deg": float(np.degrees(np.max(np.abs(series["angle"]))))}
+
+
+
+DRAGLINE_FILE = (
+    Key("bucket", "bucket", "bucket", "text", "", "\"esco\" (5 m, curved back) or \"hp\" (5.5 m, inclined lip)"),
+    Key("bucket", "lip_deg", "lip_deg", "number", "", "the ESCO lip's inclination below its floor [deg]"),
+    Key("bucket", "bucket_mass", "bucket_mass", "mass", "kg", "bucket mass per metre of depth"),
+    Key("rigging", "drag_speed", "drag_speed", "speed", "m/s", "drag rope speed"),
+    Key("rigging", "lift_time", "lift_time", "time", "s", "time of the lift"),
+    Key("rigging", "hoist_speed", "hoist_speed", "speed", "m/s", "hoist speed after the lift"),
+    Key("rigging", "cable_stiffness", "cable_stiffness", "stiffness", "N/m", "rope stiffness (per metre of depth)"),
+    Key("rigging", "cable_damping_ratio", "cable_damping_ratio", "number", "", "rope damping ratio"),
+    Key("bed", "sizes", "sizes", "length", "cm", "smallest and largest diameter (uniform by number)", many=True),
+    Key("bed", "density", "density", "density", "kg/m^3", "particle density"),
+    Key("bed", "slope_deg", "slope_deg", "number", "", "slope of the bed [deg]"),
+    Key("bed", "bed_length", "bed_length", "length", "m", "length of the bed"),
+    Key("bed", "bed_depth", "bed_depth", "length", "m", "depth of the bed"),
+    Key("contact", "mu", "mu", "number", "", "friction"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
+    Key("run", "duration", "duration", "time", "s", "time run"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "record_every", "record_every", "count", "", "steps between records"),
+    Key("numerics", "settle_steps", "settle_steps", "count", "", "most steps to settle the bed"),
+)
+"""The settings file of ``dem-jax run dragline`` (:mod:`dem_jax.scenarios.files`)."""
