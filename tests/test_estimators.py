@@ -150,6 +150,7 @@ def test_leading_lyapunov_exponent_matches_the_separation_of_two_nearby_runs():
     assert abs(np.mean(slopes) / lead - 1) < 0.25, (slopes, lead)
 
 
+@pytest.mark.slow  # long; the default suite keeps the module's other checks
 def test_a_resting_disc_has_no_unstable_direction():
     state, params, cfg, _ = resting_disc()
     ly = est.lyapunov_exponents(state, params, cfg, directions=3, blocks=21, block_steps=100)

@@ -4,8 +4,10 @@ import pathlib
 import re
 
 import numpy as np
+import pytest
 
 
+@pytest.mark.slow  # about 40 s from an empty compilation cache
 def test_quickstart_runs_and_the_floor_carries_the_weight(capsys):
     readme = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
     code = re.search(r"## Quick start\n\n```python\n(.*?)```", readme, re.S).group(1)

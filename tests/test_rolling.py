@@ -43,6 +43,7 @@ def _slope(t, v, window):
     return np.polyfit(t[keep], v[keep], 1)[0]
 
 
+@pytest.mark.slow  # long; the default suite keeps the module's other checks
 def test_rolling_disc_decelerates_at_two_thirds_mu_r_g():
     t, v, w, _ = floor_run(0.05, v0=0.05)
     a = _slope(t, v, (0.01, 0.08))

@@ -48,7 +48,9 @@ class TinyScenario:
         bodies = dj.make_bodies([[0.005, 0.012]], axis=[[0.0, -1.0]], mass=[0.01], load_values=[[0.5]],
                                 servo_c=[1.0], vel=[[0.01, 0.0]])
         params = dj.make_params(kn=1e4, mu=s.mu, eps=0.4)
-        cfg = dj.make_config(parts, 2e-5, (-1e-3, -1e-3), (0.011, 0.021), walls=walls, max_neighbors=8)  # one program for all members
+        # every member gets the same config, so they share one compiled program
+        cfg = dj.make_config(parts, 2e-5, (-1e-3, -1e-3), (0.011, 0.021), skin=3e-4, walls=walls, max_neighbors=8,
+                             max_wall_contacts=128).replace(cell_size=1.5e-3)
         state, cfg = start_state(parts, params, cfg, walls, bodies)
         return state, params, cfg
 

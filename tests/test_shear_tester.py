@@ -71,6 +71,7 @@ def test_shear_force_is_balanced_by_plate_friction(prepared):
     np.testing.assert_allclose(shear, plate_t, atol=0.03 * max(SMALL.loads))
 
 
+@pytest.mark.slow  # long; the default suite keeps the module's other checks
 def test_effective_friction_grows_with_friction(prepared):
     def nu(mu):
         rec = _runs(prepared, mu=mu)[1]
