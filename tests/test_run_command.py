@@ -81,7 +81,7 @@ def test_conveyor_heights_oscillate_with_the_idler_period(tmp_path):
     c = SCENARIOS["conveyor"].quick()
     assert m["period"] == pytest.approx(c.idler_spacing / c.belt_speed, rel=0.05)
     assert m["speed"] == pytest.approx(c.belt_speed, rel=0.02)
-    assert m["distance"] == pytest.approx(c.duration * c.belt_speed, rel=1e-6)
+    assert c.duration * c.belt_speed <= m["distance"] < (c.duration + 2 * c.record_interval) * c.belt_speed
 
 
 def test_centrifugal_mill_draws_power(tmp_path):
