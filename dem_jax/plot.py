@@ -129,6 +129,25 @@ def plot_series(t, series: dict, xlabel: str = "time", ylabel: str = "", title: 
     return fig
 
 
+def plot_lines(t, speed, rate, labels, title: str = ""):
+    """Flow through sample lines: (a) the mean downward speed [m/s] and (b) the mass flow rate
+    [kg/s per m] through each line, (W, L) against the window times t (W,) [s]; one label per
+    line."""
+    plt = _plt()
+    fig, (ax_v, ax_m) = plt.subplots(1, 2, figsize=(11, 4))
+    for line, label in enumerate(labels):
+        ax_v.plot(t, speed[:, line], label=label)
+        ax_m.plot(t, rate[:, line], label=label)
+    ax_v.set(xlabel="t [s]", ylabel="mean downward speed [m/s]", title="(a) velocity through the lines")
+    ax_m.set(xlabel="t [s]", ylabel="mass flow rate [kg/s per m]", title="(b) mass flow rate through the lines")
+    for ax in (ax_v, ax_m):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
 def wall_polylines(a, b, bulge, points_per_arc: int = 24):
     """[(P, 2) points] one per segment: straight segments as their ends, arcs sampled."""
     from .geometry import arc_center_radius

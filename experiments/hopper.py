@@ -86,17 +86,9 @@ def figures(h: H.SlotHopper, fills: list, out: pathlib.Path) -> None:
         ax.set_ylabel("")
     plot.save(fig, out / "snapshots.png")
 
-    fig, (ax_v, ax_m) = plt.subplots(1, 2, figsize=(11, 4))
     a = first["analysis"]
-    for line, name in enumerate(LINES[: len(h.heights)]):
-        ax_v.plot(a["t"], a["band_speed"][:, line], label=f"{line + 1}: {name}")
-        ax_m.plot(a["t"], a["crossing_rate"][:, line], label=f"{line + 1}: {name}")
-    ax_v.set(xlabel="t [s]", ylabel="mean downward speed [m/s]", title="(a) velocity through the lines")
-    ax_m.set(xlabel="t [s]", ylabel="mass flow rate [kg/s per m]", title="(b) mass flow rate through the lines")
-    for ax in (ax_v, ax_m):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    plot.save(fig, out / "lines.png")
+    labels = [f"{line + 1}: {name}" for line, name in enumerate(LINES[: len(h.heights)])]
+    plot.save(plot.plot_lines(a["t"], a["band_speed"], a["crossing_rate"], labels), out / "lines.png")
 
 
 def seed_case(args, out: pathlib.Path) -> None:

@@ -80,6 +80,15 @@ class _Base:
     def extend(self, settings, records: dict, steps_done: int) -> int:
         return 0
 
+    def _series(self, members: list, folder: Path, name: str, keys: dict, x, xlabel: str, title: str,
+                color: bool = False) -> list:
+        """The figure ``name`` of the records ``keys`` ({record: label}) of every member against
+        ``x``, and the first member's final state (coloured by material with ``color``)."""
+        series = {f"{label}, member {i}": m["records"][k] for i, m in enumerate(members) for k, label in keys.items()}
+        plot.save(plot.plot_series(x, series, xlabel=xlabel, title=title), folder / name)
+        final = members[0]["final"].particles
+        return [folder / name, self._snapshot(members[0], folder, color=final.material if color else None)]
+
     def _snapshot(self, member: dict, folder: Path, name: str = "snapshot.png", color=None) -> Path:
         s = member["final"]
         p = s.particles
@@ -116,12 +125,9 @@ class BallMillRun(_Base):
                 "fill": bm.bed_fill(s.mill, start.particles), "n_balls": int(start.particles.n)}
 
     def figures(self, s: bm.MillRun, members: list, folder: Path) -> list:
-        rev = lambda t: t * abs(s.mill.omega(s.speed)) / (2 * math.pi)  # noqa: E731
-        t = members[0]["records"]["time"]
-        fig = plot.plot_series(rev(t), {f"member {i}": m["records"]["power"] / 1e3 for i, m in enumerate(members)},
-                               xlabel="revolutions", ylabel="power [kW/m]", title=f"ball mill at {s.speed:g} of critical")
-        plot.save(fig, folder / "power.png")
-        return [folder / "power.png", self._snapshot(members[0], folder)]
+        revolutions = members[0]["records"]["time"] * abs(s.mill.omega(s.speed)) / (2 * math.pi)
+        return self._series(members, folder, "power.png", {"power": "power [W/m]"}, revolutions, "revolutions",
+                            f"ball mill at {s.speed:g} of critical")
 
 
 # ---- tumbler -------------------------------------------------------------------------------
@@ -149,14 +155,8 @@ class TumblerRun(_Base):
                 "n_discs": int(start.particles.n)}
 
     def figures(self, s: tb.Tumbler, members: list, folder: Path) -> list:
-        t = tb.times(s)
-        series = {}
-        for i, m in enumerate(members):
-            series[f"centroid, member {i}"] = m["records"]["centroid"]
-            series[f"mixing index, member {i}"] = m["records"]["mixing"]
-        fig = plot.plot_series(t, series, xlabel="revolutions", title="tumbler: colour centroid and mixing")
-        plot.save(fig, folder / "mixing.png")
-        return [folder / "mixing.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+        return self._series(members, folder, "mixing.png", {"centroid": "centroid", "mixing": "mixing index"},
+                            tb.times(s), "revolutions", "tumbler: colour centroid and mixing", color=True)
 
 
 # ---- slot hopper ---------------------------------------------------------------------------
@@ -195,17 +195,8 @@ class HopperRun(_Base):
                 "n_discs": int(start.particles.n)}
 
     def figures(self, s: hp.SlotHopper, members: list, folder: Path) -> list:
-        plt = plot._plt()
         _, a = self._analysis(s, members[0]["start"], members[0]["records"])
-        fig, (ax_v, ax_m) = plt.subplots(1, 2, figsize=(11, 4))
-        for line, y in enumerate(s.heights):
-            ax_v.plot(a["t"], a["band_speed"][:, line], label=f"y = {y:.3g} m")
-            ax_m.plot(a["t"], a["crossing_rate"][:, line], label=f"y = {y:.3g} m")
-        ax_v.set(xlabel="t [s]", ylabel="mean downward speed [m/s]", title="speed through the sample lines")
-        ax_m.set(xlabel="t [s]", ylabel="mass flow rate [kg/s per m]", title="mass flow through the sample lines")
-        for ax in (ax_v, ax_m):
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+        fig = plot.plot_lines(a["t"], a["band_speed"], a["crossing_rate"], [f"y = {y:.3g} m" for y in s.heights])
         plot.save(fig, folder / "lines.png")
         return [folder / "lines.png", self._snapshot(members[0], folder)]
 
@@ -316,14 +307,9 @@ class ShakenBoxRun(_Base):
                 "index_end": float(records["index"][-1]), "gamma": s.gamma, "n_discs": int(start.particles.n)}
 
     def figures(self, s: vs.ShakenBox, members: list, folder: Path) -> list:
-        series = {}
-        for i, m in enumerate(members):
-            series[f"separation, member {i}"] = m["records"]["separation"]
-            series[f"index, member {i}"] = m["records"]["index"]
-        fig = plot.plot_series(members[0]["records"]["time"], series, xlabel="t [s]",
-                               title=f"shaken box ({s.kind}): Gamma = {s.gamma:.2f}")
-        plot.save(fig, folder / "segregation.png")
-        return [folder / "segregation.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+        return self._series(members, folder, "segregation.png", {"separation": "separation", "index": "index"},
+                            members[0]["records"]["time"], "t [s]", f"shaken box ({s.kind}): Gamma = {s.gamma:.2f}",
+                            color=True)
 
 
 # ---- conveyor belt -------------------------------------------------------------------------
@@ -356,14 +342,9 @@ class ConveyorRun(_Base):
                 "n_particles": int(start.particles.n)}
 
     def figures(self, s: cv.Conveyor, members: list, folder: Path) -> list:
-        series = {}
-        for i, m in enumerate(members):
-            series[f"separation, member {i}"] = m["records"]["separation"]
-            series[f"index, member {i}"] = m["records"]["index"]
-        fig = plot.plot_series(members[0]["records"]["time"] * s.belt_speed, series, xlabel="distance travelled [m]",
-                               title=f"conveyor belt at {s.belt_speed:g} m/s, D = {s.size_ratio:g}")
-        plot.save(fig, folder / "segregation.png")
-        return [folder / "segregation.png", self._snapshot(members[0], folder, color=members[0]["final"].particles.material)]
+        return self._series(members, folder, "segregation.png", {"separation": "separation", "index": "index"},
+                            members[0]["records"]["time"] * s.belt_speed, "distance travelled [m]",
+                            f"conveyor belt at {s.belt_speed:g} m/s, D = {s.size_ratio:g}", color=True)
 
 
 # ---- centrifugal mill ----------------------------------------------------------------------
