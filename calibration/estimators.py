@@ -104,10 +104,7 @@ def _vmapped(outcome: Callable, space: ParameterSpace):
 
 def _batched(outcome: Callable, space: ParameterSpace, what: str):
     """f(x (B, P), members (B, ...)) -> (B, L), one vmapped, jitted call; raises on failed runs."""
-    try:
-        run = _vmapped(outcome, space)
-    except TypeError:  # an outcome that cannot be hashed
-        run = jax.jit(jax.vmap(_call(outcome, space)))
+    run = _vmapped(outcome, space)
 
     def f(xs, members):
         value, flags = run(xs, members)

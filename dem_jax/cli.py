@@ -256,8 +256,9 @@ def _calibrate(args) -> int:
         changes = {"seed": args.seed, "polish": not args.no_polish}
         if args.config is not None:
             changes["tester"] = st.read_tester(args.config, base=settings.tester)
-            if st.run_section(args.config):
-                print(f"dem-jax calibrate: note: {args.config}: [run] ({', '.join(st.run_section(args.config))}) is for "
+            ignored = st.run_section(args.config)
+            if ignored:
+                print(f"dem-jax calibrate: note: {args.config}: [run] ({', '.join(ignored)}) is for "
                       "`dem-jax run`; the calibration fits the friction and takes its loads from the reference",
                       file=sys.stderr)
         if args.mu_r is not None:

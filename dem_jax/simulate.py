@@ -300,11 +300,6 @@ def _compiled_chunk(config: SimConfig, n_steps: int, observe, record_every):
 
 
 @functools.lru_cache(maxsize=64)
-def _compiled_init(config: SimConfig):
-    return jax.jit(lambda p, w, prm, b: init_state(p, w, prm, config, b))
-
-
-@functools.lru_cache(maxsize=64)
 def _compiled_rebuild(config: SimConfig):
     return jax.jit(lambda p, w, c, b: rebuild(p, w, c, config, b))
 
@@ -447,7 +442,7 @@ def start_state(particles: Particles, params, config: SimConfig, walls: Optional
     walls = no_walls(particles.pos.dtype) if walls is None else walls
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     validate_all(particles, walls, params, config, allow_large_dt, max_overlap, bodies)
-    state = _compiled_init(config)(particles, walls, params, bodies)
+    state = init_state(particles, walls, params, config, bodies)
     return _check_init(state, config, grow)
 
 
