@@ -1,5 +1,8 @@
 """Bulk measures of a state. Pure, jittable; units SI (2-D: per unit depth).
 
+The energies, dissipation, momenta, coordination and wall loads take 2-D and 3-D (sphere)
+states alike; the rest of the toolkit is 2-D.
+
 Energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination, the
 centroid of a material and the mixing index, and part of the seed's toolkit (section 3):
 surface bins of wall forces, the smoothing of bin sequences, mass flow through a sample line,
@@ -15,8 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import forces, forces3d
 from .contact import get_model
-from .forces import particle_pairs, wall_pairs, wall_velocity_at
+from .forces import wall_velocity_at
 from .particles import pair_geometry, wall_geometry
 from .state import SimConfig, SimState
 
@@ -24,8 +28,13 @@ from .state import SimConfig, SimState
 def kinetic_energy(state: SimState):
     """Translational plus rotational kinetic energy [J] of the active particles."""
     p = state.particles
-    e = 0.5 * p.mass * jnp.sum(p.vel**2, axis=1) + 0.5 * p.inertia * p.omega**2
+    spin2 = p.omega**2 if p.omega.ndim == 1 else jnp.sum(p.omega**2, axis=1)
+    e = 0.5 * p.mass * jnp.sum(p.vel**2, axis=1) + 0.5 * p.inertia * spin2
     return jnp.sum(jnp.where(p.active, e, 0.0))
+
+
+def _is_3d(state: SimState) -> bool:
+    return state.particles.shape == "sphere"
 
 
 def _slot_geometry(state: SimState, config: SimConfig):
@@ -53,14 +62,15 @@ def elastic_energy(state: SimState, params, config: SimConfig):
     """Energy [J] stored in the contacts, as the contact model counts it (pairs are listed
     twice: halved)."""
     model = get_model(config.contact_model)
+    energy = model.elastic_energy_3d if _is_3d(state) else model.elastic_energy
     p, c, w = state.particles, state.contacts, state.walls
     n = p.n
     j = jnp.minimum(c.nbr_idx, n - 1)
     values = model.pair_values(params, p.material[:, None], p.material[j])
-    total = 0.5 * jnp.sum(model.elastic_energy(values, _slot_geometry(state, config), c.nbr_xi))
+    total = 0.5 * jnp.sum(energy(values, _slot_geometry(state, config), c.nbr_xi))
     if w.n:
         i, seg, _, g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)
-        total = total + jnp.sum(model.elastic_energy(model.wall_values(params, p.material[i], w.material[seg]), g, c.wall_xi))
+        total = total + jnp.sum(energy(model.wall_values(params, p.material[i], w.material[seg]), g, c.wall_xi))
     return total
 
 
@@ -68,8 +78,9 @@ def _pairs(state: SimState, params, config: SimConfig):
     """The force path's contacts at this state (its velocities and springs): particle slots,
     and wall slots (None without walls)."""
     p, c, w = state.particles, state.contacts, state.walls
-    pp = particle_pairs(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
-    pw = wall_pairs(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config, config.dt) if w.n else None
+    path = forces3d if _is_3d(state) else forces
+    pp = path.particle_pairs(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
+    pw = path.wall_pairs(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config, config.dt) if w.n else None
     return pp, pw
 
 
@@ -91,14 +102,18 @@ def potential_energy(state: SimState, params):
 
 
 def momentum(state: SimState):
-    """Total linear momentum (2,) [kg m/s]."""
+    """Total linear momentum (D,) [kg m/s]."""
     p = state.particles
     return jnp.sum(jnp.where(p.active[:, None], p.mass[:, None] * p.vel, 0.0), axis=0)
 
 
 def angular_momentum(state: SimState):
-    """Total angular momentum about the origin [kg m^2/s] (orbital + spin)."""
+    """Total angular momentum about the origin [kg m^2/s] (orbital + spin; a scalar in 2-D,
+    (3,) in 3-D)."""
     p = state.particles
+    if p.pos.shape[1] == 3:
+        per = p.mass[:, None] * jnp.cross(p.pos, p.vel) + p.inertia[:, None] * p.omega
+        return jnp.sum(jnp.where(p.active[:, None], per, 0.0), axis=0)
     orbital = p.mass * (p.pos[:, 0] * p.vel[:, 1] - p.pos[:, 1] * p.vel[:, 0])
     return jnp.sum(jnp.where(p.active, orbital + p.inertia * p.omega, 0.0))
 
@@ -111,7 +126,7 @@ def coordination(state: SimState, config: SimConfig):
 
 
 def total_wall_force(state: SimState):
-    """(2,) [N] total force the particles exert on all wall segments."""
+    """(D,) [N] total force the particles exert on all walls."""
     return jnp.sum(state.wall_force, axis=0)
 
 

@@ -1,18 +1,18 @@
 """Cell-list neighbour search into fixed-capacity slot arrays, O(N).
 
 Build (jittable, fixed shapes):
-  1. cell id of each active particle on a grid of ``cell_size`` (>= 2 r_max + skin);
-     inactive rows go to a sentinel cell past the grid;
+  1. cell id of each active particle on a grid of ``cell_size`` (>= 2 r_max + skin), in 2-D or
+     3-D (the domain's dimension); inactive rows go to a sentinel cell past the grid;
   2. one sort by cell id (ties by index); each cell's particles are a contiguous run
      [start, start + count) of the sorted order;
   3. a loop over lanes 0 .. (densest cell's count) - 1 reads, for every particle, the lane-th
-     particle of each of its 3 x 3 neighbouring cells, keeps it when
+     particle of each of its 3 x 3 (3-D: 3 x 3 x 3) neighbouring cells, keeps it when
      |x_j - x_i| < r_i + r_j + skin and writes it into the particle's next free slot. The loop
      runs over (N,) vectors, so no (N, candidates) array is formed, and its trip count is set
      by the positions at this build: there is no cell capacity to set.
 A particle with more partners than the K slots sets an overflow bit (never a silent drop) and
-the value needed is recorded. Wall segments are searched by brute force over particles x
-segments at each rebuild; the pairs within reach go into one global list of
+the value needed is recorded. Walls (segments in 2-D, planes in 3-D) are searched by brute force over particles x
+walls at each rebuild; the pairs within reach go into one global list of
 ``max_wall_contacts`` slots, so the per-step wall work scales with the particles near walls,
 not with N.
 
@@ -22,6 +22,8 @@ over from its old slot (matched by partner id); new pairs start at zero.
 
 from __future__ import annotations
 
+import itertools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,33 +31,43 @@ import numpy as np
 from .errors import Diagnostics, ErrorCode
 from .geometry import closest_point
 from .particles import Particles
+from .planes import Planes
 from .space import minimum_image_dx
-from .state import Contacts, SimConfig, Walls
+from .state import Contacts, SimConfig
 
-STENCIL = tuple((dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1))  # the 3 x 3 neighbouring cells
+
+def stencil(dim: int) -> tuple:
+    """Offsets of the 3^dim neighbouring cells (x slowest), as tuples of dim ints."""
+    return tuple(itertools.product((-1, 0, 1), repeat=dim))
+
+
+STENCIL = stencil(2)  # the 3 x 3 neighbouring cells of the 2-D grid
 
 
 def cell_coords(pos, config: SimConfig):
-    nx, ny = config.grid_shape
+    """Integer cell coordinates (one (N,) int32 array per dimension) of positions (N, D)."""
+    shape = config.grid_shape
     lo = jnp.asarray(config.domain_lo, pos.dtype)
     c = jnp.floor((pos - lo) / config.cell_size).astype(jnp.int32)
-    cx = jnp.mod(c[:, 0], nx) if config.periodic_x else jnp.clip(c[:, 0], 0, nx - 1)
-    cy = jnp.clip(c[:, 1], 0, ny - 1)
-    return cx, cy
+    coords = [jnp.clip(c[:, d], 0, shape[d] - 1) for d in range(len(shape))]
+    if config.periodic_x:
+        coords[0] = jnp.mod(c[:, 0], shape[0])
+    return tuple(coords)
 
 
 def cell_runs(pos, active, config: SimConfig):
     """Particles sorted by cell, and where each particle's neighbouring cells lie in that order.
 
     Returns (order (N,) int32: particle indices sorted by cell id, ties by index;
-    begin, end (N, 9) int32: the run [begin, end) of ``order`` in each cell of the particle's
-    3 x 3 stencil (empty outside a wall-bounded grid); the largest cell count () int32).
+    begin, end (N, 3^D) int32: the run [begin, end) of ``order`` in each cell of the particle's
+    stencil (empty outside a wall-bounded grid); the largest cell count () int32).
     """
     n = pos.shape[0]
-    nx, ny = config.grid_shape
-    n_cells = nx * ny
-    cx, cy = cell_coords(pos, config)
-    cid = jnp.where(active, cx + nx * cy, n_cells)
+    shape = config.grid_shape
+    n_cells = int(np.prod(shape))
+    coords = cell_coords(pos, config)
+    strides = np.cumprod((1,) + tuple(shape[:-1]))  # cell id = cx + nx cy (+ nx ny cz)
+    cid = jnp.where(active, sum(int(st) * c for st, c in zip(strides, coords)), n_cells)
     ids = jnp.arange(n, dtype=jnp.int32)
     if (n_cells + 1) * n < 2**31:  # one int32 key per particle sorts fastest
         order = jnp.sort(cid * n + ids) % n
@@ -63,14 +75,15 @@ def cell_runs(pos, active, config: SimConfig):
         order = jax.lax.sort((cid, ids), num_keys=1, is_stable=True)[1]
     count = jax.ops.segment_sum(jnp.ones_like(cid), cid, n_cells + 1)
     start = jnp.cumsum(count) - count
-    off = jnp.asarray(STENCIL, jnp.int32)
-    ncx, ncy = cx[:, None] + off[:, 0], cy[:, None] + off[:, 1]  # (N, 9)
-    if config.periodic_x:
-        ncx = jnp.mod(ncx, nx)
-        ok = (ncy >= 0) & (ncy < ny)
-    else:
-        ok = (ncx >= 0) & (ncx < nx) & (ncy >= 0) & (ncy < ny)
-    cell = jnp.where(ok, ncx + nx * ncy, 0)
+    off = jnp.asarray(stencil(len(shape)), jnp.int32)
+    near = [c[:, None] + off[:, d] for d, c in enumerate(coords)]  # (N, 3^D) each
+    ok = jnp.ones(near[0].shape, bool)
+    for d, c in enumerate(near):
+        if d == 0 and config.periodic_x:
+            near[0] = jnp.mod(c, shape[0])
+        else:
+            ok = ok & (c >= 0) & (c < shape[d])
+    cell = jnp.where(ok, sum(int(st) * c for st, c in zip(strides, near)), 0)
     begin = start[cell]
     end = begin + jnp.where(ok, count[cell], 0)
     return order, begin, end, jnp.max(count[:n_cells])
@@ -84,18 +97,20 @@ def build_neighbors(particles: Particles, config: SimConfig):
     order, begin, end, densest = cell_runs(pos, active, config)
     rows = jnp.arange(n, dtype=jnp.int32)
     slots = jnp.arange(k, dtype=jnp.int32)
-    x, y = pos[:, 0], pos[:, 1]
+    cols = [pos[:, d] for d in range(pos.shape[1])]
     reach0 = r + config.skin
 
-    def lane(lane_no, carry):  # the lane_no-th particle of each of the 9 cells
+    def lane(lane_no, carry):  # the lane_no-th particle of each cell of the stencil
         idx, total = carry
-        for b in range(len(STENCIL)):
+        for b in range(begin.shape[1]):
             at = begin[:, b] + lane_no
             j = order[jnp.minimum(at, n - 1)]
-            dx = minimum_image_dx(x[j] - x, config)
-            dy = y[j] - y
+            dx = minimum_image_dx(cols[0][j] - cols[0], config)
+            d2 = dx * dx
+            for x in cols[1:]:
+                d2 = d2 + (x[j] - x) ** 2
             reach = reach0 + r[j]
-            keep = (at < end[:, b]) & (j != rows) & active & (dx * dx + dy * dy < reach * reach)
+            keep = (at < end[:, b]) & (j != rows) & active & (d2 < reach * reach)
             # the next free slot; a select over the K slots is cheaper than a scatter on XLA:CPU
             idx = jnp.where(keep[:, None] & (slots == total[:, None]), j[:, None], idx)
             total = total + keep
@@ -105,8 +120,9 @@ def build_neighbors(particles: Particles, config: SimConfig):
     return idx, jnp.max(total)
 
 
-def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
-    """The (particle, segment) pairs closer than r + skin, packed into one global list.
+def build_wall_list(particles: Particles, walls, config: SimConfig):
+    """The (particle, wall) pairs closer than r + skin (segments in 2-D, :class:`Planes` in 3-D),
+    packed into one global list.
 
     Returns (pid (Mw,), sid (Mw,)) int32 with Mw = ``config.max_wall_contacts`` (empty slots
     hold N and S) and the number of pairs found. The list is in ascending order of the key
@@ -116,13 +132,18 @@ def build_wall_list(particles: Particles, walls: Walls, config: SimConfig):
     mw = config.max_wall_contacts
     if s == 0:
         return jnp.full((mw,), n, jnp.int32), jnp.full((mw,), 0, jnp.int32), jnp.zeros((), jnp.int32)
-    px, py = particles.pos[:, 0:1], particles.pos[:, 1:2]
-    qx, qy, _ = closest_point(
-        px, py, walls.a[None, :, 0], walls.a[None, :, 1], walls.b[None, :, 0], walls.b[None, :, 1], walls.bulge[None]
-    )
-    dx, dy = qx - px, qy - py
     reach = particles.radius[:, None] + config.skin
-    near = (particles.active[:, None] & (dx * dx + dy * dy < reach * reach)).reshape(-1)
+    if isinstance(walls, Planes):
+        height = jnp.einsum("nsd,sd->ns", particles.pos[:, None, :] - walls.point[None], walls.normal)
+        near = height < reach  # a centre behind the plane counts too: it must push back
+    else:
+        px, py = particles.pos[:, 0:1], particles.pos[:, 1:2]
+        qx, qy, _ = closest_point(
+            px, py, walls.a[None, :, 0], walls.a[None, :, 1], walls.b[None, :, 0], walls.b[None, :, 1], walls.bulge[None]
+        )
+        dx, dy = qx - px, qy - py
+        near = dx * dx + dy * dy < reach * reach
+    near = (particles.active[:, None] & near).reshape(-1)
     rank = jnp.cumsum(near, dtype=jnp.int32)
     slot = jnp.where(near & (rank <= mw), rank - 1, mw)
     flat = jnp.arange(n * s, dtype=jnp.int32)
@@ -149,7 +170,7 @@ def carry_history(new_idx, old_idx, old_xi, fill: int):
     return jnp.sum(jnp.where(match.reshape(match.shape + extra), old_xi[:, None], 0.0), axis=2)
 
 
-def rebuild(particles: Particles, walls: Walls, contacts: Contacts, config: SimConfig, bodies=None):
+def rebuild(particles: Particles, walls, contacts: Contacts, config: SimConfig, bodies=None):
     """New contact slots for the current positions, history carried over; the body poses of
     the build are recorded for the skin check of moving walls.
 

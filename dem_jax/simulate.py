@@ -25,12 +25,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import forces, forces3d, integrate, integrate3d
 from .bodies import Bodies, no_bodies, place, wall_displacement_bound
 from .compile_options import jit_forward
 from .contact import get_model
 from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
-from .forces import compute_forces
-from .integrate import step as verlet_step
 from .integrate import update_bodies
 from .neighbors import rebuild
 from .particles import Particles
@@ -39,16 +38,31 @@ from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 
 
+def is_3d(particles) -> bool:
+    """True for the 3-D engine's particles (spheres)."""
+    return particles.shape == "sphere"
+
+
+def verlet_step(state: SimState, params, config: SimConfig) -> SimState:
+    """One step of the engine the state's particles belong to (2-D or 3-D)."""
+    if is_3d(state.particles):
+        return integrate3d.step(state, params, config)
+    return integrate.step(state, params, config)
+
+
 @functools.partial(jax.jit, static_argnames=("config",))
 def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
     """Build the contact slots and the initial forces (springs start at zero). Jitted (one
-    program per config and shapes; called under a trace it is traced with it)."""
+    program per config and shapes; called under a trace it is traced with it). 2-D: Particles
+    and Walls (segments); 3-D: Spheres and Planes (no bodies)."""
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
     walls, bodies = place(walls, bodies, t0)
+    model = get_model(config.contact_model)
     contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n,
-                              get_model(config.contact_model).history_shape)
+                              model.history_shape_for(config.dim))
     contacts, diag = rebuild(particles, walls, contacts, config, bodies)
+    compute_forces = forces3d.compute_forces if is_3d(particles) else forces.compute_forces
     force, torque, _, wall_force, wall_moment, _ = compute_forces(
         particles.pos, particles.vel, particles.omega, particles, walls, contacts, params, config, 0.0
     )
@@ -81,8 +95,10 @@ def needs_rebuild(state: SimState, config: SimConfig):
     """
     p, ref = state.particles, state.contacts.ref_pos
     dx = minimum_image_dx(p.pos[:, 0] - ref[:, 0], config)
-    dy = p.pos[:, 1] - ref[:, 1]
-    disp2 = jnp.max(jnp.where(p.active, dx * dx + dy * dy, 0.0))
+    d2 = dx * dx
+    for axis in range(1, p.pos.shape[1]):
+        d2 = d2 + (p.pos[:, axis] - ref[:, axis]) ** 2
+    disp2 = jnp.max(jnp.where(p.active, d2, 0.0))
     speed2 = jnp.max(jnp.where(p.active, jnp.sum(p.vel**2, axis=1), 0.0))
     particles_far = jnp.sqrt(disp2) + 2.0 * config.dt * jnp.sqrt(speed2) > 0.5 * config.skin
     b, w = state.bodies, state.walls
@@ -127,8 +143,8 @@ def _unchanging(state, config):
     values are unchanged.
     """
     p, c = state.particles, state.contacts
-    fixed_p = dict(radius=p.radius, mass=p.mass, inertia=p.inertia, material=p.material, semi_axes=p.semi_axes,
-                   sharpness=p.sharpness)
+    names = ("radius", "mass", "inertia", "material", "semi_axes", "sharpness")
+    fixed_p = {k: getattr(p, k) for k in names if hasattr(p, k)}
     if config.outflow_y is None:
         fixed_p["active"] = p.active
     fixed_c = {}
@@ -437,9 +453,11 @@ def start_state(particles: Particles, params, config: SimConfig, walls: Optional
                 max_overlap: float = 0.05) -> tuple[SimState, SimConfig]:
     """The checked initial state of a run (the door checks of :func:`run`, then the first
     neighbour build, capacities grown to fit when ``grow``): (state, config)."""
+    from .planes import no_planes
     from .state import no_walls
 
-    walls = no_walls(particles.pos.dtype) if walls is None else walls
+    if walls is None:
+        walls = (no_planes if is_3d(particles) else no_walls)(particles.pos.dtype)
     bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
     validate_all(particles, walls, params, config, allow_large_dt, max_overlap, bodies)
     state = init_state(particles, walls, params, config, bodies)

@@ -21,6 +21,7 @@ from . import geometry
 from .bodies import Bodies
 from .errors import Diagnostics
 from .particles import Particles
+from .planes import Planes
 from .struct import pytree_dataclass
 
 
@@ -190,8 +191,8 @@ class SimConfig:
     Changing a field recompiles (on purpose); changing parameter values never does.
 
     dt: [s] timestep.
-    domain_lo, domain_hi: (x, y) [m] the box the cell grid covers; an active particle
-      outside it sets ESCAPED.
+    domain_lo, domain_hi: (x, y) [m] (3-D: (x, y, z)) the box the cell grid covers; an
+      active particle outside it sets ESCAPED.
     cell_size: [m] grid spacing, >= 2 * max radius + skin.
     skin: [m] neighbour-list margin; a particle may move skin/2 between rebuilds.
     rebuild: "adaptive" (default): before each step, rebuild when some particle has moved so
@@ -225,16 +226,22 @@ class SimConfig:
     contact_model: str = "linear"
 
     @property
-    def grid_shape(self) -> tuple[int, int]:
-        (x0, y0), (x1, y1) = self.domain_lo, self.domain_hi
-        nx = max(1, int(math.floor((x1 - x0) / self.cell_size)))
-        ny = max(1, int(math.ceil((y1 - y0) / self.cell_size)))
+    def dim(self) -> int:
+        """2 or 3: the domain's dimension (the length of domain_lo)."""
+        return len(self.domain_lo)
+
+    @property
+    def grid_shape(self) -> tuple:
+        """Cells along each axis (x first)."""
+        lo, hi = self.domain_lo, self.domain_hi
+        nx = max(1, int(math.floor((hi[0] - lo[0]) / self.cell_size)))
+        rest = tuple(max(1, int(math.ceil((b - a) / self.cell_size))) for a, b in zip(lo[1:], hi[1:]))
         if self.periodic_x and nx < 3:
             raise ValueError(
                 "periodic_x needs at least 3 cells across: domain width "
-                f"{x1 - x0} m < 3 * cell_size = {3 * self.cell_size} m"
+                f"{hi[0] - lo[0]} m < 3 * cell_size = {3 * self.cell_size} m"
             )
-        return nx, ny
+        return (nx,) + rest
 
     @property
     def step_unit(self) -> int:
@@ -264,6 +271,7 @@ def make_config(
     (in a periodic domain it is widened so that a whole number of cells spans the period).
     With ``walls`` given, max_wall_contacts defaults to twice the particle-wall pairs of the
     initial state plus 64 (room for the bed to spread; overflow is flagged, never dropped).
+    The same for 3-D: Spheres, Planes and a 3-D domain.
     """
     r = np.asarray(particles.radius)[np.asarray(particles.active)]
     skin = float(0.4 * r.min()) if skin is None else float(skin)
@@ -284,14 +292,19 @@ def make_config(
 
 
 def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
-    """Number of (particle, segment) pairs closer than r + skin (host, numpy)."""
+    """Number of (particle, wall) pairs closer than r + skin (host, numpy); the walls are
+    segments, or planes for spheres."""
+    r = np.asarray(particles.radius, np.float64)[:, None]
+    if isinstance(walls, Planes):  # a centre behind a plane counts
+        from .particles.spheres import plane_heights
+
+        return int(np.sum((plane_heights(particles, walls) < r + skin) & np.asarray(particles.active)[:, None]))
     p = np.asarray(particles.pos, np.float64)
     a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
     px, py = p[:, None, 0], p[:, None, 1]
     qx, qy, _ = geometry.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None],
                                           xp=np)
     d = np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)
-    r = np.asarray(particles.radius, np.float64)[:, None]
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
 
 

@@ -15,29 +15,36 @@ from .contact import collision_time, model_of  # noqa: F401  (collision_time: th
 MIN_STEPS_PER_COLLISION = 20
 
 
-def shortest_collision_time(particles, params) -> float:
+def shortest_collision_time(particles, params, impact_speed=None) -> float:
     """t_c [s] of the stiffest, lightest, most elastic contact the system can have, as the
     contact model of ``params`` computes it.
 
-    Pairs use m_ij = m_min / 2 (two lightest particles; a single particle has no pair, its
-    wall contact m_ij = m_min).
+    Pairs use m_ij = m_min / 2 and R* = r_min / 2 (two of the smallest particles; a single
+    particle has no pair, its wall contact m_ij = m_min, R* = r_min). ``impact_speed`` [m/s]:
+    the largest approach speed, for laws whose collision time depends on it (Hertz).
     """
-    mass = np.asarray(particles.mass)[np.asarray(particles.active)]
+    act = np.asarray(particles.active)
+    mass = np.asarray(particles.mass)[act]
+    r_min = float(np.asarray(particles.radius)[act].min())
+    pair = mass.size > 1
     m_min = float(mass.min())
-    m_eff = m_min / 2 if mass.size > 1 else m_min
-    return model_of(params).shortest_collision_time(params, m_eff)
+    return model_of(params).shortest_collision_time(params, m_min / 2 if pair else m_min, r_min / 2 if pair else r_min,
+                                                    impact_speed)
 
 
-def stable_timestep(particles, params, steps_per_collision: int = 25, rebuild_every=None, u_max=None) -> float:
+def stable_timestep(particles, params, steps_per_collision: int = 25, rebuild_every=None, u_max=None,
+                    impact_speed=None) -> float:
     """The largest dt [s] the rule allows.
 
     Args:
       steps_per_collision: n_c (20..50).
       rebuild_every, u_max: with both given, also dt <= 0.1 d_min / (n_s U_max).
+      impact_speed: [m/s] the largest approach speed of two particles (required by the Hertz
+        law, whose collisions shorten as impacts get faster).
     """
     if not MIN_STEPS_PER_COLLISION <= steps_per_collision:
         raise ValueError(f"steps_per_collision={steps_per_collision} must be >= {MIN_STEPS_PER_COLLISION}")
-    dt = shortest_collision_time(particles, params) / steps_per_collision
+    dt = shortest_collision_time(particles, params, impact_speed) / steps_per_collision
     if rebuild_every and u_max:
         r = np.asarray(particles.radius)[np.asarray(particles.active)]
         dt = min(dt, 0.1 * 2 * float(r.min()) / (rebuild_every * float(u_max)))

@@ -9,9 +9,10 @@ import jax
 import numpy as np
 
 from .checks import require_finite
-from .contact import check_model, model_of
+from .contact import check_model, get_model, model_of
 from .particles import max_initial_overlap, max_initial_wall_overlap
 from .particles import superellipse as se
+from .planes import Planes
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
 
 
@@ -49,9 +50,13 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
     if config is not None:
         lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
         p = pos[act]
-        outside = np.any((p < lo) | (p > hi), axis=1)
+        if p.shape[1] != lo.size:
+            raise ValueError(f"Particles.pos has {p.shape[1]} coordinates but the domain SimConfig.domain_lo has {lo.size}; "
+                             "give a 3-D domain for spheres and a 2-D one for discs")
+        beyond = (p < lo) | (p > hi)
         if config.periodic_x:
-            outside = (p[:, 1] < lo[1]) | (p[:, 1] > hi[1])
+            beyond[:, 0] = False
+        outside = np.any(beyond, axis=1)
         if outside.any():
             i = int(np.flatnonzero(act)[np.argmax(outside)])
             raise ValueError(
@@ -82,6 +87,8 @@ def validate_shapes(particles) -> None:
     """The shape arrays agree with ``Particles.shape``: discs have semi-axes (r, r) and
     sharpness 2; super-ellipses have aspect ratio and sharpness in range and a bounding
     radius that covers the shape."""
+    if particles.shape == "sphere":
+        return
     act = np.asarray(particles.active)
     idx = np.flatnonzero(act)
     sa = np.asarray(particles.semi_axes, np.float64)[act]
@@ -98,7 +105,7 @@ def validate_shapes(particles) -> None:
                 f"(a disc has ({r[k]}, {r[k]}) and 2); build non-round particles with dem_jax.make_superellipses")
         return
     if particles.shape != "superellipse":
-        raise ValueError(f"Particles.shape={particles.shape!r} is not one of ['disc', 'superellipse']")
+        raise ValueError(f"Particles.shape={particles.shape!r} is not one of ['disc', 'superellipse', 'sphere']")
     se.check_ranges(sa[:, 0], sa[:, 1] / sa[:, 0], n)
     short = r < se.bounding_radius(sa[:, 0], sa[:, 1], n) * (1 - 1e-6)
     if short.any():
@@ -113,6 +120,11 @@ MAX_BULGE = 100.0  # tan(theta / 4): theta = 358.9 degrees
 def validate_walls(walls, params=None) -> None:
     if walls.n == 0:
         return
+    if isinstance(walls, Planes):
+        for name in ("point", "normal", "vel"):
+            require_finite(f"Planes.{name}", getattr(walls, name))
+        _check_wall_materials(walls, params)
+        return
     for name in ("a", "b", "vel", "omega", "center", "bulge"):
         require_finite(f"Walls.{name}", getattr(walls, name))
     bulge = np.abs(np.asarray(walls.bulge))
@@ -124,13 +136,18 @@ def validate_walls(walls, params=None) -> None:
     length = np.linalg.norm(np.asarray(walls.b) - np.asarray(walls.a), axis=1)
     if np.any(length <= 0):
         raise ValueError(f"Walls: segment {int(np.argmax(length <= 0))} has zero length (a == b)")
-    if params is not None:
-        mat = np.asarray(walls.material)
-        if mat.min() < 0 or mat.max() >= params.n_wall_materials:
-            raise ValueError(
-                f"Walls.material must be in [0, {params.n_wall_materials}) (the wall-material columns of the contact model's tables); "
-                f"got {mat.min()}..{mat.max()}"
-            )
+    _check_wall_materials(walls, params)
+
+
+def _check_wall_materials(walls, params) -> None:
+    if params is None:
+        return
+    mat = np.asarray(walls.material)
+    if mat.min() < 0 or mat.max() >= params.n_wall_materials:
+        raise ValueError(
+            f"{type(walls).__name__}.material must be in [0, {params.n_wall_materials}) (the wall-material columns of "
+            f"the contact model's tables); got {mat.min()}..{mat.max()}"
+        )
 
 
 def validate_config(config) -> None:
@@ -144,19 +161,32 @@ def validate_config(config) -> None:
     if config.rebuild not in ("adaptive", "fixed"):
         raise ValueError(f"SimConfig.rebuild must be 'adaptive' or 'fixed'; got {config.rebuild!r}")
     lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
-    if lo.shape != (2,) or hi.shape != (2,) or np.any(hi <= lo):
-        raise ValueError(f"SimConfig.domain_lo < domain_hi must hold in x and y; got {config.domain_lo}, {config.domain_hi}")
+    if lo.shape not in ((2,), (3,)) or hi.shape != lo.shape or np.any(hi <= lo):
+        raise ValueError(f"SimConfig.domain_lo < domain_hi must hold on every axis (2 or 3 of them); got "
+                         f"{config.domain_lo}, {config.domain_hi}")
+    if config.outflow_y is not None and lo.size == 3:
+        raise ValueError("SimConfig.outflow_y is not available in 3-D; leave it None")
     if config.outflow_y is not None and not lo[1] < config.outflow_y < hi[1]:
         raise ValueError(f"SimConfig.outflow_y={config.outflow_y} must lie inside the domain's height "
                          f"({config.domain_lo[1]}, {config.domain_hi[1]})")
     _ = config.grid_shape  # raises for a too-narrow periodic domain
 
 
+def impact_speed_bound(particles, params, config) -> float:
+    """[m/s] a bound on the approach speed of two particles: twice the speed a particle reaches
+    from its fastest start falling the domain's largest extent (host). The collision time of a
+    Hertz contact shortens with the impact speed; the step rule uses this bound."""
+    speed = np.linalg.norm(np.asarray(particles.vel, np.float64), axis=1)[np.asarray(particles.active)].max()
+    extent = float(np.max(np.subtract(config.domain_hi, config.domain_lo)))
+    g = float(np.linalg.norm(np.asarray(params.gravity, np.float64)))
+    return 2.0 * float(np.sqrt(speed**2 + 2.0 * g * extent))
+
+
 def validate_timestep(particles, params, config, allow_large_dt: bool = False) -> None:
     """dt must resolve the shortest collision with >= 20 steps (unless explicitly allowed)."""
     if allow_large_dt or not all(_concrete(v) for v in jax.tree_util.tree_leaves(params)):
         return
-    t_c = shortest_collision_time(particles, params)
+    t_c = shortest_collision_time(particles, params, impact_speed_bound(particles, params, config))
     limit = t_c / MIN_STEPS_PER_COLLISION
     if config.dt > limit * (1 + 1e-9):
         raise ValueError(
@@ -220,6 +250,11 @@ def validate_wall_overlap(particles, walls, max_overlap: float = 0.05) -> None:
     if walls.n == 0 or not np.isfinite(max_overlap):
         return
     worst, i, seg = max_initial_wall_overlap(particles, walls)
+    if worst > max_overlap and isinstance(walls, Planes):
+        raise ValueError(
+            f"Particles.pos: sphere {i} at {np.asarray(particles.pos)[i].tolist()} overlaps plane {seg} (through "
+            f"{np.asarray(walls.point)[seg].tolist()}, normal {np.asarray(walls.normal)[seg].tolist()}) by {worst:.3g} "
+            f"of its radius, more than max_overlap={max_overlap}; move the sphere or the plane, or raise max_overlap")
     if worst > max_overlap:
         raise ValueError(
             f"Particles.pos: particle {i} at {np.asarray(particles.pos)[i].tolist()} overlaps wall segment {seg} "
@@ -230,8 +265,18 @@ def validate_wall_overlap(particles, walls, max_overlap: float = 0.05) -> None:
 def validate_all(particles, walls, params, config, allow_large_dt=False, max_overlap=0.05, bodies=None) -> None:
     validate_config(config)
     validate_params(params, config)
+    get_model(config.contact_model).history_shape_for(config.dim)  # the model has a form in this dimension
+    if np.shape(params.gravity) != (config.dim,):
+        raise ValueError(f"{type(params).__name__}.gravity has shape {np.shape(params.gravity)}, but the domain is "
+                         f"{config.dim}-D: give gravity as {config.dim} components")
     validate_walls(walls, params)
-    validate_bodies(bodies, walls)
+    if (particles.shape == "sphere") != isinstance(walls, Planes):
+        raise ValueError(f"Particles.shape={particles.shape!r} with {type(walls).__name__}: spheres take Planes "
+                         "(dem_jax.planes), discs and super-ellipses take Walls")
+    if not isinstance(walls, Planes):
+        validate_bodies(bodies, walls)
+    elif bodies is not None and bodies.n:
+        raise ValueError("the 3-D engine has no moving bodies yet; run spheres without bodies")
     validate_particles(particles, config, params, max_overlap=max_overlap)
     validate_wall_overlap(particles, walls, max_overlap)
     validate_timestep(particles, params, config, allow_large_dt=allow_large_dt)

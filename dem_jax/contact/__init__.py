@@ -1,6 +1,7 @@
 """Contact models behind one protocol (:mod:`dem_jax.contact.base`), chosen by name with
-``SimConfig.contact_model``. Registered here: "linear" (the seed's eqs. 2-3) and
-"linear-rolling" (the same with an elastic-plastic rolling resistance)."""
+``SimConfig.contact_model``. Registered here: "linear" (the seed's eqs. 2-3; 2-D and 3-D),
+"linear-rolling" (the same with an elastic-plastic rolling resistance; 2-D) and "hertz"
+(Hertz-Mindlin with LIGGGHTS-type damping; 3-D)."""
 
 from .base import (
     ContactModel,
@@ -13,12 +14,21 @@ from .base import (
     model_of,
     register,
 )
-from .linear import ContactParams, LinearSpringDashpot, collision_time, damping_ratio, pair_forces, with_mu_eps
+from .hertz import HertzMindlin, HertzParams
+from .linear import (
+    ContactParams,
+    LinearSpringDashpot,
+    collision_time,
+    coulomb_spring_3d,
+    damping_ratio,
+    pair_forces,
+    with_mu_eps,
+)
 from .rolling import LinearRolling, RollingParams
 
 __all__ = [
-    "ContactModel", "ContactParams", "ContactResponse", "Kinematics", "LinearRolling", "LinearSpringDashpot", "RollingParams",
+    "ContactModel", "ContactParams", "ContactResponse", "HertzMindlin", "HertzParams", "Kinematics", "LinearRolling", "LinearSpringDashpot", "RollingParams",
     "check_model",
-    "collision_time", "damping_ratio", "get_model", "make_params", "model_names", "model_of", "pair_forces",
+    "collision_time", "coulomb_spring_3d", "damping_ratio", "get_model", "make_params", "model_names", "model_of", "pair_forces",
     "register", "with_mu_eps",
 ]

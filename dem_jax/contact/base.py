@@ -7,8 +7,13 @@ per-slot history after the step and the power it dissipates. The force path
 reducing over slots. ``SimConfig.contact_model`` names the model (static: choosing another
 recompiles on purpose); its parameter pytree is the ``params`` every run takes.
 
-A model's parameter pytree must carry ``gravity`` (2,) [m/s^2] (the body force every model
-shares) and the material counts ``n_materials`` / ``n_wall_materials`` as properties.
+A model's parameter pytree must carry ``gravity`` (2,) [m/s^2] ((3,) in 3-D; the body force
+every model shares) and the material counts ``n_materials`` / ``n_wall_materials`` as properties.
+
+In 3-D (spheres, :mod:`dem_jax.forces3d`) the same model answers through ``response_3d``:
+there ``Kinematics.vt`` and ``w_rel`` are 3-vectors (trailing axis of 3), the history has the
+trailing shape ``history_shape_3d`` and ``ContactResponse.ft`` is the tangential force vector.
+A model that has no 3-D form leaves ``history_shape_3d`` None.
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ class Kinematics:
 
     vn: [m/s] approach speed along the normal (> 0 closing).
     vt: [m/s] tangential slip speed of the partner's surface relative to i's, along
-      t = (-n_y, n_x), spin included.
-    w_rel: [rad/s] spin of the partner minus spin of i (a wall: minus spin of i).
+      t = (-n_y, n_x), spin included (3-D: the slip vector in the tangent plane, (..., 3)).
+    w_rel: [rad/s] spin of the partner minus spin of i (a wall: minus spin of i; 3-D: (..., 3)).
     m_eff: [kg] reduced mass m_i m_j / (m_i + m_j) (a wall: m_i).
     """
 
@@ -43,7 +48,7 @@ class ContactResponse:
     """What a model returns for a batch of contacts (zero where not touching).
 
     fn: [N] normal force, repulsive > 0 (the force on i is -fn n + ft t).
-    ft: [N] signed tangential force along t.
+    ft: [N] signed tangential force along t (3-D: the tangential force vector on i, (..., 3)).
     history: the slot history after this step (the batch's shape + ``history_shape``).
     dissipation: [W] power dissipated in the contact.
     torque: [N m] an extra torque on i (a rolling resistance), or None.
@@ -62,12 +67,16 @@ class ContactModel:
 
     name: the name ``SimConfig.contact_model`` uses.
     params_type: its parameter pytree (traced, differentiable leaves).
-    history_shape: trailing shape of the per-slot history (() for a scalar spring).
+    history_shape: trailing shape of the per-slot history in 2-D (() for a scalar spring);
+      None where the model has no 2-D form.
+    history_shape_3d: the same in 3-D ((3,) for a tangential spring vector); None where the
+      model has no 3-D form.
     """
 
     name: ClassVar[str]
     params_type: ClassVar[type]
-    history_shape: ClassVar[tuple] = ()
+    history_shape: ClassVar[Optional[tuple]] = ()
+    history_shape_3d: ClassVar[Optional[tuple]] = None
 
     def make_params(self, **kwargs):
         """The model's parameter pytree from keyword values (scalars broadcast to tables)."""
@@ -93,13 +102,37 @@ class ContactModel:
         """[J] energy stored in each contact (zero where not touching)."""
         raise NotImplementedError
 
-    def shortest_collision_time(self, params, m_eff: float) -> float:
+    def response_3d(self, values, geometry, kin: Kinematics, history, dt) -> ContactResponse:
+        """The 3-D forces of a batch of sphere contacts (:class:`dem_jax.particles.spheres.SphereGeometry`)."""
+        raise NotImplementedError(f"contact model {self.name!r} has no 3-D form")
+
+    def elastic_energy_3d(self, values, geometry, history):
+        """[J] energy stored in each 3-D contact (zero where not touching)."""
+        raise NotImplementedError(f"contact model {self.name!r} has no 3-D form")
+
+    def shortest_collision_time(self, params, m_eff: float, r_eff: Optional[float] = None,
+                                speed: Optional[float] = None) -> float:
         """[s] the shortest collision of reduced mass ``m_eff`` [kg] this model's parameters
-        allow (host, concrete): the stable-step rule divides it."""
+        allow (host, concrete): the stable-step rule divides it. A law whose collision time
+        depends on size and impact speed (Hertz) also takes the smallest effective radius
+        ``r_eff`` [m] and the largest approach speed ``speed`` [m/s]."""
         raise NotImplementedError
+
+    def history_shape_for(self, dim: int) -> tuple:
+        """The history's trailing shape in ``dim`` dimensions; a ValueError where the model has
+        no form in that dimension."""
+        shape = _history_shape(self, dim)
+        if shape is None:
+            raise ValueError(f"contact model {self.name!r} has no {dim}-D form; the models with one are "
+                             f"{[m for m in model_names() if _history_shape(_MODELS[m], dim) is not None]}")
+        return shape
 
     def parameter_names(self) -> list[str]:
         return [p for p in inspect.signature(self.make_params).parameters if p != "dtype"]
+
+
+def _history_shape(model: ContactModel, dim: int):
+    return model.history_shape if dim == 2 else model.history_shape_3d
 
 
 _MODELS: dict[str, ContactModel] = {}

@@ -164,6 +164,42 @@ def pair_forces(vn, vt, overlap, touching, m_eff, xi, kn, kt, gamma, ct_ratio, m
     return fn, ft, xi, loss
 
 
+def _norm3(v, mask):
+    """|v| over the trailing axis of 3, zero (with a finite derivative) where not ``mask`` or v = 0."""
+    v2 = jnp.sum(v * v, axis=-1)
+    ok = mask & (v2 > 0)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, v2, 1.0)), 0.0)
+
+
+def coulomb_spring_3d(vt, xi, n, touching, kt, ct, limit, dt):
+    """The tangential spring of eq. (3) in 3-D on a batch of contacts (vectors on a trailing axis of 3).
+
+    The spring xi grows by vt dt and is then projected onto the current tangent plane (normal
+    ``n``), as LAMMPS gran/hooke/history does, so that it turns with the contact. The trial
+    force kt xi + ct vt is capped at ``limit`` = mu |F_n|; while sliding, xi is reset so that
+    kt xi + ct vt equals the capped force.
+
+    Args: vt (..., 3) [m/s] slip of the partner's surface relative to i's; xi (..., 3) [m];
+      n (..., 3); touching (...) bool; kt, ct, limit broadcastable to (...) [N/m, N s/m, N]; dt [s].
+    Returns: ft (..., 3) [N] the tangential force on i, xi (..., 3) after the step (zero where
+      not touching), loss (...) [W] the tangential power dissipated, sliding (...) bool.
+    """
+    on = touching[..., None]
+    xi = jnp.where(on, xi + vt * dt, 0.0)
+    xi = xi - jnp.sum(xi * n, axis=-1, keepdims=True) * n
+    kt, ct, limit = (jnp.asarray(v)[..., None] for v in (kt, ct, limit))
+    trial = kt * xi + ct * vt
+    size = _norm3(trial, touching)
+    sliding = touching & (size > limit[..., 0])
+    scale = jnp.where(sliding, limit[..., 0] / jnp.where(sliding, size, 1.0), 1.0)[..., None]
+    ft = jnp.where(on, trial * scale, 0.0)
+    safe_kt = jnp.where(kt > 0, kt, 1.0)
+    xi = jnp.where(sliding[..., None] & (kt > 0), (ft - ct * vt) / safe_kt, xi)
+    xi = jnp.where(on, xi, 0.0)
+    loss = jnp.where(sliding, jnp.sum(ft * vt, -1), ct[..., 0] * jnp.sum(vt * vt, -1))
+    return ft, xi, jnp.where(touching, loss, 0.0), sliding
+
+
 def collision_time(kn, m_eff, eps):
     """t_c [s] of a linear spring-dashpot contact of stiffness kn [N/m], reduced mass m_eff [kg]:
     t_c = pi / sqrt((k_n / m_ij) (1 - gamma^2)) (seed, section 2). Host, numpy."""
@@ -185,6 +221,7 @@ class LinearSpringDashpot(ContactModel):
     name = "linear"
     params_type = ContactParams
     history_shape = ()
+    history_shape_3d = (3,)
     make_params = staticmethod(make_linear_params)
 
     def validate(self, params) -> None:
@@ -229,7 +266,20 @@ class LinearSpringDashpot(ContactModel):
         overlap = jnp.where(geometry.touching, geometry.overlap, 0.0)
         return 0.5 * values["kn"] * overlap**2 + 0.5 * values["kt"] * history**2
 
-    def shortest_collision_time(self, params, m_eff: float) -> float:
+    def response_3d(self, values, geometry, kin, history, dt) -> ContactResponse:
+        touching = geometry.touching
+        cn = 2.0 * values["gamma"] * jnp.sqrt(kin.m_eff * values["kn"])  # eq. (2) damping
+        fn = jnp.where(touching, values["kn"] * geometry.overlap + cn * kin.vn, 0.0)
+        ft, xi, loss_t, _ = coulomb_spring_3d(kin.vt, history, geometry.n, touching, values["kt"],
+                                              values["ct_ratio"] * cn, values["mu"] * jnp.abs(fn), dt)
+        loss = jnp.where(touching, cn * kin.vn * kin.vn, 0.0) + loss_t
+        return ContactResponse(fn=fn, ft=ft, history=xi, dissipation=loss)
+
+    def elastic_energy_3d(self, values, geometry, history):
+        overlap = jnp.where(geometry.touching, geometry.overlap, 0.0)
+        return 0.5 * values["kn"] * overlap**2 + 0.5 * values["kt"] * jnp.sum(history**2, -1)
+
+    def shortest_collision_time(self, params, m_eff: float, r_eff=None, speed=None) -> float:
         eps_max = max(float(np.max(params.eps)), float(np.max(params.eps_wall)))
         return float(collision_time(params.kn, m_eff, eps_max))
 

@@ -111,7 +111,7 @@ class LinearRolling(ContactModel):
         safe = jnp.where(k_r > 0, k_r, 1.0)
         return spring + jnp.where(geometry.touching & (k_r > 0), 0.5 * history[..., 1] ** 2 / safe, 0.0)
 
-    def shortest_collision_time(self, params, m_eff: float) -> float:
+    def shortest_collision_time(self, params, m_eff: float, r_eff=None, speed=None) -> float:
         return LINEAR.shortest_collision_time(params.linear, m_eff)
 
 

@@ -1,14 +1,15 @@
-"""Particle representations and their pair geometry: discs and super-ellipses.
+"""Particle representations and their pair geometry: discs and super-ellipses (2-D), spheres (3-D).
 
 ``Particles.shape`` (static) names the representation; the functions here pass each call to
 that representation's module, so the force path and the measures never ask which it is.
 """
 
-from . import discs, superellipse
+from . import discs, spheres, superellipse
 from .discs import PairGeometry, Particles, make_discs
+from .spheres import Spheres, make_spheres
 from .superellipse import make_superellipses
 
-SHAPES = {"disc": discs, "superellipse": superellipse}
+SHAPES = {"disc": discs, "superellipse": superellipse, "sphere": spheres}
 
 
 def _module(particles: Particles):
@@ -38,5 +39,5 @@ def max_initial_wall_overlap(particles: Particles, walls) -> tuple[float, int, i
     return _module(particles).max_initial_wall_overlap(particles, walls)
 
 
-__all__ = ["SHAPES", "PairGeometry", "Particles", "make_discs", "make_superellipses", "max_initial_overlap",
+__all__ = ["SHAPES", "PairGeometry", "Particles", "Spheres", "make_discs", "make_spheres", "make_superellipses", "max_initial_overlap",
            "max_initial_wall_overlap", "pair_geometry", "wall_geometry"]

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..geometry import closest_point, wall_pair_points
-from ..space import minimum_image_dx, safe_unit
+from ..space import minimum_image_dx, near_pairs, safe_unit
 from ..struct import pytree_dataclass, static
 
 
@@ -171,27 +171,6 @@ def wall_geometry(pos, particles: Particles, walls, pid, sid, shadowed: bool = F
     g = PairGeometry(nx=nx, ny=ny, overlap=overlap, touching=live & (overlap > 0),
                      arm_i=r, arm_j=zero, r_eff=r, cx=qx, cy=qy)
     return p, seg, live, g
-
-
-def near_pairs(pos, reach) -> tuple[np.ndarray, np.ndarray]:
-    """Host: the pairs (i, j), i < j, of rows of ``pos`` (P, 2) [m] closer than reach_i + reach_j
-    (reach (P,) [m]), found through a cell grid (O(P))."""
-    pos, reach = np.asarray(pos, np.float64), np.asarray(reach, np.float64)
-    if len(reach) < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    keys = np.floor((pos - pos.min(0)) / (2 * reach.max())).astype(np.int64)
-    buckets: dict = {}
-    for i, k in enumerate(map(tuple, keys)):
-        buckets.setdefault(k, []).append(i)
-    rows, cols = [], []
-    for (cx, cy), members in buckets.items():
-        a = np.array(members)
-        b = np.array([j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in buckets.get((cx + dx, cy + dy), [])])
-        d = np.linalg.norm(pos[a, None] - pos[None, b], axis=2)
-        ii, jj = np.nonzero((d < reach[a, None] + reach[None, b]) & (a[:, None] < b[None, :]))
-        rows.append(a[ii])
-        cols.append(b[jj])
-    return np.concatenate(rows), np.concatenate(cols)
 
 
 def max_initial_overlap(particles: Particles) -> float:

@@ -48,8 +48,8 @@ import numpy as np
 from jax.scipy.special import gammaln
 
 from ..geometry import INTERIOR, closest_on_walls, joint_shadowed
-from ..space import minimum_image_dx, safe_unit
-from .discs import PairGeometry, Particles, near_pairs, wall_candidates
+from ..space import minimum_image_dx, near_pairs, safe_unit
+from .discs import PairGeometry, Particles, wall_candidates
 
 MIN_ASPECT, MAX_ASPECT = 0.1, 1.0
 MIN_SHARPNESS, MAX_SHARPNESS = 2.0, 20.0

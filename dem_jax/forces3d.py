@@ -1,0 +1,91 @@
+"""The 3-D force path (spheres and planes): gather -> geometry -> contact model -> reduce.
+
+The same layout as the 2-D path (:mod:`dem_jax.forces`): particle pairs over the full (N, K)
+slot list (each pair in both rows, no scatter), wall pairs over one global list reduced with
+``segment_sum``. Geometry from :mod:`dem_jax.particles.spheres`, the law from the model's
+``response_3d``.
+
+Kinematics of a contact seen from sphere i, with n the unit normal from i to its partner and
+the contact point at arm_i along n from i's centre (arm_j back along n from j's):
+  v_rel = v_j - v_i - (arm_i omega_i + arm_j omega_j) x n   (partner's surface relative to i's)
+  v_n = -(v_rel . n) (> 0 closing),  v_t = v_rel - (v_rel . n) n.
+The force on i is -F_n n + F_t and its torque arm_i n x F_t.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .contact import Kinematics, get_model
+from .forces import PairContacts
+from .particles.spheres import pair_geometry, wall_geometry
+
+
+def _respond(model, values, g, v_rel, spin, w_rel, m_eff, history, dt):
+    """The model's response and the force on i (..., 3), from the relative velocity of the
+    partner's centre (or wall point) ``v_rel`` and ``spin`` = arm_i omega_i + arm_j omega_j."""
+    v_rel = v_rel - jnp.cross(spin, g.n)
+    v_dot_n = jnp.sum(v_rel * g.n, axis=-1)
+    kin = Kinematics(vn=-v_dot_n, vt=v_rel - v_dot_n[..., None] * g.n, w_rel=w_rel, m_eff=m_eff)
+    r = model.response_3d(values, g, kin, history, dt)
+    return -r.fn[..., None] * g.n + r.ft, r
+
+
+def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt) -> PairContacts:
+    """The contacts of the (N, K) slots ``idx`` (padding N); ``fx`` holds the force vectors
+    (N, K, 3) on the row sphere (``fy`` is None)."""
+    model = get_model(config.contact_model)
+    n = pos.shape[0]
+    mask = idx < n
+    j = jnp.minimum(idx, n - 1)
+    g = pair_geometry(pos, particles, j, mask, config)
+    m = particles.mass
+    mi, mj = m[:, None], m[j]
+    values = model.pair_values(params, particles.material[:, None], particles.material[j])
+    spin = g.arm_i[..., None] * omega[:, None, :] + g.arm_j[..., None] * omega[j]
+    f, r = _respond(model, values, g, vel[j] - vel[:, None, :], spin, omega[j] - omega[:, None, :],
+                    mi * mj / (mi + mj), history, dt)
+    return PairContacts(geometry=g, fx=f, fy=None, response=r)
+
+
+def wall_pairs(pos, vel, omega, particles, planes, pid, sid, history, params, config, dt) -> PairContacts:
+    """The contacts of the (Mw,) sphere-plane slots (pid, sid); ``fx`` holds (Mw, 3) forces."""
+    model = get_model(config.contact_model)
+    p, s, live, g = wall_geometry(pos, particles, planes, pid, sid)
+    values = model.wall_values(params, particles.material[p], planes.material[s])
+    f, r = _respond(model, values, g, planes.vel[s] - vel[p], g.arm_i[:, None] * omega[p], -omega[p],
+                    particles.mass[p], history, dt)
+    return PairContacts(geometry=g, fx=f, fy=None, response=r, p=p, seg=s, live=live)
+
+
+def _torque(c: PairContacts):
+    """arm_i n x F_t on the row sphere of each slot (..., 3) [N m]."""
+    return jnp.cross(c.geometry.arm_i[..., None] * c.geometry.n, c.response.ft)
+
+
+def compute_forces(pos, vel, omega, particles, planes, contacts, params, config, dt):
+    """Total contact force (N, 3) and torque (N, 3) on every sphere and the plane loads.
+
+    Returns (force, torque, contacts with updated histories, wall_force (S, 3) [N] on each
+    plane, wall_moment (S, 3) [N m] of that force about the plane's ``point``, missed: False).
+    """
+    c = particle_pairs(pos, vel, omega, particles, contacts.nbr_idx, contacts.nbr_xi, params, config, dt)
+    force = c.fx.sum(1)
+    torque = _torque(c).sum(1)
+    contacts = contacts.replace(nbr_xi=c.response.history)
+    missed = jnp.zeros((), bool)
+    n, s = particles.n, planes.n
+    if s == 0:
+        zero = jnp.zeros((0, 3), pos.dtype)
+        return force, torque, contacts, zero, zero, missed
+    w = wall_pairs(pos, vel, omega, particles, planes, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, params,
+                   config, dt)
+    to_particle = jnp.where(w.live, w.p, n)
+    force = force + jax.ops.segment_sum(w.fx, to_particle, n + 1)[:n]
+    torque = torque + jax.ops.segment_sum(_torque(w), to_particle, n + 1)[:n]
+    to_plane = jnp.where(w.live, w.seg, s)
+    wall_force = jax.ops.segment_sum(-w.fx, to_plane, s + 1)[:s]
+    arm = w.geometry.c - planes.point[w.seg]
+    wall_moment = jax.ops.segment_sum(jnp.cross(arm, -w.fx), to_plane, s + 1)[:s]
+    return force, torque, contacts.replace(wall_xi=w.response.history), wall_force, wall_moment, missed

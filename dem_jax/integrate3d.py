@@ -1,0 +1,59 @@
+"""The 3-D step: the same predictor-corrector velocity Verlet as :mod:`dem_jax.integrate`, for
+spheres (translations and angular velocities as 3-vectors; a sphere needs no orientation).
+
+  v_half = v + dt/2 a(t);  x(t+dt) = x + dt v_half;  w_half = w + dt/2 alpha(t)
+  v_pred = v + dt a(t), w_pred = w + dt alpha(t)           (predictor, for the dashpots)
+  a(t+dt) = F(x(t+dt), v_pred, w_pred) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt)   (corrector)
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .errors import ErrorCode
+from .forces3d import compute_forces
+from .integrate import wrap_positions
+from .space import minimum_image_dx
+
+
+def accelerations(force, torque, particles, gravity):
+    """(a (N, 3) [m/s^2], alpha (N, 3) [rad/s^2]); zero on inactive rows."""
+    act = particles.active[:, None]
+    acc = jnp.where(act, force / particles.mass[:, None] + gravity, 0.0)
+    alpha = jnp.where(act, torque / particles.inertia[:, None], 0.0)
+    return acc, alpha
+
+
+def step(state, params, config):
+    """One 3-D step (pure; no neighbour rebuild). ``state`` holds Spheres and Planes."""
+    p = state.particles
+    dt = config.dt
+    act = p.active
+    acc, alpha = accelerations(state.force, state.torque, p, params.gravity)
+    vel_half = p.vel + 0.5 * dt * acc
+    omega_half = p.omega + 0.5 * dt * alpha
+    pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
+    vel_pred = p.vel + dt * acc
+    omega_pred = p.omega + dt * alpha
+    force, torque, contacts, wall_force, wall_moment, _ = compute_forces(
+        pos, vel_pred, omega_pred, p, state.walls, state.contacts, params, config, dt)
+    acc, alpha = accelerations(force, torque, p, params.gravity)
+    vel = vel_half + 0.5 * dt * acc
+    omega = omega_half + 0.5 * dt * alpha
+
+    disp = pos - contacts.ref_pos
+    disp = disp.at[:, 0].set(minimum_image_dx(disp[:, 0], config))
+    max_disp = jnp.sqrt(jnp.max(jnp.where(act, jnp.sum(disp * disp, axis=1), 0.0)))
+    finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel) & jnp.isfinite(omega))
+    lo = jnp.asarray(config.domain_lo, pos.dtype)
+    hi = jnp.asarray(config.domain_hi, pos.dtype)
+    inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
+    flags = (
+        jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
+        | jnp.where(finite, 0, ErrorCode.NAN)
+        | jnp.where(inside, 0, ErrorCode.ESCAPED)
+    ).astype(jnp.int32)
+    diag = state.diag.replace(flags=state.diag.flags | flags,
+                              max_displacement=jnp.maximum(state.diag.max_displacement, max_disp))
+    return state.replace(particles=p.replace(pos=pos, vel=vel, omega=omega), contacts=contacts, force=force,
+                         torque=torque, wall_force=wall_force, wall_moment=wall_moment, step=state.step + 1, diag=diag)
