@@ -8,8 +8,9 @@ uses a second-order predictor-corrector):
   v_pred = v + dt a(t)                                  (predictor)
   a(t+dt) = F(x(t+dt), v_pred) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt)   (corrector).
 The dashpots and the tangential spring increment use the predicted full-step velocities:
-with the half-step velocities instead, the damping lags by dt/2 and the recovered
-restitution is off by up to 26 % at 25 steps per collision (eps = 0.1, measured).
+with the half-step velocities instead (LAMMPS' choice, ``SimConfig.force_velocities=
+"half-step"``), the damping lags by dt/2 and the recovered restitution is off by up to 26 %
+at 25 steps per collision (eps = 0.1, measured).
 """
 
 from __future__ import annotations
@@ -29,6 +30,15 @@ def _accelerations(force, torque, particles: Particles, gravity):
     acc = jnp.where(act[:, None], force / particles.mass[:, None] + gravity, 0.0)
     alpha = jnp.where(act, torque / particles.inertia, 0.0)
     return acc, alpha
+
+
+def force_velocities(p, acc, alpha, vel_half, omega_half, config: SimConfig):
+    """The velocities and spins the velocity-dependent forces see: the predicted full-step
+    ones (default) or, with ``SimConfig.force_velocities="half-step"``, the half-step ones
+    (LAMMPS' fix nve/sphere: the same run as LAMMPS, step for step)."""
+    if config.force_velocities == "half-step":
+        return vel_half, omega_half
+    return p.vel + config.dt * acc, p.omega + config.dt * alpha
 
 
 def wrap_positions(pos, config: SimConfig):
@@ -88,8 +98,7 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
     angle = p.angle + dt * omega_half
     # Predictor: full-step velocities for the velocity-dependent forces (second order).
-    vel_pred = p.vel + dt * acc
-    omega_pred = p.omega + dt * alpha
+    vel_pred, omega_pred = force_velocities(p, acc, alpha, vel_half, omega_half, config)
     if config.outflow_y is not None:  # an open bottom: what falls through leaves the run
         gone = act & (pos[:, 1] < config.outflow_y)
         park = jnp.asarray(config.domain_lo[1] - 2 * config.cell_size, pos.dtype)

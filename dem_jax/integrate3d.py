@@ -2,7 +2,8 @@
 spheres (translations and angular velocities as 3-vectors; a sphere needs no orientation).
 
   v_half = v + dt/2 a(t);  x(t+dt) = x + dt v_half;  w_half = w + dt/2 alpha(t)
-  v_pred = v + dt a(t), w_pred = w + dt alpha(t)           (predictor, for the dashpots)
+  v_pred = v + dt a(t), w_pred = w + dt alpha(t)           (predictor, for the dashpots;
+                                                            or v_half, w_half: SimConfig.force_velocities)
   a(t+dt) = F(x(t+dt), v_pred, w_pred) / m + g;  v(t+dt) = v_half + dt/2 a(t+dt)   (corrector)
 """
 
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 
 from .errors import ErrorCode
 from .forces3d import compute_forces
-from .integrate import wrap_positions
+from .integrate import force_velocities, wrap_positions
 from .space import minimum_image_dx
 
 
@@ -33,8 +34,7 @@ def step(state, params, config):
     vel_half = p.vel + 0.5 * dt * acc
     omega_half = p.omega + 0.5 * dt * alpha
     pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
-    vel_pred = p.vel + dt * acc
-    omega_pred = p.omega + dt * alpha
+    vel_pred, omega_pred = force_velocities(p, acc, alpha, vel_half, omega_half, config)
     force, torque, contacts, wall_force, wall_moment, _ = compute_forces(
         pos, vel_pred, omega_pred, p, state.walls, state.contacts, params, config, dt)
     acc, alpha = accelerations(force, torque, p, params.gravity)

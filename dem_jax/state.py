@@ -210,6 +210,9 @@ class SimConfig:
       particle sets ESCAPED at the domain's floor.
     contact_model: the name of the contact law (dem_jax.contact; default "linear", the seed's
       eqs. 2-3); the run's params must be that model's parameter pytree.
+    force_velocities: "predicted" (default: the dashpots and spring increments see the
+      predicted full-step velocities, second order in the damping) or "half-step" (the
+      half-step velocities, as LAMMPS' fix nve/sphere: for runs compared with LAMMPS step by step).
     """
 
     dt: float
@@ -224,6 +227,7 @@ class SimConfig:
     periodic_x: bool = False
     outflow_y: Optional[float] = None
     contact_model: str = "linear"
+    force_velocities: str = "predicted"
 
     @property
     def dim(self) -> int:

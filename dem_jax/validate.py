@@ -160,6 +160,8 @@ def validate_config(config) -> None:
             raise ValueError(f"SimConfig.{name} must be >= 1; got {getattr(config, name)}")
     if config.rebuild not in ("adaptive", "fixed"):
         raise ValueError(f"SimConfig.rebuild must be 'adaptive' or 'fixed'; got {config.rebuild!r}")
+    if config.force_velocities not in ("predicted", "half-step"):
+        raise ValueError(f"SimConfig.force_velocities must be 'predicted' or 'half-step'; got {config.force_velocities!r}")
     lo, hi = np.asarray(config.domain_lo), np.asarray(config.domain_hi)
     if lo.shape not in ((2,), (3,)) or hi.shape != lo.shape or np.any(hi <= lo):
         raise ValueError(f"SimConfig.domain_lo < domain_hi must hold on every axis (2 or 3 of them); got "

@@ -178,7 +178,7 @@ class FrictionlessHooke(ContactModel):
     def elastic_energy(self, values, g, history):
         return 0.5 * values["kn"] * jnp.where(g.touching, g.overlap, 0.0) ** 2
 
-    def shortest_collision_time(self, params, m_eff):
+    def shortest_collision_time(self, params, m_eff, r_eff=None, speed=None):
         return float(dj.collision_time(params.kn, m_eff, float(np.max(params.eps))))
 
 
@@ -231,13 +231,13 @@ def test_hooke_head_on_matches_the_linear_normal_law():
 def test_unknown_model_and_parameter_are_refused_at_the_door():
     parts = dj.make_discs([[0.0, 0.0]], R)
     params = dj.make_params(kn=1e4)
-    cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01), contact_model="hertz")
-    with pytest.raises(ValueError, match=r"unknown contact model 'hertz'.*'linear'"):
+    cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01), contact_model="jkr")
+    with pytest.raises(ValueError, match=r"unknown contact model 'jkr'.*'linear'"):
         dj.run(parts, params, cfg, 10)
     with pytest.raises(ValueError, match=r"contact model 'linear' has no parameter 'mu_r'; its parameters are .*'kn'"):
         dj.make_params(kn=1e4, mu_r=0.1)
-    with pytest.raises(ValueError, match=r"unknown contact model 'hertz'"):
-        dj.make_params("hertz", kn=1e4)
+    with pytest.raises(ValueError, match=r"unknown contact model 'jkr'"):
+        dj.make_params("jkr", kn=1e4)
     # parameters of one model given to a run of another
     hooke = dj.make_params("test-frictionless-hooke", kn=1e4)
     cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01))
