@@ -333,6 +333,11 @@ def test_door_checks_name_what_to_change():
         dj.run(sp, dj.make_params("hertz", poisson=0.6), cfg.replace(contact_model="hertz"), 10)
     with pytest.raises(ValueError, match="zero"):
         dj.make_planes([[0, 0, 0]], [[0, 0, 0]])
+    hertz = dj.make_params("hertz", youngs=5e6, gravity=(0, 0, -9.81))
+    fall = 2 * np.sqrt(2 * 9.81 * 0.1)  # two spheres falling across the domain, head on
+    t_c = hertz_time(fall, m_eff=MASS, r_eff=R)
+    with pytest.raises(ValueError, match="SimConfig.dt=.* exceeds the stable limit"):
+        dj.run(sp, hertz, cfg.replace(contact_model="hertz", dt=t_c / 15), 10)
 
 
 def short_3d_run(model):
@@ -380,3 +385,22 @@ def test_gradient_of_a_3d_run_matches_central_differences(model):
 
     seen = np.asarray(dj.rollout(state, params, cfg, 400, observe=contacts, record_every=10)[1])
     assert seen[:, 0].max() > 0 and seen[:, 1].max() > 0  # the run has pair and wall contacts
+
+
+def test_an_ensemble_of_3d_runs_equals_its_members_run_alone():
+    """Three pours of spheres stacked into one vmapped run: each member's end state is the one
+    its own run reaches."""
+    planes = dj.box_planes((0, 0, 0), (0.06, 0.06, 0.06))
+    params = dj.make_params("linear", kn=1e3, eps=0.5, mu=0.4, gravity=(0, 0, -9.81))
+    members = [gas(seed=k) for k in range(3)]
+    cfg = dj.make_config(members[0], dj.stable_timestep(members[0], params, 25), (0, 0, 0), (0.06, 0.06, 0.06),
+                         walls=planes, max_neighbors=16, rebuild="fixed", rebuild_every=5)
+    states = [dj.init_state(sp, planes, params, cfg) for sp in members]
+    batch, cfg = dj.ensemble.stack(states, cfg)
+    final, _, flags = dj.ensemble.run_ensemble(batch, params, cfg, 500)
+    assert not flags.any()
+    for k, s in enumerate(states):
+        alone = dj.run(s, params, cfg, 500).state
+        np.testing.assert_allclose(np.asarray(final.particles.pos[k]), np.asarray(alone.particles.pos), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(final.particles.omega[k]), np.asarray(alone.particles.omega), rtol=0,
+                                   atol=1e-9)
