@@ -60,7 +60,10 @@ def hertz_time(v, m_eff=MASS / 2, r_eff=R / 2, youngs=5e6, poisson=0.3):
     return float(hertz_collision_time(y_eff, r_eff, m_eff, v))
 
 
-@pytest.mark.parametrize("eps", [0.1, 0.3, 0.5, 0.8, 1.0])
+HERTZ_SLOW = pytest.mark.slow  # the Hertz twins of the linear checks: the long suite runs them
+
+
+@pytest.mark.parametrize("eps", [0.1, pytest.param(0.3, marks=HERTZ_SLOW), 0.5, pytest.param(0.8, marks=HERTZ_SLOW), 1.0])
 def test_hertz_restitution_is_the_one_set_and_independent_of_speed(eps):
     """LIGGGHTS' damping of the Hertz law gives a restitution within 2.5 % of the one set (it is
     exact for the linear law only), the same at every impact speed resolved with as many steps
@@ -178,7 +181,7 @@ def lattice(n_side, spacing, origin, jitter=0.0, seed=0):
     return pts + rng.uniform(-jitter, jitter, pts.shape)
 
 
-@pytest.mark.parametrize("model", ["linear", "hertz"])
+@pytest.mark.parametrize("model", ["linear", pytest.param("hertz", marks=HERTZ_SLOW)])
 def test_resting_pile_floor_load_equals_its_weight(model):
     """27 spheres dropped into a box with frictionless side walls settle; the floor then
     carries their weight, and the side walls none of it."""
@@ -230,7 +233,7 @@ def test_momentum_and_angular_momentum_conserved_without_walls(mu):
     np.testing.assert_allclose(l1, l0, rtol=1e-12 if mu == 0 else 3e-3, atol=1e-17)
 
 
-@pytest.mark.parametrize("model", ["linear", "hertz"])
+@pytest.mark.parametrize("model", ["linear", pytest.param("hertz", marks=HERTZ_SLOW)])
 def test_elastic_frictionless_gas_in_a_box_conserves_energy(model):
     sp = gas()
     planes = dj.box_planes((0, 0, 0), (0.06, 0.06, 0.06))
@@ -357,7 +360,7 @@ def short_3d_run(model):
     return dj.init_state(sp, planes, params, cfg), params, cfg
 
 
-@pytest.mark.parametrize("model", ["linear", "hertz"])
+@pytest.mark.parametrize("model", ["linear", pytest.param("hertz", marks=HERTZ_SLOW)])
 def test_gradient_of_a_3d_run_matches_central_differences(model):
     """d(final kinetic energy + mean height)/d(mu, eps, stiffness) by reverse mode through 400
     steps (several impacts, sliding and sticking) against central differences, float64."""
