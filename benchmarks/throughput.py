@@ -6,10 +6,13 @@ For each N: compile time, particle-steps per second in float32 and float64, and 
 With ``--shape superellipse`` each disc of the packing becomes a super-ellipse (A = 0.5,
 n = 4, random orientation) inscribed in it, so the bed starts without overlaps and settles
 under gravity while it is timed; ``--shape disc superellipse`` runs both, side by side.
+With ``--dim 3`` the bed is one of spheres (benchmarks/packing.py, settled_packing_3d) in a
+box of planes, linear law at kn = 1e4 N/m.
 
     python benchmarks/throughput.py                 # N = 1000, 4000, 16000, 64000
     python benchmarks/throughput.py --n 16000 --rebuild-every 10 100 --json
     python benchmarks/throughput.py --n 4000 16000 --shape disc superellipse --dtype float32 --rebuild-every 10
+    python benchmarks/throughput.py --dim 3 --n 4000 32000 --dtype float32
 """
 
 from __future__ import annotations
@@ -30,9 +33,9 @@ import dem_jax as dj  # noqa: E402
 from dem_jax.compile_options import jit_forward  # noqa: E402
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from packing import KN, settled_packing  # noqa: E402
+from packing import KN, KN_3D, settled_packing, settled_packing_3d  # noqa: E402
 
-SHAPE_COST = {"disc": 1, "superellipse": 40}  # the work per timed call is divided by this
+SHAPE_COST = {"disc": 1, "superellipse": 40, "sphere": 4}  # the work per timed call is divided by this
 
 
 def make_particles(packing, shape, dtype):
@@ -57,8 +60,20 @@ def setup(n, dtype, rebuild_every, shape="disc"):
     return state, params, cfg
 
 
+def setup_3d(n, dtype, rebuild_every):
+    """The settled bed of n spheres in its box of planes (open top), fixed rebuilds."""
+    packing, side, height = settled_packing_3d(n)
+    parts = dj.make_spheres(packing["pos"], packing["radius"], dtype=dtype)
+    params = dj.make_params(kn=KN_3D, mu=0.5, eps=0.5, gravity=(0.0, 0.0, -9.81), dtype=dtype)
+    planes = dj.box_planes((0.0, 0.0, 0.0), (side, side, height + 1e-3), open_top=True, dtype=dtype)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3,) * 3, (side + 1e-3, side + 1e-3, height + 2e-3),
+                         rebuild="fixed", rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=12, walls=planes)
+    state, cfg = dj.simulate.start_state(parts, params, cfg, planes, grow=True)
+    return state, params, cfg
+
+
 def bench(n, dtype, rebuild_every, steps, shape="disc"):
-    state, params, cfg = setup(n, dtype, rebuild_every, shape)
+    state, params, cfg = setup_3d(n, dtype, rebuild_every) if shape == "sphere" else setup(n, dtype, rebuild_every, shape)
     steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
     fn = jit_forward(lambda s, p: dj.rollout(s, p, cfg, steps)[0])  # compiled as dj.run compiles
     t0 = time.perf_counter()
@@ -99,8 +114,11 @@ def main(argv=None):
     ap.add_argument("--dtype", nargs="+", default=["float32", "float64"])
     ap.add_argument("--particle-steps", type=float, default=2e7, help="work per timed call")
     ap.add_argument("--shape", nargs="+", default=["disc"], choices=sorted(SHAPE_COST))
+    ap.add_argument("--dim", type=int, default=2, choices=(2, 3), help="3: spheres (overrides --shape)")
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
     args = ap.parse_args(argv)
+    if args.dim == 3:
+        args.shape = ["sphere"]
     rows = []
     print(f"{'N':>7} {'shape':>12} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5} {'cost':>5}")
     for n in args.n:
