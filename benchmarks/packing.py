@@ -93,10 +93,10 @@ def _quench(state, params, cfg, n, verbose, max_cycles=200, still=2e-3, cycle_s=
     return state
 
 
-def _save(n, seed, p, width):
-    path = CACHE / f"packing_{n}_{seed}.npz"
+def _save(n, seed, p, width, dim=2):
+    path = CACHE / (f"packing_{n}_{seed}.npz" if dim == 2 else f"packing3d_{n}_{seed}.npz")
     pos, radius = np.asarray(p.pos, np.float64), np.asarray(p.radius, np.float64)
-    height = float(np.max(pos[:, 1] + radius))
+    height = float(np.max(pos[:, dim - 1] + radius))
     CACHE.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, pos=pos, radius=radius, width=width, height=height)
@@ -152,7 +152,7 @@ def settled_packing_3d(n: int, seed: int = 0, verbose: bool = True):
             continue
         state = _quench(state, params, cfg, n, verbose, QUENCH_CYCLES_3D, still=2e-2, cycle_s=0.002, every=1)
         parts = state.particles
-    return _save_3d(n, seed, state.particles, side)
+    return _save(n, seed, state.particles, side, dim=3)
 
 
 def _tiled_3d(n, seed, verbose):
@@ -167,15 +167,4 @@ def _tiled_3d(n, seed, verbose):
                          max_neighbors=16)
     state = dj.run(parts, params, cfg, 5, walls=planes, grow=True, max_overlap=1.0)
     state = _quench(state.state, params, state.config, n, verbose, QUENCH_CYCLES_3D, still=2e-2, cycle_s=0.002, every=1)
-    return _save_3d(n, seed, state.particles, 2 * side)
-
-
-def _save_3d(n, seed, p, side):
-    path = CACHE / f"packing3d_{n}_{seed}.npz"
-    pos, radius = np.asarray(p.pos, np.float64), np.asarray(p.radius, np.float64)
-    height = float(np.max(pos[:, 2] + radius))
-    CACHE.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, pos=pos, radius=radius, width=side, height=height)
-    os.replace(tmp, path)
-    return dict(pos=pos, radius=radius), side, height
+    return _save(n, seed, state.particles, 2 * side, dim=3)

@@ -28,7 +28,7 @@ import numpy as np
 from ..checks import broadcast_table, require_finite
 from ..struct import pytree_dataclass
 from .base import ContactModel, ContactResponse, register
-from .linear import coulomb_spring_3d, damping_ratio
+from .linear import _table, coulomb_spring_3d, damping_ratio, validate_friction_restitution
 
 _SQRT_5_6 = float(np.sqrt(5.0 / 6.0))
 
@@ -109,11 +109,8 @@ def _root(x, touching):
     return jnp.where(touching, jnp.sqrt(jnp.where(touching, x, 1.0)), 0.0)
 
 
-def _pick(table, i, j):
-    return table[0, 0] if table.shape == (1, 1) else table[i, j]
-
-
 def _pick1(table, i):
+    """Per-contact lookup of an (M,) table; a table of one is used as a scalar (no gather)."""
     return table[0] if table.shape == (1,) else table[i]
 
 
@@ -137,30 +134,19 @@ class HertzMindlin(ContactModel):
             v = np.asarray(getattr(params, name))
             if np.any(v <= -1) or np.any(v >= 0.5):
                 raise ValueError(f"HertzParams.{name} must lie in (-1, 0.5); got {v.min()}..{v.max()}")
-        for name in ("eps", "eps_wall"):
-            v = np.asarray(getattr(params, name))
-            if np.any(v <= 0) or np.any(v > 1):
-                raise ValueError(f"HertzParams.{name} must lie in (0, 1]; got min {v.min()}, max {v.max()}")
-        for name in ("mu", "mu_wall"):
-            v = np.asarray(getattr(params, name))
-            if np.any(v < 0):
-                raise ValueError(f"HertzParams.{name} must be >= 0; got min {v.min()}")
-        for name in ("mu", "eps"):
-            v = np.asarray(getattr(params, name))
-            if not np.allclose(v, v.T):
-                raise ValueError(f"HertzParams.{name} must be a symmetric (M, M) table")
+        validate_friction_restitution(params)
 
     def pair_values(self, params, mat_i, mat_j):
         y_eff, g_eff = effective_moduli(_pick1(params.youngs, mat_i), _pick1(params.poisson, mat_i),
                                         _pick1(params.youngs, mat_j), _pick1(params.poisson, mat_j))
-        return dict(y_eff=y_eff, g_eff=g_eff, beta=damping_ratio(_pick(params.eps, mat_i, mat_j)),
-                    mu=_pick(params.mu, mat_i, mat_j))
+        return dict(y_eff=y_eff, g_eff=g_eff, beta=damping_ratio(_table(params.eps, mat_i, mat_j)),
+                    mu=_table(params.mu, mat_i, mat_j))
 
     def wall_values(self, params, mat_p, mat_w):
         y_eff, g_eff = effective_moduli(_pick1(params.youngs, mat_p), _pick1(params.poisson, mat_p),
                                         _pick1(params.youngs_wall, mat_w), _pick1(params.poisson_wall, mat_w))
-        return dict(y_eff=y_eff, g_eff=g_eff, beta=damping_ratio(_pick(params.eps_wall, mat_p, mat_w)),
-                    mu=_pick(params.mu_wall, mat_p, mat_w))
+        return dict(y_eff=y_eff, g_eff=g_eff, beta=damping_ratio(_table(params.eps_wall, mat_p, mat_w)),
+                    mu=_table(params.mu_wall, mat_p, mat_w))
 
     @staticmethod
     def _contact_radius(geometry):

@@ -208,6 +208,25 @@ def collision_time(kn, m_eff, eps):
     return np.pi / np.sqrt(np.asarray(kn, np.float64) / np.asarray(m_eff, np.float64) * (1 - gamma**2))
 
 
+def validate_friction_restitution(params) -> None:
+    """Host check of a model's friction and restitution tables (``mu``, ``eps`` (M, M),
+    ``mu_wall``, ``eps_wall`` (M, W)): eps in (0, 1], mu >= 0, the particle tables symmetric;
+    a ValueError naming the parameter pytree's field."""
+    kind = type(params).__name__
+    for name in ("eps", "eps_wall"):
+        v = np.asarray(getattr(params, name))
+        if np.any(v <= 0) or np.any(v > 1):
+            raise ValueError(f"{kind}.{name} must lie in (0, 1]; got min {v.min()}, max {v.max()}")
+    for name in ("mu", "mu_wall"):
+        v = np.asarray(getattr(params, name))
+        if np.any(v < 0):
+            raise ValueError(f"{kind}.{name} must be >= 0; got min {v.min()}")
+    for name in ("mu", "eps"):
+        v = np.asarray(getattr(params, name))
+        if not np.allclose(v, v.T):
+            raise ValueError(f"{kind}.{name} must be a symmetric (M, M) table")
+
+
 def _table(table, mi, mj):
     """Per-contact lookup of an (M, M') table; a 1x1 table is used as a scalar (no gather)."""
     if table.shape == (1, 1):
@@ -233,18 +252,7 @@ class LinearSpringDashpot(ContactModel):
             raise ValueError(f"ContactParams.kt must be >= 0 [N/m]; got {float(params.kt)}")
         if not float(params.ct_ratio) >= 0:
             raise ValueError(f"ContactParams.ct_ratio must be >= 0; got {float(params.ct_ratio)}")
-        for name in ("eps", "eps_wall"):
-            v = np.asarray(getattr(params, name))
-            if np.any(v <= 0) or np.any(v > 1):
-                raise ValueError(f"ContactParams.{name} must lie in (0, 1]; got min {v.min()}, max {v.max()}")
-        for name in ("mu", "mu_wall"):
-            v = np.asarray(getattr(params, name))
-            if np.any(v < 0):
-                raise ValueError(f"ContactParams.{name} must be >= 0; got min {v.min()}")
-        for name in ("mu", "eps"):
-            v = np.asarray(getattr(params, name))
-            if not np.allclose(v, v.T):
-                raise ValueError(f"ContactParams.{name} must be a symmetric (M, M) table")
+        validate_friction_restitution(params)
 
     def pair_values(self, params, mat_i, mat_j):
         return self._values(params, params.eps, params.mu, mat_i, mat_j)
