@@ -1,8 +1,10 @@
 """State pytrees and the static configuration.
 
-Units are SI. The model is two-dimensional: discs of radius r and density rho carry mass
-``rho * pi * r**2 * depth`` (kg; with the default depth of 1 m this is kg per metre of depth)
-and moment of inertia ``m r**2 / 2``; forces are N (per metre of depth), stiffnesses N/m.
+Units are SI. In 2-D, discs of radius r and density rho carry mass ``rho * pi * r**2 * depth``
+(kg; with the default depth of 1 m this is kg per metre of depth) and moment of inertia
+``m r**2 / 2``; forces are N (per metre of depth), stiffnesses N/m. In 3-D the particles are
+spheres (:mod:`dem_jax.particles.spheres`) and the walls planes (:mod:`dem_jax.planes`); the same
+state and config hold them, with 3-vectors.
 
 Shapes: N particles, K neighbour slots per particle, S wall segments, Mw particle-wall
 pair slots in total. Padding rows (``active == False``) are masked everywhere and never interact.
