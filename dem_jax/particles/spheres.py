@@ -81,7 +81,7 @@ class SphereGeometry:
     overlap: [m] r_i + r_j - |x_j - x_i| (a wall: r_i - distance), > 0 in contact.
     touching: bool, a real slot with overlap > 0.
     arm_i, arm_j: [m] distances from each centre to the contact point along n (r_i, r_j; a
-      wall: arm_j = 0). The surface velocity of i there is v_i + omega_i x (arm_i n).
+      wall: arm_j = 0). For the (N, K) slots arm_i is (N, 1): one arm per row. The surface velocity of i there is v_i + omega_i x (arm_i n).
     r_eff: [m] r_i r_j / (r_i + r_j) (a wall: r_i).
     c: (..., 3) [m] contact point.
     """
@@ -101,13 +101,15 @@ def safe_unit3(d, mask):
     d2 = jnp.sum(d * d, axis=-1)
     ok = mask & (d2 > 0)
     length = jnp.sqrt(jnp.where(ok, d2, 1.0))
-    e0 = jnp.zeros(d.shape, d.dtype).at[..., 0].set(1.0)
+    e0 = jnp.asarray([1.0, 0.0, 0.0], d.dtype)
     return jnp.where(ok[..., None], d / length[..., None], e0), jnp.where(ok, length, 0.0)
 
 
 def displacement(pos_i, pos_j, config):
     """pos_j - pos_i (..., 3) [m], x folded to the minimum image in a periodic domain."""
     d = pos_j - pos_i
+    if not config.periodic_x:
+        return d
     return d.at[..., 0].set(minimum_image_dx(d[..., 0], config))
 
 
@@ -123,7 +125,7 @@ def pair_geometry(pos, particles: Spheres, j, mask, config) -> SphereGeometry:
     ri, rj = r[:, None], r[j]
     overlap = ri + rj - dist
     share = (ri / (ri + rj))[..., None]
-    return SphereGeometry(n=n, overlap=overlap, touching=mask & (overlap > 0), arm_i=ri * jnp.ones_like(rj), arm_j=rj,
+    return SphereGeometry(n=n, overlap=overlap, touching=mask & (overlap > 0), arm_i=ri, arm_j=rj,
                           r_eff=ri * rj / (ri + rj), c=pos[:, None, :] + share * d)
 
 
