@@ -29,7 +29,7 @@ from .bodies import Bodies, Cables, make_bodies, make_cables, no_bodies
 from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .particles import Particles, Spheres, make_discs, make_spheres, make_superellipses
-from .planes import Planes, box_planes, make_planes, no_planes
+from .planes import Planes, box_planes, join_planes, make_planes, no_planes
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,
@@ -51,5 +51,5 @@ __all__ = [
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_superellipses", "make_params", "make_walls", "no_walls",
     "rebuild_state", "resize", "rollout", "run", "shortest_collision_time", "stable_timestep",
-    "validate_all", "Spheres", "make_spheres", "Planes", "box_planes", "make_planes", "no_planes",
+    "validate_all", "Spheres", "make_spheres", "Planes", "box_planes", "join_planes", "make_planes", "no_planes",
 ]

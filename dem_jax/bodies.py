@@ -33,6 +33,10 @@ a piecewise-linear schedule (a winch paying out or hauling in).
 
 Segments carry local end points (in the body frame) and a body index; segment -1 bodies are
 fixed. ``place`` writes the world geometry and the rigid velocity field into ``Walls``.
+
+In 3-D (``ref0`` (B, 3)) bodies move planes (:class:`~dem_jax.planes.Planes`) and translate
+only: a prescribed velocity, vibration, a force-controlled axis and free translations, no
+spin, orbit, free angle or cables (refused by :func:`make_bodies`).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import geometry
+from .planes import Planes
 from .struct import pytree_dataclass
 
 
@@ -117,29 +122,30 @@ def winch_lengths(length0: float, times, rates):
 
 @pytree_dataclass
 class Bodies:
-    """B rigid bodies (all (B, ...) arrays; B may be 0).
+    """B rigid bodies (all (B, ...) arrays; B may be 0) in D = 2 or 3 dimensions.
 
-    ref0: (B, 2) [m] reference point at t = 0 (rotation centre, torque reference).
-    angle0: (B,) [rad]. vel: (B, 2) [m/s] prescribed translation. omega: (B,) [rad/s].
-    vib_amp: (B, 2) [m] and vib_freq: (B,) [Hz] sinusoidal vibration of the reference point.
+    ref0: (B, D) [m] reference point at t = 0 (rotation centre, torque reference).
+    angle0: (B,) [rad]. vel: (B, D) [m/s] prescribed translation. omega: (B,) [rad/s].
+    vib_amp: (B, D) [m] and vib_freq: (B,) [Hz] sinusoidal vibration of the reference point.
     ramp_time: (B,) [s] start-up time over which vel and omega rise linearly from 0 (0: none).
     orbit_radius: (B,) [m] and orbit_omega: (B,) [rad/s] circular orbit of the reference point.
-    axis: (B, 2) unit vector of the force-controlled DOF (zeros: none).
-    mass: (B,) [kg] (per unit depth) of the force-controlled DOF.
+    axis: (B, D) unit vector of the force-controlled DOF (zeros: none).
+    mass: (B,) [kg] (in 2-D per unit depth) of the force-controlled DOF.
     load_times: (B, L) [s] ascending switch times; load_values: (B, L) [N] applied force along
       the axis from each switch time on (before the first: load_values[:, 0]).
     servo_k: (B,) [N/m], servo_c: (B,) [N s/m], servo_target: (B,) [m] optional servo on s.
     s, s_dot, s_acc: (B,) [m, m/s, m/s^2] state of the force-controlled DOF.
-    free: (B, 3) 1 where x, y, angle is a free degree of freedom, else 0.
+    free: (B, D + 1) 1 where a translation (x, y[, z]) or the angle is a free degree of
+      freedom, else 0.
     inertia: (B,) [kg m^2] moment of inertia about the reference point (free angle).
-    q, q_dot, q_acc: (B, 3) [m, m, rad and per s, per s^2] displacement of the free DOFs.
+    q, q_dot, q_acc: (B, D + 1) [m ..., rad and per s, per s^2] displacement of the free DOFs.
     cables: the :class:`Cables` pulling on the bodies.
-    ref: (B, 2) [m], angle: (B,) [rad], v_ref: (B, 2) [m/s], spin: (B,) [rad/s]: the pose,
+    ref: (B, D) [m], angle: (B,) [rad], v_ref: (B, D) [m/s], spin: (B,) [rad/s]: the pose,
       reference-point velocity and angular velocity at the current step (spin = omega once
       any ramp is over).
-    force: (B, 2) [N] total contact force the particles exert on the body (last step).
-    torque: (B,) [N m] its moment about the reference point. power: (B,) [W] delivered by the
-      body to the particles, -(force . v_ref + torque spin).
+    force: (B, D) [N] total contact force the particles exert on the body (last step).
+    torque: (B,) [N m] its moment about the reference point (0 in 3-D, where bodies do not
+      turn). power: (B,) [W] delivered by the body to the particles, -(force . v_ref + torque spin).
     """
 
     ref0: jnp.ndarray
@@ -179,6 +185,10 @@ class Bodies:
     def n(self) -> int:
         return self.ref0.shape[0]
 
+    @property
+    def dim(self) -> int:
+        return self.ref0.shape[1]
+
 
 def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=None, axis=None, mass=None,
                 load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, ramp_time=None,
@@ -186,14 +196,20 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
                 dtype=None) -> Bodies:
     """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body).
 
-    free: (B, 3) booleans, the free degrees of freedom (x, y, angle); a free body needs
-    ``mass`` > 0 (and ``inertia`` > 0 with a free angle), its ``ref0`` is its centre of mass, and
-    no prescribed motion may act on a free coordinate. free_vel: (B, 3) [m/s, m/s, rad/s] the free
-    DOFs' velocities at t = 0. cables: :class:`Cables` (default none)."""
+    ref0 (B, D) sets the dimension: D = 2 (bodies of wall segments) or 3 (bodies of planes,
+    translations only). free: (B, D + 1) booleans, the free degrees of freedom (x, y[, z],
+    angle); a free body needs ``mass`` > 0 (and ``inertia`` > 0 with a free angle), its ``ref0``
+    is its centre of mass, and no prescribed motion may act on a free coordinate. free_vel:
+    (B, D + 1) [m/s ..., rad/s] the free DOFs' velocities at t = 0. cables: :class:`Cables`
+    (default none)."""
     dtype = dtype or jnp.zeros(()).dtype
-    ref0 = np.asarray(ref0, np.float64).reshape(-1, 2)
+    ref0 = np.asarray(ref0, np.float64)
+    d = ref0.shape[-1] if ref0.ndim == 2 else 2
+    if d not in (2, 3):
+        raise ValueError(f"make_bodies: ref0 must be (B, 2) or (B, 3) [m]; got shape {ref0.shape}")
+    ref0 = ref0.reshape(-1, d)
     b = ref0.shape[0]
-    z1, z2 = np.zeros(b), np.zeros((b, 2))
+    z1, z2 = np.zeros(b), np.zeros((b, d))
 
     def arr(v, default):
         return jnp.asarray(default if v is None else np.broadcast_to(np.asarray(v, np.float64), np.shape(default)), dtype)
@@ -204,7 +220,7 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
         raise ValueError(f"Bodies: load_times {lt.shape} and load_values {lv.shape} must have the same shape")
     if np.any(np.diff(lt, axis=1) < 0):
         raise ValueError("Bodies.load_times must be ascending in each row")
-    ax = z2 if axis is None else np.asarray(axis, np.float64).reshape(b, 2)
+    ax = z2 if axis is None else np.asarray(axis, np.float64).reshape(b, d)
     norm = np.linalg.norm(ax, axis=1)
     if np.any((norm > 0) & ~np.isclose(norm, 1.0)):
         raise ValueError(f"Bodies.axis must be unit vectors or zero; got norms {norm.tolist()}")
@@ -212,11 +228,17 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     if np.any((norm > 0) & (mass_np <= 0)):
         raise ValueError("Bodies.mass must be > 0 for a body with a force-controlled axis")
     m = jnp.asarray(mass_np, dtype)
-    fr = np.zeros((b, 3)) if free is None else np.broadcast_to(np.asarray(free, bool), (b, 3)).astype(np.float64)
+    fr = np.zeros((b, d + 1)) if free is None else np.broadcast_to(np.asarray(free, bool), (b, d + 1)).astype(np.float64)
     inertia_np = z1 if inertia is None else np.broadcast_to(np.asarray(inertia, np.float64), (b,))
     _check_free(fr, mass_np, inertia_np, norm, vel, omega, vib_amp, orbit_radius, b)
-    fv = np.zeros((b, 3)) if free_vel is None else np.broadcast_to(np.asarray(free_vel, np.float64), (b, 3)) * fr
+    fv = np.zeros((b, d + 1)) if free_vel is None else np.broadcast_to(np.asarray(free_vel, np.float64), (b, d + 1)) * fr
     cables = no_cables(dtype) if cables is None else cables
+    if d == 3:
+        turning = {"omega": omega, "orbit_radius": orbit_radius, "orbit_omega": orbit_omega,
+                   "free angle": None if free is None else fr[:, 3], "free_vel angle": None if free_vel is None else fv[:, 3]}
+        turning = [k for k, v in turning.items() if v is not None and np.any(np.asarray(v) != 0)]
+        if turning or cables.n:
+            raise ValueError(f"make_bodies: 3-D bodies translate only; drop {turning + (['cables'] if cables.n else [])}")
     if cables.n and (int(np.min(cables.body)) < 0 or int(np.max(cables.body)) >= b):
         raise ValueError(f"Cables.body must be in [0, {b}) (the number of Bodies); got {np.asarray(cables.body).tolist()}")
     return Bodies(
@@ -226,10 +248,10 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
         load_times=jnp.asarray(lt, dtype), load_values=jnp.asarray(lv, dtype),
         servo_k=arr(servo_k, z1), servo_c=arr(servo_c, z1), servo_target=arr(servo_target, z1),
         s=jnp.zeros((b,), dtype), s_dot=jnp.zeros((b,), dtype), s_acc=jnp.zeros((b,), dtype),
-        free=jnp.asarray(fr, dtype), inertia=jnp.asarray(inertia_np, dtype), q=jnp.zeros((b, 3), dtype),
-        q_dot=jnp.asarray(fv, dtype), q_acc=jnp.zeros((b, 3), dtype), cables=cables,
+        free=jnp.asarray(fr, dtype), inertia=jnp.asarray(inertia_np, dtype), q=jnp.zeros((b, d + 1), dtype),
+        q_dot=jnp.asarray(fv, dtype), q_acc=jnp.zeros((b, d + 1), dtype), cables=cables,
         ref=jnp.asarray(ref0, dtype), angle=arr(angle0, z1), v_ref=arr(vel, z2), spin=arr(omega, z1),
-        force=jnp.zeros((b, 2), dtype), torque=jnp.zeros((b,), dtype), power=jnp.zeros((b,), dtype),
+        force=jnp.zeros((b, d), dtype), torque=jnp.zeros((b,), dtype), power=jnp.zeros((b,), dtype),
     )
 
 
@@ -238,7 +260,8 @@ def _check_free(free, mass, inertia, axis_norm, vel, omega, vib_amp, orbit_radiu
     def coords(v, shape):
         return np.zeros(shape) if v is None else np.broadcast_to(np.asarray(v, np.float64), shape)
 
-    moving_x = (coords(vel, (b, 2)) != 0) | (coords(vib_amp, (b, 2)) != 0) | (coords(orbit_radius, (b,)) != 0)[:, None]
+    d = free.shape[1] - 1
+    moving_x = (coords(vel, (b, d)) != 0) | (coords(vib_amp, (b, d)) != 0) | (coords(orbit_radius, (b,)) != 0)[:, None]
     for i in range(b):
         if not free[i].any():
             continue
@@ -246,38 +269,40 @@ def _check_free(free, mass, inertia, axis_norm, vel, omega, vib_amp, orbit_radiu
             raise ValueError(f"Bodies.mass: free body {i} needs a mass > 0 [kg per m depth]; got {mass[i]}")
         if free[i, 2] and inertia[i] <= 0:
             raise ValueError(f"Bodies.inertia: body {i} has a free angle and needs an inertia > 0 [kg m^2]; got {inertia[i]}")
-        if axis_norm[i] > 0 and free[i, :2].any():
+        if axis_norm[i] > 0 and free[i, :d].any():
             raise ValueError(f"Bodies: body {i} has both a force-controlled axis and a free translation; keep one")
-        pinned = [n for n, f, m in zip("xy", free[i, :2], moving_x[i]) if f and m]
-        if free[i, 2] and coords(omega, (b,))[i] != 0:
+        pinned = [n for n, f, m in zip("xyz", free[i, :d], moving_x[i]) if f and m]
+        if free[i, d] and coords(omega, (b,))[i] != 0:
             pinned.append("angle")
         if pinned:
             raise ValueError(f"Bodies: body {i} has a prescribed motion (vel, vib_amp, orbit or omega) on its free "
                              f"coordinate(s) {pinned}; give a free coordinate's start velocity in free_vel instead")
 
 
-def no_bodies(dtype=None) -> Bodies:
-    return make_bodies(np.zeros((0, 2)), dtype=dtype)
+def no_bodies(dtype=None, dim: int = 2) -> Bodies:
+    return make_bodies(np.zeros((0, dim)), dtype=dtype)
 
 
 def prescribed_pose(bodies: Bodies, t):
-    """(ref (B, 2), angle (B,)) of the prescribed part of the motion at time t [s]."""
+    """(ref (B, D), angle (B,)) of the prescribed part of the motion at time t [s]."""
     phase = 2 * jnp.pi * bodies.vib_freq * t
     ramp = bodies.ramp_time
     safe = jnp.where(ramp > 0, ramp, 1.0)
     tau = jnp.where(ramp > 0, jnp.where(t < ramp, 0.5 * t * t / safe, t - 0.5 * ramp), t)
-    turn = bodies.orbit_omega * tau
-    orbit = bodies.orbit_radius[:, None] * jnp.stack([jnp.cos(turn) - 1.0, jnp.sin(turn)], axis=1)
-    ref = bodies.ref0 + bodies.vel * tau[:, None] + bodies.vib_amp * jnp.sin(phase)[:, None] + orbit
+    ref = bodies.ref0 + bodies.vel * tau[:, None] + bodies.vib_amp * jnp.sin(phase)[:, None]
+    if bodies.dim == 2:  # an orbit in the plane (3-D bodies translate only)
+        turn = bodies.orbit_omega * tau
+        ref = ref + bodies.orbit_radius[:, None] * jnp.stack([jnp.cos(turn) - 1.0, jnp.sin(turn)], axis=1)
     return ref, bodies.angle0 + bodies.omega * tau
 
 
 def pose_and_velocity(bodies: Bodies, t):
-    """Full pose and rigid velocity at t: (ref, angle, v_ref (B, 2), omega (B,))."""
+    """Full pose and rigid velocity at t: (ref, angle, v_ref (B, D), omega (B,))."""
     (ref, angle), (v_ref, w) = jax.jvp(lambda tt: prescribed_pose(bodies, tt), (t,), (jnp.ones_like(t),))
-    ref = ref + bodies.s[:, None] * bodies.axis + bodies.q[:, :2]
-    v_ref = v_ref + bodies.s_dot[:, None] * bodies.axis + bodies.q_dot[:, :2]
-    return ref, angle + bodies.q[:, 2], v_ref, w + bodies.q_dot[:, 2]
+    d = bodies.dim
+    ref = ref + bodies.s[:, None] * bodies.axis + bodies.q[:, :d]
+    v_ref = v_ref + bodies.s_dot[:, None] * bodies.axis + bodies.q_dot[:, :d]
+    return ref, angle + bodies.q[:, d], v_ref, w + bodies.q_dot[:, d]
 
 
 def predict(bodies: Bodies, dt):
@@ -299,12 +324,12 @@ def rest_length(cables: Cables, t):
 
 
 def cable_loads(bodies: Bodies, t):
-    """(force (B, 2) [N], torque (B,) [N m] about each reference point, tension (C,) [N]) of
+    """(force (B, D) [N], torque (B,) [N m] about each reference point, tension (C,) [N]) of
     the cables at time t, from the bodies' current pose and rigid velocity."""
     c = bodies.cables
     dtype = bodies.ref.dtype
     if c.n == 0:
-        return jnp.zeros((bodies.n, 2), dtype), jnp.zeros((bodies.n,), dtype), jnp.zeros((0,), dtype)
+        return jnp.zeros((bodies.n, bodies.dim), dtype), jnp.zeros((bodies.n,), dtype), jnp.zeros((0,), dtype)
     bi = c.body
     arm = rotate((bodies.angle - bodies.angle0)[bi], c.point0 - bodies.ref0[bi])
     span = c.anchor - (bodies.ref[bi] + arm)
@@ -348,6 +373,11 @@ def place(walls, bodies: Bodies, t, velocities=None):
     if walls.n == 0:
         return walls, bodies
     moving = walls.body >= 0
+    if isinstance(walls, Planes):  # translation only
+        bi = jnp.maximum(walls.body, 0)
+        shift = jnp.where(moving[:, None], (ref - bodies.ref0)[bi], 0.0)
+        vel = jnp.where(moving[:, None], v_ref[bi], 0.0)
+        return walls.replace(point=walls.point0 + shift, vel=walls.surface + vel), bodies
     bi = jnp.maximum(walls.body, 0)
     turn = (angle - bodies.angle0)[bi]
     ref_s, ref0_s = ref[bi], bodies.ref0[bi]
@@ -366,9 +396,11 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
     """Largest distance [m] any moving segment point can have moved since the last build:
     |d ref| + |d angle| * (the body's reach from its reference point)."""
     if bodies.n == 0 or walls.n == 0:
-        return jnp.zeros((), walls.a.dtype)
+        return jnp.zeros((), bodies.ref.dtype)
     moving = walls.body >= 0
     bi = jnp.maximum(walls.body, 0)
+    if isinstance(walls, Planes):  # translation only
+        return jnp.max(jnp.where(moving, jnp.linalg.norm(bodies.ref - ref_build, axis=1)[bi], 0.0))
     ref = bodies.ref[bi]
     reach = jnp.maximum(jnp.linalg.norm(walls.a - ref, axis=1), jnp.linalg.norm(walls.b - ref, axis=1))
     arc = walls.bulge != 0  # an arc reaches at most |centre - ref| + R
@@ -381,9 +413,12 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
 
 
 def body_loads(walls, bodies: Bodies, wall_force, wall_moment):
-    """(force (B, 2), torque (B,)): sums over each body's segments of the particles' force
-    and its moment about the body's reference point (the segments' velocity centre)."""
+    """(force (B, D), torque (B,)): sums over each body's segments (or planes) of the
+    particles' force and its moment about the body's reference point (the segments' velocity
+    centre; 0 for planes, whose bodies do not turn)."""
     seg_body = jnp.where(walls.body >= 0, walls.body, bodies.n)
     force = jax.ops.segment_sum(wall_force, seg_body, bodies.n + 1)[: bodies.n]
+    if isinstance(walls, Planes):
+        return force, jnp.zeros((bodies.n,), force.dtype)
     torque = jax.ops.segment_sum(wall_moment, seg_body, bodies.n + 1)[: bodies.n]
     return force, torque

@@ -55,6 +55,8 @@ def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
     ``b`` holds the moved s, q (:func:`dem_jax.bodies.predict`) and, in s_dot/s_acc and
     q_dot/q_acc, the values of the previous step; ``predicted`` = (s_dot, q_dot) predicted.
     """
+    if b.n == 0:
+        return b
     s_dot_pred, q_dot_pred = predicted
     force, torque = bodies_mod.body_loads(walls, b, wall_force, wall_moment)
     cable_force, cable_torque, tension = bodies_mod.cable_loads(b, t)
@@ -71,15 +73,53 @@ def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
     free = b.free > 0
     load = jnp.concatenate([force + cable_force + b.mass[:, None] * params.gravity,
                             (torque + cable_torque)[:, None]], axis=1)
-    inertia = jnp.stack([b.mass, b.mass, b.inertia], axis=1)
+    d = b.dim
+    inertia = jnp.stack([b.mass] * d + [b.inertia], axis=1)
     q_acc = jnp.where(free, load / jnp.where(free, inertia, 1.0), 0.0)
     q_dot = b.q_dot + 0.5 * dt * (b.q_acc + q_acc)
     dq = q_dot - q_dot_pred
-    v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis + dq[:, :2]
-    spin = b.spin + dq[:, 2]
+    v_ref = b.v_ref + (s_dot - s_dot_pred)[:, None] * b.axis + dq[:, :d]
+    spin = b.spin + dq[:, d]
     power = -(jnp.sum(force * v_ref, axis=1) + torque * spin)  # delivered to the particles
     return b.replace(s_dot=s_dot, s_acc=s_acc, q_dot=q_dot, q_acc=q_acc, v_ref=v_ref, spin=spin, force=force,
                      torque=torque, power=power, cables=b.cables.replace(tension=tension))
+
+
+def move_bodies(state, dt):
+    """The bodies moved to the step's end time t_new (the free DOFs by Verlet, their velocities
+    predicted) and their walls placed: (bodies, walls, predicted velocities, t_new)."""
+    b, walls = state.bodies, state.walls
+    t_new = (state.step + 1).astype(state.particles.pos.dtype) * dt
+    predicted = (b.s_dot, b.q_dot)
+    if b.n:
+        b, predicted = bodies_mod.predict(b, dt)
+        walls, b = bodies_mod.place(walls, b, t_new, predicted)
+    return b, walls, predicted, t_new
+
+
+def step_flags(pos, vel, omega, act, contacts, walls, b, config: SimConfig, missed):
+    """The step's error flags (int32) and the largest displacement since the last build [m]
+    of any particle or moving wall (the skin check)."""
+    disp2 = minimum_image_dx(pos[:, 0] - contacts.ref_pos[:, 0], config) ** 2
+    for axis in range(1, pos.shape[1]):
+        disp2 = disp2 + (pos[:, axis] - contacts.ref_pos[:, axis]) ** 2
+    max_disp = jnp.sqrt(jnp.max(jnp.where(act, disp2, 0.0)))
+    max_disp = jnp.maximum(max_disp, bodies_mod.wall_displacement_bound(walls, b, contacts.body_ref, contacts.body_angle))
+    finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel)) & jnp.all(jnp.isfinite(omega))
+    lo = jnp.asarray(config.domain_lo, pos.dtype)
+    hi = jnp.asarray(config.domain_hi, pos.dtype)
+    inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
+    free = jnp.any(b.free > 0, axis=1)
+    bodies_inside = jnp.all(~free[:, None] | ((b.ref >= lo) & (b.ref <= hi)))
+    finite = finite & jnp.all(jnp.isfinite(b.q) & jnp.isfinite(b.q_dot))
+    flags = (
+        jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
+        | jnp.where(finite, 0, ErrorCode.NAN)
+        | jnp.where(inside, 0, ErrorCode.ESCAPED)
+        | jnp.where(missed, ErrorCode.NARROW_PHASE, 0)
+        | jnp.where(bodies_inside, 0, ErrorCode.BODY_ESCAPED)
+    ).astype(jnp.int32)
+    return flags, max_disp
 
 
 def step(state: SimState, params, config: SimConfig) -> SimState:
@@ -87,11 +127,7 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     p = state.particles
     dt = config.dt
     act = p.active
-    b, walls = state.bodies, state.walls
-    t_new = (state.step + 1).astype(p.pos.dtype) * dt
-    if b.n:  # move the bodies: the free DOFs by Verlet, their velocities predicted
-        b, predicted = bodies_mod.predict(b, dt)
-        walls, b = bodies_mod.place(walls, b, t_new, predicted)
+    b, walls, predicted, t_new = move_bodies(state, dt)
     acc, alpha = _accelerations(state.force, state.torque, p, params.gravity)
     vel_half = p.vel + 0.5 * dt * acc
     omega_half = p.omega + 0.5 * dt * alpha
@@ -110,30 +146,13 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     force, torque, contacts, wall_force, wall_moment, missed = compute_forces(
         pos, vel_pred, omega_pred, p.replace(angle=angle), walls, state.contacts, params, config, dt
     )
-    if b.n:
-        b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, predicted, dt)
+    b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, predicted, dt)
     acc, alpha = _accelerations(force, torque, p, params.gravity)
     vel = vel_half + 0.5 * dt * acc
     omega = omega_half + 0.5 * dt * alpha
 
     # In-run checks: flags only, the host driver raises.
-    disp = minimum_image_dx(pos[:, 0] - contacts.ref_pos[:, 0], config), pos[:, 1] - contacts.ref_pos[:, 1]
-    max_disp = jnp.sqrt(jnp.max(jnp.where(act, disp[0] ** 2 + disp[1] ** 2, 0.0)))
-    max_disp = jnp.maximum(max_disp, bodies_mod.wall_displacement_bound(walls, b, contacts.body_ref, contacts.body_angle))
-    finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel)) & jnp.all(jnp.isfinite(omega))
-    lo = jnp.asarray(config.domain_lo, pos.dtype)
-    hi = jnp.asarray(config.domain_hi, pos.dtype)
-    inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
-    free = jnp.any(b.free > 0, axis=1)
-    bodies_inside = jnp.all(~free[:, None] | ((b.ref >= lo) & (b.ref <= hi)))
-    finite = finite & jnp.all(jnp.isfinite(b.q) & jnp.isfinite(b.q_dot))
-    flags = (
-        jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
-        | jnp.where(finite, 0, ErrorCode.NAN)
-        | jnp.where(inside, 0, ErrorCode.ESCAPED)
-        | jnp.where(missed, ErrorCode.NARROW_PHASE, 0)
-        | jnp.where(bodies_inside, 0, ErrorCode.BODY_ESCAPED)
-    ).astype(jnp.int32)
+    flags, max_disp = step_flags(pos, vel, omega, act, contacts, walls, b, config, missed)
     diag = state.diag.replace(
         flags=state.diag.flags | flags,
         max_displacement=jnp.maximum(state.diag.max_displacement, max_disp),

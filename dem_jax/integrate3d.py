@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .errors import ErrorCode
 from .forces3d import compute_forces
-from .integrate import force_velocities, wrap_positions
-from .space import minimum_image_dx
+from .integrate import force_velocities, move_bodies, step_flags, update_bodies, wrap_positions
 
 
 def accelerations(force, torque, particles, gravity):
@@ -26,34 +24,27 @@ def accelerations(force, torque, particles, gravity):
 
 
 def step(state, params, config):
-    """One 3-D step (pure; no neighbour rebuild). ``state`` holds Spheres and Planes."""
+    """One 3-D step (pure; no neighbour rebuild). ``state`` holds Spheres, Planes and the
+    bodies that translate them."""
     p = state.particles
     dt = config.dt
     act = p.active
+    b, walls, predicted, t_new = move_bodies(state, dt)
     acc, alpha = accelerations(state.force, state.torque, p, params.gravity)
     vel_half = p.vel + 0.5 * dt * acc
     omega_half = p.omega + 0.5 * dt * alpha
     pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
     vel_pred, omega_pred = force_velocities(p, acc, alpha, vel_half, omega_half, config)
     force, torque, contacts, wall_force, wall_moment, _ = compute_forces(
-        pos, vel_pred, omega_pred, p, state.walls, state.contacts, params, config, dt)
+        pos, vel_pred, omega_pred, p, walls, state.contacts, params, config, dt)
+    b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, predicted, dt)
     acc, alpha = accelerations(force, torque, p, params.gravity)
     vel = vel_half + 0.5 * dt * acc
     omega = omega_half + 0.5 * dt * alpha
 
-    disp = pos - contacts.ref_pos
-    disp = disp.at[:, 0].set(minimum_image_dx(disp[:, 0], config))
-    max_disp = jnp.sqrt(jnp.max(jnp.where(act, jnp.sum(disp * disp, axis=1), 0.0)))
-    finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel) & jnp.isfinite(omega))
-    lo = jnp.asarray(config.domain_lo, pos.dtype)
-    hi = jnp.asarray(config.domain_hi, pos.dtype)
-    inside = jnp.all(~act[:, None] | ((pos >= lo) & (pos <= hi)))
-    flags = (
-        jnp.where(max_disp > 0.5 * config.skin, ErrorCode.SKIN_EXCEEDED, 0)
-        | jnp.where(finite, 0, ErrorCode.NAN)
-        | jnp.where(inside, 0, ErrorCode.ESCAPED)
-    ).astype(jnp.int32)
+    flags, max_disp = step_flags(pos, vel, omega, act, contacts, walls, b, config, missed=False)
     diag = state.diag.replace(flags=state.diag.flags | flags,
                               max_displacement=jnp.maximum(state.diag.max_displacement, max_disp))
-    return state.replace(particles=p.replace(pos=pos, vel=vel, omega=omega), contacts=contacts, force=force,
-                         torque=torque, wall_force=wall_force, wall_moment=wall_moment, step=state.step + 1, diag=diag)
+    return state.replace(particles=p.replace(pos=pos, vel=vel, omega=omega), contacts=contacts, walls=walls, bodies=b,
+                         force=force, torque=torque, wall_force=wall_force, wall_moment=wall_moment,
+                         step=state.step + 1, diag=diag)

@@ -54,8 +54,8 @@ def verlet_step(state: SimState, params, config: SimConfig) -> SimState:
 def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
     """Build the contact slots and the initial forces (springs start at zero). Jitted (one
     program per config and shapes; called under a trace it is traced with it). 2-D: Particles
-    and Walls (segments); 3-D: Spheres and Planes (no bodies)."""
-    bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
+    and Walls (segments); 3-D: Spheres and Planes (and bodies that translate planes)."""
+    bodies = no_bodies(particles.pos.dtype, particles.pos.shape[1]) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
     walls, bodies = place(walls, bodies, t0)
     model = get_model(config.contact_model)
@@ -458,7 +458,7 @@ def start_state(particles: Particles, params, config: SimConfig, walls: Optional
 
     if walls is None:
         walls = (no_planes if is_3d(particles) else no_walls)(particles.pos.dtype)
-    bodies = no_bodies(particles.pos.dtype) if bodies is None else bodies
+    bodies = no_bodies(particles.pos.dtype, particles.pos.shape[1]) if bodies is None else bodies
     validate_all(particles, walls, params, config, allow_large_dt, max_overlap, bodies)
     state = init_state(particles, walls, params, config, bodies)
     return _check_init(state, config, grow)

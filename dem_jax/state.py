@@ -147,7 +147,7 @@ class Contacts:
     wall_sid: (Mw,) int32 segment of each pair slot, S for an empty slot.
     wall_xi: (Mw, *H) the history of each pair slot.
     ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
-    body_ref: (B, 2) [m] and body_angle: (B,) [rad] body poses at the last rebuild (moving
+    body_ref: (B, D) [m] and body_angle: (B,) [rad] body poses at the last rebuild (moving
       walls count toward the skin check too).
     """
 
@@ -325,6 +325,6 @@ def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0
         wall_sid=jnp.full((mw,), n_walls, jnp.int32),
         wall_xi=jnp.zeros((mw,) + tuple(history_shape), dtype),
         ref_pos=pos,
-        body_ref=jnp.zeros((n_bodies, 2), dtype),
+        body_ref=jnp.zeros((n_bodies, pos.shape[1]), dtype),
         body_angle=jnp.zeros((n_bodies,), dtype),
     )

@@ -218,7 +218,8 @@ def validate_bodies(bodies, walls) -> None:
         raise ValueError(f"Bodies.ramp_time must be >= 0 [s]; got {np.asarray(bodies.ramp_time).tolist()}")
     body = np.asarray(walls.body)
     if body.size and (body.min() < -1 or body.max() >= bodies.n):
-        raise ValueError(f"Walls.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); got {body.min()}..{body.max()}")
+        raise ValueError(f"{type(walls).__name__}.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); "
+                         f"got {body.min()}..{body.max()}")
     validate_cables(bodies, walls)
 
 
@@ -275,10 +276,10 @@ def validate_all(particles, walls, params, config, allow_large_dt=False, max_ove
     if (particles.shape == "sphere") != isinstance(walls, Planes):
         raise ValueError(f"Particles.shape={particles.shape!r} with {type(walls).__name__}: spheres take Planes "
                          "(dem_jax.planes), discs and super-ellipses take Walls")
-    if not isinstance(walls, Planes):
-        validate_bodies(bodies, walls)
-    elif bodies is not None and bodies.n:
-        raise ValueError("the 3-D engine has no moving bodies yet; run spheres without bodies")
+    if bodies is not None and bodies.n and bodies.dim != config.dim:
+        raise ValueError(f"Bodies are {bodies.dim}-D (ref0 {tuple(bodies.ref0.shape)}) but the domain is {config.dim}-D: "
+                         f"give each body's ref0, vel, axis ... with {config.dim} components")
+    validate_bodies(bodies, walls)
     validate_particles(particles, config, params, max_overlap=max_overlap)
     validate_wall_overlap(particles, walls, max_overlap)
     validate_timestep(particles, params, config, allow_large_dt=allow_large_dt)

@@ -1,0 +1,123 @@
+"""Planes moved by bodies in 3-D: a prescribed plane striking a sphere, a force-controlled lid
+at rest on a pile, derivatives through the lid's motion, the 3-D wall-friction shear cell's
+force balances, and the door checks of 3-D bodies."""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dem_jax as dj
+from dem_jax.contact.linear import damping_ratio
+
+R = 0.005  # [m]
+RHO = 2500.0
+MASS = RHO * 4.0 / 3.0 * np.pi * R**3
+G = 9.81
+
+
+def kn_for(eps, m_eff, t_c=8e-4):
+    gamma = float(damping_ratio(eps))
+    return m_eff * np.pi**2 / (t_c**2 * (1 - gamma**2))
+
+
+@pytest.mark.parametrize("eps", [0.5, 0.9])
+def test_a_moving_plane_strikes_a_resting_sphere(eps):
+    """A floor rising at V hits a sphere at rest (no gravity): the sphere leaves at (1 + eps) V
+    (an infinitely heavy wall) along the normal, and the plane's point follows its body."""
+    v = 0.5
+    sp = dj.make_spheres([[0.05, 0.05, 0.02]], R, density=RHO)
+    floor = dj.make_planes([[0, 0, 0.02 - R - 2e-4]], [[0, 0, 1]], body=0)
+    bodies = dj.make_bodies([[0.05, 0.05, 0.0]], vel=[[0, 0, v]])
+    params = dj.make_params("linear", kn=kn_for(eps, MASS), eps=eps, mu=0.3, gravity=(0, 0, 0))
+    dt = 8e-4 / 25
+    cfg = dj.make_config(sp, dt, (0, 0, 0), (0.1, 0.1, 0.1), walls=floor, skin=2e-3)
+    n = int((2e-4 / v + 3 * 8e-4) / dt)
+    res = dj.run(sp, params, cfg, n, walls=floor, bodies=bodies)
+    vz = float(res.state.particles.vel[0, 2])
+    assert vz == pytest.approx((1 + eps) * v, rel=0.01)
+    assert float(res.state.wall_force[0, 2]) == 0.0  # separated
+    np.testing.assert_allclose(np.asarray(res.state.particles.vel[0, :2]), 0.0, atol=1e-12)
+    assert float(res.state.walls.point[0, 2]) == pytest.approx(0.02 - R - 2e-4 + v * n * dt, rel=1e-9)
+
+
+def pile(mu_wall=0.0):
+    pts = np.array(list(itertools.product(range(3), repeat=3)), np.float64) * 2.2 * R + 0.006
+    pts += np.random.default_rng(0).uniform(-0.05 * R, 0.05 * R, pts.shape)
+    sp = dj.make_spheres(pts, R, density=RHO)
+    lo, hi = (0.0, 0.0, 0.0), (0.034, 0.034, 0.08)
+    sides = dj.box_planes(lo, hi, open_top=True)
+    z_lid = float(pts[:, 2].max()) + R + 1e-3
+    lid = dj.make_planes([[0, 0, z_lid]], [[0, 0, -1]], body=0)
+    params = dj.make_params("linear", kn=2e3, eps=0.3, mu=0.5, mu_wall=mu_wall, gravity=(0, 0, -G))
+    return sp, dj.join_planes(sides, lid), params, lo, hi, z_lid
+
+
+def lid_obs(state, params):
+    b = state.bodies
+    return {"lid": b.force[0], "s": b.s[0], "s_acc": b.s_acc[0], "floor": state.wall_force[4]}
+
+
+def test_force_controlled_lid_rests_on_a_pile():
+    """A lid pressed down by a load L on 27 spheres in a frictionless box comes to rest; the
+    pile then pushes it up with L + its weight, and the floor carries pile, lid and load."""
+    sp, planes, params, lo, hi, z_lid = pile()
+    load, mass = 0.5, 0.02
+    bodies = dj.make_bodies([[0.017, 0.017, z_lid]], axis=[[0, 0, -1.0]], mass=[mass], load_values=[[load]],
+                            servo_c=[2.0])
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), lo, hi, walls=planes, max_neighbors=16)
+    res = dj.run(sp, params, cfg, 10_000, walls=planes, bodies=bodies, observe=lid_obs, record_every=50)
+    rec = res.records
+    last = slice(-20, None)
+    assert np.mean(rec["lid"][last, 2]) == pytest.approx(load + mass * G, rel=1e-3)
+    assert np.max(np.abs(rec["s_acc"][last])) < 1e-3 * load / mass
+    assert rec["s"][-1] > 0  # it moved down onto the pile
+    weight = 27 * MASS * G
+    assert -np.mean(rec["floor"][last, 2]) == pytest.approx(weight + load + mass * G, rel=1e-3)
+    np.testing.assert_allclose(np.asarray(res.state.bodies.force[0, :2]), 0.0, atol=1e-9)  # frictionless lid
+
+
+def test_gradient_through_a_moving_lid_matches_central_differences():
+    """d(lid travel)/d(kn, mu, load) over the 600 steps in which a lid falls onto a pile and
+    presses it, by forward and reverse mode against central differences (float64): the
+    plane's motion is part of the differentiated run. (Later, with the pile at rest, contacts
+    sit at the Coulomb cap and central differences of mu need steps below 1e-6 to agree.)"""
+    sp, planes, params, lo, hi, z_lid = pile(mu_wall=0.4)
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), lo, hi, walls=planes, max_neighbors=16)
+    bodies = dj.make_bodies([[0.017, 0.017, z_lid]], axis=[[0, 0, -1.0]], mass=[0.02], load_values=[[0.5]],
+                            servo_c=[0.5])
+    state = dj.init_state(sp, planes, params, cfg, bodies)
+
+    def travel(theta):
+        kn, mu, load = theta
+        p = params.replace(kn=kn, kt=2.0 / 7.0 * kn, mu=jnp.full_like(params.mu, mu))
+        s = state.replace(bodies=state.bodies.replace(load_values=jnp.full_like(state.bodies.load_values, load)))
+        final, _ = dj.rollout(s, p, cfg, 600, checkpoint=True)
+        return final.bodies.s[0] * 1e3 + jnp.mean(final.particles.pos[:, 0]) * 1e2
+
+    theta = jnp.array([2e3, 0.5, 2.0])
+    rev = np.asarray(jax.jit(jax.grad(travel))(theta))
+    fwd = np.asarray(jax.jit(jax.jacfwd(travel))(theta))
+    f = jax.jit(travel)
+    for k in range(3):
+        h = 1e-6 * float(theta[k])
+        fd = (float(f(theta.at[k].add(h))) - float(f(theta.at[k].add(-h)))) / (2 * h)
+        assert rev[k] == pytest.approx(fd, rel=1e-4), (k, rev[k], fd)
+        assert fwd[k] == pytest.approx(rev[k], rel=1e-9)
+    final = jax.jit(lambda s: dj.rollout(s, params, cfg, 600)[0])(state)
+    assert float(final.bodies.force[0, 2]) > 0.1  # the lid presses on the pile
+
+
+def test_3d_bodies_are_checked_at_the_door():
+    with pytest.raises(ValueError, match="translate only; drop \\['omega'\\]"):
+        dj.make_bodies([[0, 0, 0]], omega=[1.0])
+    with pytest.raises(ValueError, match="translate only; drop \\['free angle'\\]"):
+        dj.make_bodies([[0, 0, 0]], free=[[0, 0, 1, 1]], mass=[1.0], inertia=[1.0])
+    sp, planes, params, lo, hi, z_lid = pile()
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), lo, hi, walls=planes, max_neighbors=16)
+    with pytest.raises(ValueError, match="Planes.body must be -1"):
+        dj.run(sp, params, cfg, 10, walls=planes)  # the lid's body is missing
+    with pytest.raises(ValueError, match="Bodies are 2-D"):
+        dj.run(sp, params, cfg, 10, walls=planes, bodies=dj.make_bodies([[0.0, 0.0]]))
