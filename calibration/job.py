@@ -28,6 +28,7 @@ import numpy as np
 from dem_jax import plot
 from dem_jax.io import check_writable, write_json
 from dem_jax.scenarios import shear_tester as st
+from dem_jax.scenarios.shear_cell_3d import ShearCell3D
 
 from . import fit as fitting
 from .reference import SEED_REFERENCE, ReferenceData, load_reference
@@ -40,13 +41,14 @@ SENSITIVITY_PARAMS = ("mu", "mu_wall", "eps", "eps_wall", "kn")
 @dataclasses.dataclass(frozen=True)
 class JobSettings:
     """What the job runs. ``quick``: the reduced smoke version (smaller sample, 2 members,
-    one start, few iterations): it checks the pipeline, its numbers are not a calibration."""
+    one start, few iterations): it checks the pipeline, its numbers are not a calibration.
+    ``tester``: the 2-D tester or the 3-D cell (:class:`~dem_jax.scenarios.shear_cell_3d.ShearCell3D`)."""
 
     fit: tuple = ("mu",)
     starts: tuple = ({"mu": 0.4}, {"mu": 1.0})
     members: int = 6
     fit_settings: fitting.FitSettings = fitting.FitSettings()
-    tester: st.ShearTester = st.ShearTester()
+    tester: "st.ShearTester | ShearCell3D" = st.ShearTester()
     seed: int = 0
     sensitivity: bool = True
     polish: bool = True  # final Gauss-Newton steps on the secants' response surfaces (fit.polish_until_inside)
@@ -54,25 +56,27 @@ class JobSettings:
     refine_members: int = 0  # > members: the secant, polish and covariance use this larger ensemble
 
     @classmethod
-    def quick(cls, fit=("mu",), starts=None) -> "JobSettings":
+    def quick(cls, fit=("mu",), starts=None, dim: int = 2) -> "JobSettings":
+        tester = (st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015) if dim == 2
+                  else ShearCell3D(n_particles=150, width=7e-3, stage_shear=0.3e-3, preshear=0.5e-3))
         return cls(
-            fit=tuple(fit), starts=tuple(starts or ({n: _default_start(n)[0] for n in fit},)), members=2,
-            fit_settings=fitting.FitSettings(max_iterations=8, learning_rate=0.3),
-            tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015),
-            sensitivity=False,
+            fit=tuple(fit), starts=tuple(starts or ({n: _default_start(n, tester)[0] for n in fit},)), members=2,
+            fit_settings=fitting.FitSettings(max_iterations=8, learning_rate=0.3), tester=tester, sensitivity=False,
         )
 
     @classmethod
-    def full(cls, fit=("mu",), starts=None, members=6, iterations=12) -> "JobSettings":
+    def full(cls, fit=("mu",), starts=None, members=6, iterations=12, dim: int = 2) -> "JobSettings":
+        tester = st.ShearTester() if dim == 2 else ShearCell3D()
         if starts is None:
-            starts = tuple({n: _default_start(n)[i] for n in fit} for i in range(2))
-        return cls(fit=tuple(fit), starts=tuple(starts), members=members,
+            starts = tuple({n: _default_start(n, tester)[i] for n in fit} for i in range(2))
+        return cls(fit=tuple(fit), starts=tuple(starts), members=members, tester=tester,
                    fit_settings=fitting.FitSettings(max_iterations=iterations))
 
 
-def _default_start(name):
-    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8), "kn": (5e5, 2e6),
-            "mu_r": (0.05, 0.3)}[name]
+def _default_start(name, tester):
+    """The two default starts of a fitted parameter (kn: half and twice the tester's)."""
+    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8),
+            "kn": (0.5 * tester.kn, 2.0 * tester.kn), "mu_r": (0.05, 0.3)}[name]
 
 
 def _stage_loads(tester: st.ShearTester, ref: ReferenceData) -> st.ShearTester:
@@ -106,8 +110,9 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     except ValueError as e:
         raise ValueError(f"{ref.path}: {e}") from None
     log(f"reference {ref.path}: {len(ref.loads)} load states {list(ref.loads)} N")
-    log(f"preparing {settings.members} samples of {tester.n_particles} "
-        f"{'discs' if tester.round else f'super-ellipses (A = {tester.aspect:g}, n = {tester.sharpness:g})'} "
+    kind = ("spheres" if tester.dim == 3 else "discs" if tester.round
+            else f"super-ellipses (A = {tester.aspect:g}, n = {tester.sharpness:g})")
+    log(f"preparing {settings.members} samples of {tester.n_particles} {kind} "
         f"({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)")
     fixed = {"eps": tester.eps} if "eps" not in space.names else {}
     model = ShearModel(tester, _keys(settings.seed, settings.members), space, fixed=fixed, progress=progress)
@@ -182,7 +187,7 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
 
     trace = model.trace(u_best)
     result = {
-        "job": "calibrate shear-tester",
+        "job": "calibrate shear-tester" + (" --dim 3" if tester.dim == 3 else ""),
         "created": _now(),
         "reference": {"path": ref.path, "normal_force_N": list(ref.loads), "nu": ref.nu.tolist(),
                       "nu_sigma": ref.sigma.tolist(), "meta": ref.meta},
@@ -220,7 +225,8 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
                         else "every stage uses `members` samples",
         "gradient": {"mode": "forward (jacfwd)", "gradient_memory_steps": model.gradient_memory},
         "tester": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(tester).items()},
-        "units": "forces in N on discs of length tester.depth; nu dimensionless",
+        "units": ("forces in N on spheres" if tester.dim == 3 else "forces in N on discs of length tester.depth")
+                 + "; nu dimensionless",
         "sensitivity": sensitivity,
     }
     _figures(out, ref, records, space, model, u_best, ev, trace, tester)
@@ -293,7 +299,7 @@ def summary(result: dict) -> str:
     ref = result["reference"]
     lines.append("normal force [N]   nu reference      nu model")
     for i, load in enumerate(ref["normal_force_N"]):
-        lines.append(f"{load:16.0f}   {ref['nu'][i]:.3f} +- {ref['nu_sigma'][i]:.3f}   "
+        lines.append(f"{load:16.4g}   {ref['nu'][i]:.3f} +- {ref['nu_sigma'][i]:.3f}   "
                      f"{result['model_nu'][i]:.3f} +- {result['model_nu_sem'][i]:.3f}")
     lines.append(f"loss {result['loss']:.3g} (reduced chi-square {result['reduced_chi2']:.2g}); {result['iterations']} "
                  f"iterations, {result['simulator_calls']} simulator runs, {result['wall_time_s']:.0f} s")

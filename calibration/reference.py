@@ -35,6 +35,7 @@ DATA_DIR = Path(__file__).parent / "data"
 SEED_REFERENCE = DATA_DIR / "shear_seed.csv"
 SYNTHETIC_REFERENCE = DATA_DIR / "shear_synthetic.csv"  # mu = 0.7, 96 particle sets
 SYNTHETIC_REFERENCE_MU09 = DATA_DIR / "shear_synthetic_mu09.csv"  # mu = 0.9, 144 sets: nu is steeper there
+SYNTHETIC_REFERENCE_3D = DATA_DIR / "shear_synthetic_3d.csv"  # the 3-D cell at mu = 0.4, 24 sets
 
 
 MAX_LOAD_STATES = 20  # rows of a reference: one load state each

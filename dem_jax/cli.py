@@ -2,10 +2,10 @@
 
   dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
                                  [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
-                                 [--mu-r R] [--shape A,N] [--config TESTER.toml]
+                                 [--mu-r R] [--shape A,N] [--config TESTER.toml] [--dim 2|3]
   dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K]
       NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
-  dem-jax show-config NAME [--quick]
+  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester)]
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -81,6 +81,10 @@ def parser() -> argparse.ArgumentParser:
                      help="the tester's geometry, particles, contact and protocol from a settings file, with units "
                           "(`dem-jax show-config shear-tester` prints the defaults to start from; keys left out keep "
                           "them, or --quick's; --mu-r and --shape override the file)")
+    cal.add_argument("--dim", type=int, choices=[2, 3], default=2,
+                     help="2: the 2-D tester of discs (default); 3: the 3-D cell of spheres "
+                          "(dem_jax.scenarios.shear_cell_3d; `dem-jax show-config shear-tester --dim 3` prints its "
+                          "settings file; no --shape or --mu-r)")
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -105,6 +109,8 @@ def parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=names)
     show.add_argument("--quick", action="store_true", help="the settings of `dem-jax run NAME --quick`")
+    show.add_argument("--dim", type=int, choices=[2, 3], default=2,
+                      help="shear-tester only: 3 prints the settings file of the 3-D cell (`calibrate --dim 3`)")
     exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
     exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])
@@ -136,7 +142,18 @@ def main(argv=None) -> int:
         from .scenarios.files import settings_text
 
         spec = SCENARIOS[args.scenario]
-        if args.scenario == "shear-tester" and not args.quick:
+        if args.dim == 3:
+            if args.scenario != "shear-tester":
+                print(f"dem-jax show-config: error: --dim 3 is for shear-tester (the 3-D cell); {args.scenario} is 2-D",
+                      file=sys.stderr)
+                return 2
+            from calibration.job import JobSettings
+
+            from .scenarios import shear_cell_3d
+
+            cell = JobSettings.quick(dim=3).tester if args.quick else shear_cell_3d.ShearCell3D()
+            print(shear_cell_3d.cell_text(cell), end="")
+        elif args.scenario == "shear-tester" and not args.quick:
             from .scenarios import shear_tester as st
 
             print(st.tester_text(), end="")
@@ -244,6 +261,7 @@ def _calibrate(args) -> int:
     from calibration.reference import ReferenceError
     from calibration.transforms import ParameterSpace
 
+    from .scenarios import shear_cell_3d
     from .scenarios import shear_tester as st
 
     fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
@@ -252,9 +270,18 @@ def _calibrate(args) -> int:
         for s in args.start or ():
             if set(s) != set(fit):
                 raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
-        settings = job.JobSettings.quick(fit, args.start) if args.quick else job.JobSettings.full(fit, args.start)
+        if args.dim == 3:
+            given = [name for name, v in (("--shape", args.shape), ("--mu-r", args.mu_r)) if v is not None]
+            given += ["--fit mu_r"] if "mu_r" in fit else []
+            if given:
+                raise ValueError(f"{', '.join(given)}: the 3-D cell has spheres without rolling resistance; "
+                                 "drop them or use --dim 2")
+        make = job.JobSettings.quick if args.quick else job.JobSettings.full
+        settings = make(fit, args.start, dim=args.dim)
         changes = {"seed": args.seed, "polish": not args.no_polish}
-        if args.config is not None:
+        if args.config is not None and args.dim == 3:
+            changes["tester"] = shear_cell_3d.read_cell(args.config, base=settings.tester)
+        elif args.config is not None:
             changes["tester"] = st.read_tester(args.config, base=settings.tester)
             ignored = st.run_section(args.config)
             if ignored:

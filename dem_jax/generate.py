@@ -274,6 +274,27 @@ def lattice_discs(
     return make_discs(pos, d / 2, density=density, dtype=dtype)
 
 
+def lattice_spheres(key, n: int, lo, width: float, d_min: float, d_max: float, density: float = 2500.0,
+                    pitch: Optional[float] = None, dtype=None):
+    """``n`` spheres with diameters uniform in [d_min, d_max] on a cubic lattice of ``pitch``
+    [m] (default 1.05 d_max), square layers of side ``width`` [m] filled from the corner ``lo``
+    (3,) upwards; no overlaps. The key (jax.random) decides the diameters and a small jitter."""
+    from .particles.spheres import make_spheres
+
+    pitch = 1.05 * d_max if pitch is None else pitch
+    per_row = int(np.floor(width / pitch))
+    if per_row < 1 or pitch < d_max:
+        raise ValueError(f"lattice_spheres: width={width} m holds no lattice site of pitch {pitch} m (>= d_max)")
+    k1, k2 = jax.random.split(key)
+    d = np.asarray(jax.random.uniform(k1, (n,), minval=d_min, maxval=d_max), np.float64)
+    jitter = np.asarray(jax.random.uniform(k2, (n, 3), minval=-0.5, maxval=0.5), np.float64)
+    jitter = jitter * (pitch - d)[:, None] * 0.9
+    i = np.arange(n)
+    site = np.stack([i % per_row, (i // per_row) % per_row, i // per_row**2], axis=1)
+    pos = (site + 0.5) * pitch + np.asarray(lo, np.float64) + jitter
+    return make_spheres(pos, d / 2, density=density, dtype=dtype)
+
+
 def settle(
     particles: Particles,
     walls,

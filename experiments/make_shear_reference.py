@@ -5,6 +5,7 @@ particle sets (keys 1000 ...) other than those the calibration simulates (keys 0
     python experiments/make_shear_reference.py --mu 0.9 --members 24 --out my_reference.csv
     python experiments/make_shear_reference.py --shape 0.7 4 --members 24 --out shaped.csv   # super-ellipses
     python experiments/make_shear_reference.py --config my_tester.toml --out mine.csv       # a tester file
+    python experiments/make_shear_reference.py --dim 3                 # the 3-D cell's file: mu = 0.4, 24 samples
 
 nu_sigma is the standard error of the ensemble mean over the samples.
 """
@@ -20,27 +21,38 @@ import time
 import jax
 import numpy as np
 
-from calibration.reference import SYNTHETIC_REFERENCE, ReferenceData, save_reference
+from calibration.reference import SYNTHETIC_REFERENCE, SYNTHETIC_REFERENCE_3D, ReferenceData, save_reference
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax.ensemble import use_cpu_cores
-from dem_jax.scenarios import shear_tester as st
+from dem_jax.scenarios import shear_cell_3d, shear_tester as st
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--mu", type=float, default=0.7, help="true friction (particle and wall, tied)")
-    ap.add_argument("--members", type=int, default=96)
+    ap.add_argument("--dim", type=int, choices=[2, 3], default=2, help="2: the 2-D tester; 3: the 3-D cell")
+    ap.add_argument("--mu", type=float, default=None, help="true friction (particle and wall, tied; default 0.7, "
+                    "3-D 0.4)")
+    ap.add_argument("--members", type=int, default=None, help="samples (default 96, 3-D 24)")
     ap.add_argument("--first-key", type=int, default=1000)
     ap.add_argument("--batch", type=int, default=24, help="samples per vmapped batch")
     ap.add_argument("--shape", type=float, nargs=2, default=None, metavar=("A", "N"),
                     help="super-ellipse aspect ratio and sharpness of the particles (default: discs)")
     ap.add_argument("--mu-r", type=float, default=None, help="rolling friction (default: none)")
-    ap.add_argument("--config", help="a tester settings file (dem-jax show-config shear-tester)")
-    ap.add_argument("--out", default=str(SYNTHETIC_REFERENCE))
+    ap.add_argument("--config", help="a tester settings file (dem-jax show-config shear-tester [--dim 3])")
+    ap.add_argument("--out", default=None, help=f"default {SYNTHETIC_REFERENCE}, 3-D {SYNTHETIC_REFERENCE_3D}")
     args = ap.parse_args()
+    three = args.dim == 3
+    args.mu = args.mu if args.mu is not None else 0.4 if three else 0.7
+    args.members = args.members or (24 if three else 96)
+    args.out = args.out or str(SYNTHETIC_REFERENCE_3D if three else SYNTHETIC_REFERENCE)
+    if three and (args.shape is not None or args.mu_r is not None):
+        ap.error("--shape and --mu-r are for the 2-D tester (the 3-D cell has spheres without rolling resistance)")
     use_cpu_cores()  # members side by side, one per core
-    tester = st.read_tester(args.config) if args.config else st.ShearTester()
+    if three:
+        tester = shear_cell_3d.read_cell(args.config) if args.config else shear_cell_3d.ShearCell3D()
+    else:
+        tester = st.read_tester(args.config) if args.config else st.ShearTester()
     if args.shape is not None:
         tester = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])
     if args.mu_r is not None:
@@ -63,7 +75,7 @@ def main():
                   f"{datetime.date.today().isoformat()}",
         "true_mu": f"{args.mu}", "true_mu_wall": f"{args.mu} (tied to mu)", "true_eps": f"{tester.eps}",
         "particle_sets": f"jax.random.key({args.first_key}) .. key({args.first_key + args.members - 1})",
-        "tester": "dem_jax.scenarios.shear_tester.ShearTester(" + ", ".join(
+        "tester": f"{type(tester).__module__}.{type(tester).__name__}(" + ", ".join(
             f"{f.name}={getattr(tester, f.name)!r}" for f in dataclasses.fields(tester)
             if getattr(tester, f.name) != f.default) + ")",
         "nu_sigma": f"standard error of the mean over {args.members} samples",
@@ -73,7 +85,7 @@ def main():
     save_reference(args.out, ref)
     print(f"wrote {args.out} in {time.perf_counter() - t0:.0f} s")
     for load, m, s in zip(tester.loads, mean, sem):
-        print(f"  {load:5.0f} N   nu = {m:.4f} +- {s:.4f}")
+        print(f"  {load:5.4g} N   nu = {m:.4f} +- {s:.4f}")
 
 
 if __name__ == "__main__":

@@ -137,6 +137,8 @@ class ShearTester:
                                  f"measures ({why}); check the unit of the loads (N, not kN), or change kn, width "
                                  "or n_particles")
 
+    dim = 2
+
     @property
     def round(self) -> bool:
         return self.aspect == 1.0 and self.sharpness == 2.0
@@ -268,7 +270,8 @@ def tester_text(tester: ShearTester = ShearTester()) -> str:
 
 
 def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=None, kn=None, mu_r=None, dtype=None):
-    """The contact parameters of the tester: one particle material, wall materials (chamber,
+    """The contact parameters of the tester (2-D, or the 3-D cell of
+    :mod:`~dem_jax.scenarios.shear_cell_3d`): one particle material, wall materials (chamber,
     plate); ContactParams, or RollingParams when the tester has rolling friction.
 
     mu: particle-particle friction; mu_wall: particle-plate and particle-chamber friction
@@ -287,7 +290,7 @@ def tester_params(tester: ShearTester, mu=0.5, mu_wall=None, eps=None, eps_wall=
         kn=kn, kt=2.0 / 7.0 * kn,
         mu=jnp.full((1, 1), mu, dtype), eps=jnp.full((1, 1), eps, dtype),
         mu_wall=jnp.full((1, 2), mu_wall, dtype), eps_wall=jnp.full((1, 2), eps_wall, dtype),
-        gravity=jnp.asarray([0.0, -9.81], dtype),
+        gravity=jnp.asarray([0.0] * (tester.dim - 1) + [-9.81], dtype),
     )
     if tester.mu_r is None:
         if mu_r is not None:
@@ -344,8 +347,13 @@ def prepare(tester: ShearTester, key, progress: bool = False) -> tuple[SimState,
     """Pour and compress one sample under loads[0] (chamber at rest). Host-side, not traced.
 
     Returns the compressed state (step reset to 0) and the config for the shear run
-    (rebuild="fixed", vmap-friendly). The particle set is decided by ``key``.
+    (rebuild="fixed", vmap-friendly). The particle set is decided by ``key``. A 3-D cell is
+    prepared by :func:`dem_jax.scenarios.shear_cell_3d.prepare`.
     """
+    if tester.dim == 3:
+        from .shear_cell_3d import prepare as prepare_3d
+
+        return prepare_3d(tester, key, progress)
     walls, bodies, lo, hi = _geometry(tester)
     h = tester.fill_height
     poly = np.array([[0.0, 0.0], [tester.width, 0.0], [tester.width, h], [0.0, h]])
@@ -392,7 +400,7 @@ def start_shear(tester: ShearTester, state: SimState) -> SimState:
     times = jnp.asarray(np.arange(n_loads) * t_stage, b.load_times.dtype)
     load_times = jnp.stack([times, times])
     load_values = jnp.stack([jnp.zeros(n_loads), jnp.asarray(tester.loads)]).astype(b.load_values.dtype)
-    v = jnp.asarray([[tester.shear_speed, 0.0]] * 2, b.vel.dtype)
+    v = jnp.zeros_like(b.vel).at[:, 0].set(tester.shear_speed)
     # The prescribed pose restarts at t = 0 from where preparation left the bodies.
     bodies = b.replace(vel=v, v_ref=v + b.s_dot[:, None] * b.axis, load_times=load_times, load_values=load_values)
     return state.replace(bodies=bodies, step=jnp.zeros_like(state.step))
@@ -402,10 +410,10 @@ def shear_observe(state: SimState, params) -> dict:
     """Per-record observables: ``shear`` [N], the force it takes to keep the chamber and lid
     moving (minus the x-force the particles exert on them); ``normal`` [N], the normal force
     the sample carries (the particles' push on the lid: the applied load less the lid's
-    damping and inertia); ``lid_y`` [m] the lid height; ``plate`` (2,) [N] the force the
-    particles exert on the plate."""
+    damping and inertia); ``lid_y`` [m] the lid height (y in 2-D, z in 3-D); ``plate`` (D,) [N]
+    the force the particles exert on the plate."""
     b = state.bodies
-    return {"shear": -(b.force[0, 0] + b.force[1, 0]), "normal": b.force[1, 1], "lid_y": b.ref[1, 1],
+    return {"shear": -(b.force[0, 0] + b.force[1, 0]), "normal": b.force[1, -1], "lid_y": b.ref[1, -1],
             "plate": state.wall_force[0]}
 
 
