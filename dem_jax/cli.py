@@ -220,6 +220,10 @@ def _plot(args) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"dem-jax plot: error: {args.trajectory}: {e}", file=sys.stderr)
         return 2
+    if tr["shape"] == "sphere":
+        print(f"dem-jax plot: error: {args.trajectory} holds a 3-D run; `dem-jax plot` draws 2-D ones: export it "
+              "(`dem-jax export TRAJECTORY --format vtk` for ParaView, `lammps-dump` for OVITO)", file=sys.stderr)
+        return 2
     n = tr["position"].shape[0] if "position" in tr else 0
     if not -n <= args.frame < n:
         print(f"dem-jax plot: error: --frame {args.frame} is outside the {n} frames of {args.trajectory}", file=sys.stderr)

@@ -4,19 +4,22 @@ Layout written by :class:`TrajectoryWriter`::
 
   h5md/                      version [1, 1]; author/ (name); creator/ (name, version)
   particles/all/
-    box/                     dimension 2, boundary ["periodic" | "none", "none"], edges (2,) [m]
-    position/ velocity/ force/   step (F,) int, time (F,) [s], value (F, N, 2), attribute unit
-    orientation/             step, time, value (F, N) [rad]: each particle's angle
+    box/                     dimension D (2 or 3), boundary ["periodic" | "none", "none", ...],
+                             edges (D,) [m]
+    position/ velocity/ force/   step (F,) int, time (F,) [s], value (F, N, D), attribute unit
+    orientation/             step, time, value (F, N) [rad]: each particle's angle (2-D only)
     radius, mass, species    fixed (N,) datasets (species = material index), with units
-    semi_axes, sharpness     fixed (N, 2) [m] and (N,): the shape (a disc: (r, r) and 2);
-                             attribute shape ("disc" | "superellipse") on particles/all
+    semi_axes, sharpness     fixed (N, 2) [m] and (N,): the shape (a disc: (r, r) and 2; 2-D only);
+                             attribute shape ("disc" | "superellipse" | "sphere") on particles/all
     active                   fixed (N,) bool (padding rows are False)
-  observables/bodies/        force (F, B, 2) [N], torque (F, B) [N m], power (F, B) [W],
-                             ref (F, B, 2) [m], angle (F, B) [rad]; each with step, time;
+  observables/bodies/        force (F, B, D) [N], torque (F, B) [N m], power (F, B) [W],
+                             ref (F, B, D) [m], angle (F, B) [rad]; each with step, time;
                              with cables, tension (F, C) [N]
   observables/walls/         a, b (F, S, 2) [m]: the segments' end points (moving objects)
+  observables/planes/        point (F, S, 3) [m]: a point of each plane (3-D)
   parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
-                             walls/ a0, b0, bulge, body, material (the geometry at t = 0)
+                             walls/ a0, b0, bulge, body, material (the geometry at t = 0), or
+                             planes/ point0, normal, surface, body, material
 
 Time-dependent data are chunked (one frame per chunk) and gzip-compressed. The file is
 written in HDF5's single-writer/multiple-reader mode (SWMR, in the file format of HDF5 1.10: every object
@@ -41,7 +44,7 @@ LIBVER = ("v110", "v110")
 FIELDS = ("position", "velocity", "force", "orientation")  # the per-frame particle series
 UNITS = {"position": "m", "velocity": "m s-1", "force": "N", "radius": "m", "mass": "kg", "time": "s",
          "torque": "N m", "power": "W", "ref": "m", "angle": "rad", "a": "m", "b": "m",
-         "orientation": "rad", "semi_axes": "m", "tension": "N"}
+         "orientation": "rad", "semi_axes": "m", "tension": "N", "point": "m", "point0": "m", "surface": "m s-1"}
 
 
 class TrajectoryWriter:
@@ -50,20 +53,27 @@ class TrajectoryWriter:
 
     Args:
       path: the file (overwritten). particles, config: fix N, dt, the box.
-      walls, bodies: optional, for observables and the geometry.
-      fields: which of "position", "velocity", "force", "orientation" to store per frame.
+      walls, bodies: optional, for observables and the geometry (segments in 2-D, planes in 3-D).
+      fields: which of "position", "velocity", "force", "orientation" to store per frame
+        (default: all that the particles have; spheres have no orientation).
       author: the h5md author name.
     """
 
-    def __init__(self, path, particles, config, walls=None, bodies=None, fields=FIELDS,
+    def __init__(self, path, particles, config, walls=None, bodies=None, fields=None,
                  author: str = "dem-jax user", compression: str = "gzip"):
         import h5py
 
         from . import __version__
+        from .planes import Planes
 
-        bad = set(fields) - set(FIELDS)
+        d = particles.pos.shape[1]
+        spheres = particles.shape == "sphere"
+        known = FIELDS[:3] if spheres else FIELDS
+        fields = known if fields is None else fields
+        bad = set(fields) - set(known)
         if bad:
-            raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)}; choose from {', '.join(FIELDS)}")
+            raise ValueError(f"TrajectoryWriter: unknown fields {sorted(bad)} for {particles.shape}s; choose from "
+                             f"{', '.join(known)}")
         self.fields, self.dt, self.frames = tuple(fields), float(config.dt), 0
         self._comp = compression
         self.file = f = h5py.File(path, "w", libver=LIBVER)
@@ -74,25 +84,34 @@ class TrajectoryWriter:
         creator.attrs["name"], creator.attrs["version"] = "dem-jax", __version__
         g = f.create_group("particles/all")
         box = g.create_group("box")
-        box.attrs["dimension"] = 2
-        box.attrs["boundary"] = np.array(["periodic" if config.periodic_x else "none", "none"], dtype="S8")
+        box.attrs["dimension"] = d
+        box.attrs["boundary"] = np.array(["periodic" if config.periodic_x else "none"] + ["none"] * (d - 1), dtype="S8")
         box.create_dataset("edges", data=np.subtract(config.domain_hi, config.domain_lo))
         box.attrs["origin"] = np.asarray(config.domain_lo, np.float64)
         n = particles.n
         g.attrs["shape"] = particles.shape
-        for name, value in (("radius", particles.radius), ("mass", particles.mass), ("species", particles.material),
-                            ("active", particles.active), ("semi_axes", particles.semi_axes),
-                            ("sharpness", particles.sharpness)):
-            d = g.create_dataset(name, data=np.asarray(value))
+        static = ("radius", "mass", "material", "active") + (() if spheres else ("semi_axes", "sharpness"))
+        for name in static:
+            ds = g.create_dataset("species" if name == "material" else name, data=np.asarray(getattr(particles, name)))
             if name in UNITS:
-                d.attrs["unit"] = UNITS[name]
-        self._series = {name: self._element(g, name, (n,) if name == "orientation" else (n, 2),
+                ds.attrs["unit"] = UNITS[name]
+        self._series = {name: self._element(g, name, (n,) if name == "orientation" else (n, d),
                                             np.asarray(particles.pos).dtype) for name in self.fields}
         par = f.create_group("parameters")
         par.attrs["config"] = json.dumps(dataclasses.asdict(config))
         par.attrs["dem-jax"] = __version__
         self._walls = walls is not None and walls.n > 0
         self._bodies = bodies is not None and bodies.n > 0
+        self._planes = self._walls and isinstance(walls, Planes)
+        if self._planes:
+            self._walls = False
+            pg = par.create_group("planes")
+            for name in ("point0", "normal", "surface", "body", "material"):
+                ds = pg.create_dataset(name, data=np.asarray(getattr(walls, name)))
+                if name in UNITS:
+                    ds.attrs["unit"] = UNITS[name]
+            op = f.create_group("observables/planes")
+            self._series["planes/point"] = self._element(op, "point", (walls.n, 3), np.asarray(walls.point).dtype)
         if self._walls:
             wg = par.create_group("walls")
             for name in ("a0", "b0", "bulge", "body", "material"):
@@ -102,7 +121,8 @@ class TrajectoryWriter:
         if self._bodies:
             ob = f.require_group("observables/bodies")
             dt = np.asarray(bodies.ref).dtype
-            shapes = {"force": (bodies.n, 2), "torque": (bodies.n,), "power": (bodies.n,), "ref": (bodies.n, 2), "angle": (bodies.n,)}
+            shapes = {"force": (bodies.n, d), "torque": (bodies.n,), "power": (bodies.n,), "ref": (bodies.n, d),
+                      "angle": (bodies.n,)}
             if bodies.cables.n:
                 shapes["tension"] = (bodies.cables.n,)
             self._series.update({f"bodies/{k}": self._element(ob, k, s, dt) for k, s in shapes.items()})
@@ -122,6 +142,7 @@ class TrajectoryWriter:
         self.fields = tuple(name for name in FIELDS if name in self._series)
         self.dt = float(json.loads(f["parameters"].attrs["config"])["dt"])
         self._walls, self._bodies = "observables/walls" in f, "observables/bodies" in f
+        self._planes = "observables/planes" in f
         steps = next(iter(self._series.values()))["step"][()]
         self.frames = int(np.searchsorted(steps, upto_step, side="right"))
         for g in self._series.values():
@@ -151,8 +172,11 @@ class TrajectoryWriter:
     def append(self, state) -> None:
         """Write one frame from a SimState and flush it to disk."""
         step = int(state.step)
-        values = {"position": state.particles.pos, "velocity": state.particles.vel, "force": state.force,
-                  "orientation": state.particles.angle}
+        values = {"position": state.particles.pos, "velocity": state.particles.vel, "force": state.force}
+        if "orientation" in self.fields:
+            values["orientation"] = state.particles.angle
+        if self._planes:
+            values["planes/point"] = state.walls.point
         if self._walls:
             values.update({"walls/a": state.walls.a, "walls/b": state.walls.b})
         if self._bodies:
@@ -187,7 +211,7 @@ def _series(f) -> dict:
     """{name: H5MD element group} of every time series in an open trajectory file."""
     g = f["particles/all"]
     series = {name: g[name] for name in FIELDS if name in g}
-    for group in ("bodies", "walls"):
+    for group in ("bodies", "walls", "planes"):
         if f"observables/{group}" in f:
             series.update({f"{group}/{name}": e for name, e in f[f"observables/{group}"].items()})
     return series
@@ -201,8 +225,9 @@ def _completed_frames(elements) -> int:
 def read_trajectory(path) -> dict:
     """Read a trajectory written by :class:`TrajectoryWriter` into numpy arrays:
     {"step", "time", "position", ..., "orientation", "radius", "mass", "species", "active",
-    "semi_axes", "sharpness", "shape", "box_edges", "config", "bodies/force", ..., "walls/a", ...}
-    (the series the file holds)."""
+    "semi_axes", "sharpness", "shape", "box_edges", "config", "bodies/force", ..., "walls/a", ...,
+    "planes/point", "planes/normal", ...} (the series the file holds; spheres have no orientation,
+    semi_axes or sharpness)."""
     import h5py
 
     out = {}
@@ -216,7 +241,9 @@ def read_trajectory(path) -> dict:
         g = f["particles/all"]
         for name in ("radius", "mass", "species", "active"):
             out[name] = g[name][()]
-        if "semi_axes" in g:  # files written before shapes were stored hold discs
+        if g.attrs.get("shape") == "sphere":
+            out["shape"] = "sphere"
+        elif "semi_axes" in g:  # files written before shapes were stored hold discs
             out["semi_axes"], out["sharpness"] = g["semi_axes"][()], g["sharpness"][()]
             out["shape"] = str(g.attrs["shape"])
         else:
@@ -228,9 +255,10 @@ def read_trajectory(path) -> dict:
         for name, e in series.items():
             out[name] = e["value"][:frames]
             out["step"], out["time"] = e["step"][:frames], e["time"][:frames]
-        if "parameters/walls" in f:
-            for name, d in f["parameters/walls"].items():
-                out[f"walls/{name}"] = d[()]
+        for group in ("walls", "planes"):
+            if f"parameters/{group}" in f:
+                for name, d in f[f"parameters/{group}"].items():
+                    out[f"{group}/{name}"] = d[()]
         out["config"] = json.loads(f["parameters"].attrs["config"])
     return out
 

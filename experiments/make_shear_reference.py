@@ -25,7 +25,8 @@ from calibration.reference import SYNTHETIC_REFERENCE, SYNTHETIC_REFERENCE_3D, R
 from calibration.shear import ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax.ensemble import use_cpu_cores
-from dem_jax.scenarios import shear_cell_3d, shear_tester as st
+from dem_jax.scenarios import shear_cell_3d
+from dem_jax.scenarios import shear_tester as st
 
 
 def main():

@@ -87,3 +87,58 @@ def test_export_refuses_what_it_cannot_write(trajectory, tmp_path, capsys):
     junk.write_bytes(b"not hdf5")
     assert cli.main(["export", str(junk), "--format", "lammps-dump"]) == 2
     assert "junk.h5" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def trajectory_3d(tmp_path_factory):
+    """Spheres falling in a box under a force-controlled lid (a moving plane), 4 frames."""
+    path = tmp_path_factory.mktemp("export3d") / "run.h5"
+    rng = np.random.default_rng(1)
+    pos = np.stack([rng.uniform(0.003, 0.017, 8), rng.uniform(0.003, 0.017, 8), np.linspace(0.003, 0.02, 8)], axis=1)
+    parts = dj.make_spheres(pos, 1e-3, material=[0, 1] * 4, active=[True] * 7 + [False])
+    lid = dj.make_planes([[0, 0, 0.024]], [[0, 0, -1]], body=0)
+    planes = dj.join_planes(dj.box_planes((0.0, 0.0, 0.0), (0.02, 0.02, 0.03), open_top=True), lid)
+    bodies = dj.make_bodies([[0.01, 0.01, 0.024]], axis=[[0, 0, -1.0]], mass=[1e-3], load_values=[[1e-3]], servo_c=[0.05])
+    params = dj.make_params(kn=1e3, mu=0.3, eps=0.5, n_materials=2, gravity=(0, 0, -9.81))
+    cfg = dj.make_config(parts, 1e-5, (-1e-3,) * 3, (0.021, 0.021, 0.031), walls=planes)
+    with TrajectoryWriter(path, parts, cfg, walls=planes, bodies=bodies) as w:
+        res = dj.run(parts, params, cfg, 1200, walls=planes, bodies=bodies, callback=w.append, chunk_steps=400)
+    return path, read_trajectory(path), res.state
+
+
+def test_3d_trajectory_reads_back_and_exports(trajectory_3d, tmp_path, capsys):
+    import MDAnalysis as mda
+
+    path, tr, final = trajectory_3d
+    assert tr["shape"] == "sphere" and tr["position"].shape == (4, 8, 3) and "orientation" not in tr
+    np.testing.assert_array_equal(tr["position"][-1], np.asarray(final.particles.pos))
+    np.testing.assert_array_equal(tr["planes/point"][-1], np.asarray(final.walls.point))
+    np.testing.assert_array_equal(tr["bodies/force"][-1], np.asarray(final.bodies.force))
+    lid_drop = tr["planes/point"][0, -1, 2] - tr["planes/point"][-1, -1, 2]
+    assert lid_drop > 0  # the lid moved down
+    pvd = tmp_path / "run.pvd"
+    assert cli.main(["export", str(path), "--format", "vtk", "--out", str(pvd)]) == 0
+    entries = [(d.get("part"), d.get("file")) for d in ET.parse(pvd).getroot().find("Collection")]
+    assert len(entries) == 8
+    act = np.asarray(tr["active"], bool)
+    lo, hi = np.asarray(tr["config"]["domain_lo"]), np.asarray(tr["config"]["domain_hi"])
+    for k in range(4):
+        m = meshio.read(tmp_path / entries[2 * k][1])
+        np.testing.assert_array_equal(m.points, tr["position"][k][act])
+        np.testing.assert_array_equal(m.point_data["velocity"], tr["velocity"][k][act])
+        pl = meshio.read(tmp_path / entries[2 * k + 1][1])
+        which = pl.cell_data["plane"][0]
+        assert sorted(which.tolist()) == list(range(6)) and [c.type for c in pl.cells] == ["polygon"]
+        for cell, s in zip(pl.cells[0].data, which):  # each polygon lies in its plane, within the box
+            corners = pl.points[cell]
+            np.testing.assert_allclose((corners - tr["planes/point"][k][s]) @ tr["planes/normal"][s], 0.0, atol=1e-12)
+            assert np.all(corners >= lo - 1e-12) and np.all(corners <= hi + 1e-12)
+            assert len(corners) == 4
+    dump = tmp_path / "run.lammpstrj"
+    assert cli.main(["export", str(path), "--format", "lammps-dump", "--out", str(dump)]) == 0
+    u = mda.Universe(str(dump), format="LAMMPSDUMP", lammps_coordinate_convention="unscaled", dt=tr["time"][1] / tr["step"][1])
+    assert len(u.trajectory) == 4 and len(u.atoms) == 7
+    for k, ts in enumerate(u.trajectory):
+        np.testing.assert_allclose(ts.positions, tr["position"][k][act] - lo, rtol=1e-6, atol=1e-9)
+    assert cli.main(["plot", str(path)]) == 2
+    assert "export it" in capsys.readouterr().err

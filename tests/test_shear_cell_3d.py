@@ -1,0 +1,72 @@
+"""The 3-D wall-friction shear cell: force balances of a sheared sample, the Coulomb bound at
+the plate, nu rising with mu, and the door checks."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from dem_jax.scenarios import shear_tester as st
+from dem_jax.scenarios.shear_cell_3d import ShearCell3D, read_cell
+
+TINY = ShearCell3D(n_particles=80, width=6e-3, loads=(1.0,), stage_shear=0.3e-3, preshear=0.3e-3, prep_time=0.015)
+
+
+@pytest.fixture(scope="module")
+def sheared():
+    """The tiny cell prepared once and sheared at mu = 0.3 (float64)."""
+    state, config = st.prepare(TINY, jax.random.key(0))
+    params = st.tester_params(TINY, mu=0.3)
+    final, rec = jax.jit(lambda s, p: st.shear_run(TINY, s, p, config))(state, params)
+    return state, config, final, {k: np.asarray(v) for k, v in rec.items()}
+
+
+def test_sheared_sample_balances_its_forces(sheared):
+    """Over the settled window the plate holds the sample against the chamber: its x-force
+    equals the shear force (the sample's momentum does not grow), the lid carries the load,
+    and at every record the plate's friction is within Coulomb's bound mu_wall * its normal."""
+    state, config, final, rec = sheared
+    assert int(final.diag.flags) == 0
+    w = np.asarray(st.stage_weights(TINY))[0]
+    mean = lambda x: float(np.sum(w * x))  # noqa: E731
+    shear, plate_x, plate_z = mean(rec["shear"]), mean(rec["plate"][:, 0]), mean(rec["plate"][:, 2])
+    assert shear > 0.05 * TINY.loads[0]  # the sample is sheared
+    assert plate_x == pytest.approx(shear, rel=0.03)
+    assert mean(rec["normal"]) == pytest.approx(TINY.loads[0], rel=0.03)
+    assert np.all(np.abs(rec["plate"][:, 0]) <= 0.3 * np.abs(rec["plate"][:, 2]) + 1e-12)
+    assert -plate_z > 0.5 * TINY.loads[0]  # the plate carries most of the load (the chamber walls the rest)
+    # the chamber moved by the shear travel from where the pre-shear left it
+    travel = TINY.shear_speed * TINY.dt * TINY.n_steps
+    assert float(final.walls.point[1, 0] - state.walls.point[1, 0]) == pytest.approx(travel, rel=1e-9)
+
+
+def test_cell_settings_and_door_checks(tmp_path):
+    with pytest.raises(ValueError, match="load 400 N is outside"):
+        dataclasses.replace(TINY, loads=(400.0,))
+    with pytest.raises(ValueError, match="no rolling resistance"):
+        dataclasses.replace(TINY, mu_r=0.1)
+    with pytest.raises(ValueError, match="invalid width"):
+        dataclasses.replace(TINY, width=1e-3)
+    from dem_jax.scenarios.shear_cell_3d import cell_text
+
+    path = tmp_path / "cell.toml"
+    path.write_text(cell_text(TINY))
+    assert read_cell(path) == dataclasses.replace(TINY, loads=ShearCell3D().loads)  # loads are the reference's
+
+
+@pytest.mark.slow
+def test_nu_rises_with_mu():
+    """One prepared sample sheared at mu = 0.1, 0.3, 0.6: nu per load state rises with mu and
+    stays below it (the plate's Coulomb bound)."""
+    cell = ShearCell3D(n_particles=150, width=7e-3, loads=(2.0, 1.0), stage_shear=0.3e-3, preshear=0.5e-3)
+    state, config = st.prepare(cell, jax.random.key(1))
+    run = jax.jit(lambda s, p: st.shear_run(cell, s, p, config))
+    nus = []
+    for mu in (0.1, 0.3, 0.6):
+        final, rec = run(state, st.tester_params(cell, mu=mu))
+        assert int(final.diag.flags) == 0
+        nus.append(np.asarray(st.effective_friction(cell, rec["shear"], rec["normal"])))
+    nus = np.array(nus)
+    assert np.all(np.diff(nus, axis=0) > 0.02), nus
+    assert np.all(nus < np.array([[0.1], [0.3], [0.6]]) * 1.1), nus
