@@ -31,7 +31,7 @@ from dem_jax.scenarios import shear_tester as st
 from dem_jax.scenarios.shear_cell_3d import ShearCell3D
 
 from . import fit as fitting
-from .reference import SEED_REFERENCE, ReferenceData, load_reference
+from .reference import SEED_REFERENCE, SYNTHETIC_REFERENCE_3D, ReferenceData, load_reference
 from .shear import ShearModel
 from .transforms import ParameterSpace
 
@@ -74,8 +74,10 @@ class JobSettings:
 
 
 def _default_start(name, tester):
-    """The two default starts of a fitted parameter (kn: half and twice the tester's)."""
-    return {"mu": (0.4, 1.0), "mu_wall": (0.4, 1.0), "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8),
+    """The two default starts of a fitted parameter (kn: half and twice the tester's; the 3-D
+    cell's friction from 0.2 and 0.8, either side of its shipped reference's 0.4)."""
+    friction = (0.2, 0.8) if tester.dim == 3 else (0.4, 1.0)
+    return {"mu": friction, "mu_wall": friction, "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8),
             "kn": (0.5 * tester.kn, 2.0 * tester.kn), "mu_r": (0.05, 0.3)}[name]
 
 
@@ -87,7 +89,7 @@ def run_job(out, reference=None, settings: JobSettings = JobSettings(), progress
     """Run the calibration and write its files into ``out``; returns the result dict."""
     t0 = time.perf_counter()
     out = Path(out)
-    ref = load_reference(reference or SEED_REFERENCE)
+    ref = load_reference(reference or (SYNTHETIC_REFERENCE_3D if settings.tester.dim == 3 else SEED_REFERENCE))
     space = ParameterSpace.of(settings.fit)
     if "mu" not in space.names:
         raise ValueError(f"fit={list(settings.fit)}: the particle friction mu must be among the fitted parameters "

@@ -57,7 +57,8 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     cal = sub.add_parser("calibrate", help="fit contact parameters to reference data")
     cal.add_argument("scenario", choices=["shear-tester"], help="the calibration experiment")
-    cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: the seed's table)")
+    cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: the seed's table; with --dim 3 "
+                     "the synthetic 3-D reference calibration/data/shear_synthetic_3d.csv, made at mu = 0.4)")
     cal.add_argument("--out", default="results/calibrate-shear-tester", help="output folder (default: %(default)s)")
     cal.add_argument("--quick", action="store_true", help="reduced smoke version (< 3 min; not a calibration)")
     cal.add_argument("--fit", default="mu", help="comma-separated parameters to fit: mu, mu_wall, eps, eps_wall, kn, mu_r "

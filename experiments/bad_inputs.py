@@ -9,6 +9,9 @@ import subprocess
 import tempfile
 import time
 
+from calibration.reference import SEED_REFERENCE
+
+SEED = str(SEED_REFERENCE)
 os.chdir(tempfile.mkdtemp(prefix="dem-jax-bad-inputs-"))
 
 
@@ -44,6 +47,8 @@ cases = [
  ("tester file: a misspelt key", ["calibrate","shear-tester","--quick","--config","typo.toml","--out","o"]),
  ("tester file: aspect ratio 0.05", ["calibrate","shear-tester","--quick","--config","range.toml","--out","o"]),
  ("--shape 0.5", ["calibrate","shear-tester","--quick","--shape","0.5","--out","o"]),
+ ("--dim 3 with the seed's 400 N reference", ["calibrate","shear-tester","--dim","3","--quick","--reference",SEED,"--out","o"]),
+ ("--dim 3 --mu-r 0.1", ["calibrate","shear-tester","--dim","3","--mu-r","0.1","--out","o"]),
  ("export of a non-HDF5 file", ["export","junk.h5","--format","vtk"]),
  ("export to a .vtu name", ["export","junk.h5","--format","vtk","--out","x.vtu"]),
  ("plot of a non-HDF5 file", ["plot","junk.h5"]),
