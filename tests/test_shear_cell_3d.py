@@ -8,35 +8,48 @@ import numpy as np
 import pytest
 
 from dem_jax.scenarios import shear_tester as st
+from dem_jax.simulate import rollout
 from dem_jax.scenarios.shear_cell_3d import ShearCell3D, read_cell
 
-TINY = ShearCell3D(n_particles=80, width=6e-3, loads=(1.0,), stage_shear=0.3e-3, preshear=0.3e-3, prep_time=0.015)
+TINY = ShearCell3D(n_particles=80, width=6e-3, loads=(1.0,), stage_shear=0.3e-3, preshear=0.3e-3, prep_time=0.03)
 
 
 @pytest.fixture(scope="module")
 def sheared():
-    """The tiny cell prepared once and sheared at mu = 0.3 (float64)."""
+    """The tiny cell prepared once and sheared at mu = 0.3 (float64), recording every plane's
+    load besides the tester's observables."""
     state, config = st.prepare(TINY, jax.random.key(0))
     params = st.tester_params(TINY, mu=0.3)
-    final, rec = jax.jit(lambda s, p: st.shear_run(TINY, s, p, config))(state, params)
+
+    def observe(s, p):
+        return {**st.shear_observe(s, p), "planes": s.wall_force}
+
+    final, rec = jax.jit(lambda s, p: rollout(s, p, config, TINY.n_steps, observe=observe,
+                                              record_every=TINY.record_every))(state, params)
     return state, config, final, {k: np.asarray(v) for k, v in rec.items()}
 
 
 def test_sheared_sample_balances_its_forces(sheared):
-    """Over the settled window the plate holds the sample against the chamber: its x-force
-    equals the shear force (the sample's momentum does not grow), the lid carries the load,
-    and at every record the plate's friction is within Coulomb's bound mu_wall * its normal."""
+    """Over the settled window the planes hold the sample: the forces it exerts on them sum to
+    its weight (x, y: zero; z: -W), so the plate's x-force is the shear force; at every record
+    the plate's friction is within Coulomb's bound mu_wall * its normal force; the chamber
+    travels the shear distance."""
     state, config, final, rec = sheared
     assert int(final.diag.flags) == 0
     w = np.asarray(st.stage_weights(TINY))[0]
-    mean = lambda x: float(np.sum(w * x))  # noqa: E731
-    shear, plate_x, plate_z = mean(rec["shear"]), mean(rec["plate"][:, 0]), mean(rec["plate"][:, 2])
+
+    def mean(x):
+        return np.tensordot(w, x, axes=(0, 0))
+
+    weight = float(np.sum(state.particles.mass)) * 9.81
+    total = mean(rec["planes"].sum(axis=1))  # (3,) [N]
+    np.testing.assert_allclose(total, [0.0, 0.0, -weight], atol=0.01 * TINY.loads[0])
+    shear, plate = float(mean(rec["shear"])), mean(rec["plate"])
     assert shear > 0.05 * TINY.loads[0]  # the sample is sheared
-    assert plate_x == pytest.approx(shear, rel=0.03)
-    assert mean(rec["normal"]) == pytest.approx(TINY.loads[0], rel=0.03)
+    assert plate[0] == pytest.approx(shear, rel=0.03)
     assert np.all(np.abs(rec["plate"][:, 0]) <= 0.3 * np.abs(rec["plate"][:, 2]) + 1e-12)
-    assert -plate_z > 0.5 * TINY.loads[0]  # the plate carries most of the load (the chamber walls the rest)
-    # the chamber moved by the shear travel from where the pre-shear left it
+    assert -plate[2] > 0.5 * TINY.loads[0]  # the plate carries most of the load (the chamber walls the rest)
+    np.testing.assert_allclose(rec["planes"][:, 5, 2], rec["normal"], rtol=1e-12)  # the lid body is its plane
     travel = TINY.shear_speed * TINY.dt * TINY.n_steps
     assert float(final.walls.point[1, 0] - state.walls.point[1, 0]) == pytest.approx(travel, rel=1e-9)
 
