@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from dem_jax.scenarios import shear_tester as st
-from dem_jax.simulate import rollout
 from dem_jax.scenarios.shear_cell_3d import ShearCell3D, read_cell
+from dem_jax.simulate import rollout
 
 TINY = ShearCell3D(n_particles=80, width=6e-3, loads=(1.0,), stage_shear=0.3e-3, preshear=0.3e-3, prep_time=0.03)
 
