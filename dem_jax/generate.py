@@ -244,6 +244,18 @@ def fill_polygon(
     return make_discs(placed, d / 2, density=dens, material=mat, dtype=dtype)
 
 
+def _lattice_draws(key, n, width, d_min, d_max, pitch, dim):
+    """(sites per row, diameters (n,) uniform in [d_min, d_max], jitters (n, dim) [m] that keep
+    each particle inside its lattice cell of side ``pitch``)."""
+    per_row = int(np.floor(width / pitch))
+    if per_row < 1:
+        raise ValueError(f"width={width} m holds no lattice site of pitch {pitch} m")
+    k1, k2 = jax.random.split(key)
+    d = np.asarray(jax.random.uniform(k1, (n,), minval=d_min, maxval=d_max), np.float64)
+    jitter = np.asarray(jax.random.uniform(k2, (n, dim), minval=-0.5, maxval=0.5), np.float64)
+    return per_row, d, jitter * (pitch - d)[:, None] * 0.9
+
+
 def lattice_discs(
     key,
     n: int,
@@ -261,13 +273,7 @@ def lattice_discs(
     The key (jax.random) decides the diameters and a small jitter.
     """
     pitch = (1 + gap) * d_max
-    per_row = int(np.floor(width / pitch))
-    if per_row < 1:
-        raise ValueError(f"width={width} m holds no lattice site of pitch {pitch} m")
-    k1, k2 = jax.random.split(key)
-    d = np.asarray(jax.random.uniform(k1, (n,), minval=d_min, maxval=d_max), np.float64)
-    jitter = np.asarray(jax.random.uniform(k2, (n, 2), minval=-0.5, maxval=0.5), np.float64)
-    jitter = jitter * (pitch - d)[:, None] * 0.9
+    per_row, d, jitter = _lattice_draws(key, n, width, d_min, d_max, pitch, 2)
     i = np.arange(n)
     pos = np.stack([(i % per_row + 0.5) * pitch, (i // per_row + 0.5) * pitch], axis=1)
     pos = pos + np.asarray(lo, np.float64) + jitter
@@ -282,13 +288,9 @@ def lattice_spheres(key, n: int, lo, width: float, d_min: float, d_max: float, d
     from .particles.spheres import make_spheres
 
     pitch = 1.05 * d_max if pitch is None else pitch
-    per_row = int(np.floor(width / pitch))
-    if per_row < 1 or pitch < d_max:
-        raise ValueError(f"lattice_spheres: width={width} m holds no lattice site of pitch {pitch} m (>= d_max)")
-    k1, k2 = jax.random.split(key)
-    d = np.asarray(jax.random.uniform(k1, (n,), minval=d_min, maxval=d_max), np.float64)
-    jitter = np.asarray(jax.random.uniform(k2, (n, 3), minval=-0.5, maxval=0.5), np.float64)
-    jitter = jitter * (pitch - d)[:, None] * 0.9
+    if pitch < d_max:
+        raise ValueError(f"lattice_spheres: pitch={pitch} m is below d_max={d_max} m: the spheres would overlap")
+    per_row, d, jitter = _lattice_draws(key, n, width, d_min, d_max, pitch, 3)
     i = np.arange(n)
     site = np.stack([i % per_row, (i // per_row) % per_row, i // per_row**2], axis=1)
     pos = (site + 0.5) * pitch + np.asarray(lo, np.float64) + jitter

@@ -40,6 +40,7 @@ from ..planes import join_planes, make_planes
 from ..simulate import run
 from ..state import SimConfig, SimState, make_config
 from .files import Key, read_settings, settings_text
+from .shear_tester import SHEAR_TESTER_FILE, start_shear, tester_params
 
 PLATE, CHAMBER = 1, 0  # wall materials, as in 2-D
 
@@ -166,18 +167,10 @@ SHEAR_CELL_3D_FILE = (
     Key("particles", "d_min", "d_min", "length", "mm", "smallest diameter"),
     Key("particles", "d_max", "d_max", "length", "mm", "largest diameter (uniform in between)"),
     Key("particles", "density", "density", "density", "kg/m^3", "solid density"),
-    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (kt = 2/7 kn)"),
-    Key("contact", "eps", "eps", "number", "", "restitution (fixed unless fitted)"),
-    Key("protocol", "shear_speed", "shear_speed", "speed", "mm/s", "chamber speed"),
-    Key("protocol", "stage_shear", "stage_shear", "length", "mm", "chamber travel per load state"),
-    Key("protocol", "settle_fraction", "settle_fraction", "number", "", "last part of each state averaged for nu"),
-    Key("protocol", "prep_time", "prep_time", "time", "ms", "compression time under the first load"),
+) + tuple(k for k in SHEAR_TESTER_FILE if k.section in ("contact", "protocol", "numerics")
+          and k.field not in ("mu_r", "prep_mu")) + (
     Key("protocol", "preshear", "preshear", "length", "mm", "chamber travel under the first load before measuring"),
     Key("protocol", "prep_mu", "prep_mu", "number", "", "friction while the sample is compressed and pre-sheared"),
-    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact duration"),
-    Key("numerics", "rebuild_every", "rebuild_every", "count", "", "steps between neighbour rebuilds"),
-    Key("numerics", "record_every", "record_every", "count", "", "steps between force records"),
-    Key("numerics", "skin", "skin", "number", "", "neighbour skin as a fraction of d_min"),
 )
 """The ``--config`` file of the 3-D cell (``dem-jax calibrate shear-tester --dim 3``); the loads
 are not in it: they are the reference's."""
@@ -233,8 +226,6 @@ def prepare(cell: ShearCell3D, key, progress: bool = False) -> tuple[SimState, S
     Returns the compressed state (step reset to 0, chamber and lid set moving) and the config
     of the shear run (rebuild="fixed"). The particle set is decided by ``key``.
     """
-    from .shear_tester import start_shear, tester_params
-
     planes, bodies, lo, hi = _geometry(cell)
     spheres = lattice_spheres(key, cell.n_particles, (0.0, 0.0, 0.0), cell.width, cell.d_min, cell.d_max,
                               density=cell.density, pitch=cell.pitch)
