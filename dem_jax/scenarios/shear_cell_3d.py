@@ -40,16 +40,13 @@ from ..planes import join_planes, make_planes
 from ..simulate import run
 from ..state import SimConfig, SimState, make_config
 from .files import Key, read_settings, settings_text
-from .shear_tester import SHEAR_TESTER_FILE, start_shear, tester_params
+from .shear_tester import LOAD_OVER_WEIGHT, MAX_LOAD_OVERLAP, SHEAR_TESTER_FILE, LoadStages, start_shear, tester_params
 
 PLATE, CHAMBER = 1, 0  # wall materials, as in 2-D
 
-LOAD_OVER_WEIGHT = 10.0  # the smallest load, in sample weights
-MAX_LOAD_OVERLAP = 0.1  # the largest mean contact overlap under a load, as a fraction of d_min
-
 
 @dataclasses.dataclass(frozen=True)
-class ShearCell3D:
+class ShearCell3D(LoadStages):
     """The 3-D tester's geometry and protocol (static: changing it recompiles).
 
     width [m] side of the square chamber; d_min, d_max [m] sphere diameters (uniform);
@@ -101,16 +98,7 @@ class ShearCell3D:
             raise ValueError(f"ShearCell3D: invalid {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
         if self.mu_r is not None:
             raise ValueError("ShearCell3D: mu_r must be None: the 3-D engine has no rolling resistance yet")
-        if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
-            raise ValueError("ShearCell3D: record_every must divide rebuild_every or be a multiple of it")
-        lo, hi = self.load_range
-        for load in self.loads:
-            if load < lo or load > hi:
-                why = (f"below {LOAD_OVER_WEIGHT:g} sample weights, gravity and not the load would set nu" if load < lo
-                       else f"its mean contact overlap would exceed {MAX_LOAD_OVERLAP:g} d_min, beyond the linear law")
-                raise ValueError(f"ShearCell3D: load {load:g} N is outside the {lo:.3g} - {hi:.3g} N this cell "
-                                 f"measures ({why}); check the unit of the loads (N), or change kn, width or "
-                                 "n_particles")
+        self._check_loads("cell")
 
     round = True  # spheres
 
@@ -148,17 +136,6 @@ class ShearCell3D:
     def dt(self) -> float:
         m_min = self.density * np.pi / 6 * self.d_min**3
         return float(collision_time(self.kn, m_min / 2, self.eps)) / self.steps_per_collision
-
-    @property
-    def steps_per_stage(self) -> int:
-        """Steps per load state, rounded up to whole rebuild blocks and records."""
-        unit = math.lcm(self.rebuild_every, self.record_every)
-        return unit * max(1, math.ceil(self.stage_shear / self.shear_speed / self.dt / unit))
-
-    @property
-    def n_steps(self) -> int:
-        return self.steps_per_stage * len(self.loads)
-
 
 SHEAR_CELL_3D_FILE = (
     Key("chamber", "width", "width", "length", "mm", "side of the square chamber"),

@@ -65,8 +65,35 @@ LOAD_OVER_WEIGHT = 10.0  # the smallest load, in sample weights
 MAX_LOAD_OVERLAP = 0.1  # the largest mean contact overlap under a load, as a fraction of d_min
 
 
+class LoadStages:
+    """The load-state protocol of the 2-D tester and the 3-D cell: the stage lengths in steps
+    and the check of the loads against the range the geometry measures (``load_range``)."""
+
+    @property
+    def steps_per_stage(self) -> int:
+        """Steps per load state, rounded up to whole rebuild blocks and records."""
+        unit = math.lcm(self.rebuild_every, self.record_every)
+        return unit * max(1, math.ceil(self.stage_shear / self.shear_speed / self.dt / unit))
+
+    @property
+    def n_steps(self) -> int:
+        return self.steps_per_stage * len(self.loads)
+
+    def _check_loads(self, what: str) -> None:
+        if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
+            raise ValueError(f"{type(self).__name__}: record_every must divide rebuild_every or be a multiple of it")
+        lo, hi = self.load_range
+        for load in self.loads:
+            if load < lo or load > hi:
+                why = (f"below {LOAD_OVER_WEIGHT:g} sample weights, gravity and not the load would set nu" if load < lo
+                       else f"its mean contact overlap would exceed {MAX_LOAD_OVERLAP:g} d_min, beyond the linear law")
+                raise ValueError(f"{type(self).__name__}: load {load:g} N is outside the {lo:.3g} - {hi:.3g} N this "
+                                 f"{what} measures ({why}); check the unit of the loads (N, not kN), or change kn, "
+                                 "width or n_particles")
+
+
 @dataclasses.dataclass(frozen=True)
-class ShearTester:
+class ShearTester(LoadStages):
     """The tester's geometry and protocol (static: changing it recompiles).
 
     width [m] chamber width; d_min, d_max [m] disc diameters (uniform); n_particles;
@@ -125,17 +152,8 @@ class ShearTester:
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"ShearTester: invalid {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
-        if self.rebuild_every % self.record_every and self.record_every % self.rebuild_every:
-            raise ValueError("ShearTester: record_every must divide rebuild_every or be a multiple of it")
         superellipse.check_ranges(self.d_min / 2, self.aspect, self.sharpness)
-        lo, hi = self.load_range
-        for load in self.loads:
-            if load < lo or load > hi:
-                why = (f"below {LOAD_OVER_WEIGHT:g} sample weights, gravity and not the load would set nu" if load < lo
-                       else f"its mean contact overlap would exceed {MAX_LOAD_OVERLAP:g} d_min, beyond the linear law")
-                raise ValueError(f"ShearTester: load {load:g} N is outside the {lo:.3g} - {hi:.3g} N this tester "
-                                 f"measures ({why}); check the unit of the loads (N, not kN), or change kn, width "
-                                 "or n_particles")
+        self._check_loads("tester")
 
     dim = 2
 
@@ -178,17 +196,6 @@ class ShearTester:
         area = np.pi * r**2 if self.round else float(superellipse.area_and_polar_moment(r, self.aspect * r, self.sharpness)[0])
         m_min = self.density * area * self.depth
         return float(collision_time(self.kn, m_min / 2, self.eps)) / self.steps_per_collision
-
-    @property
-    def steps_per_stage(self) -> int:
-        """Steps per load state, rounded up to whole rebuild blocks and records."""
-        unit = math.lcm(self.rebuild_every, self.record_every)
-        return unit * max(1, math.ceil(self.stage_shear / self.shear_speed / self.dt / unit))
-
-    @property
-    def n_steps(self) -> int:
-        return self.steps_per_stage * len(self.loads)
-
 
 SHEAR_TESTER_FILE = (
     Key("chamber", "width", "width", "length", "mm", "chamber width"),
