@@ -64,6 +64,13 @@ def plot_convergence(histories: list, names):
     return fig
 
 
+def running_mean(x, k: int):
+    """The mean of each value of x (1-D) and its k - 1 neighbours; near the ends, of the
+    neighbours there are (no padding with zeros)."""
+    window = np.ones(k)
+    return np.convolve(x, window, mode="same") / np.convolve(np.ones(len(x)), window, mode="same")
+
+
 def plot_shear_trace(displacement, shear, normal, stage_edges=None, load=None, title: str = ""):
     """Seed Figure 25: shear force and normal force [N] against chamber displacement [mm]
     (raw, thin, and smoothed); ``load``: the applied normal force, dashed."""
@@ -71,9 +78,8 @@ def plot_shear_trace(displacement, shear, normal, stage_edges=None, load=None, t
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(displacement, shear, lw=0.4, color="tab:red", alpha=0.4)
     k = max(1, len(shear) // 200)
-    smooth = np.convolve(shear, np.ones(k) / k, mode="same")
-    ax.plot(displacement, smooth, color="tab:red", label="shear force")
-    ax.plot(displacement, np.convolve(normal, np.ones(k) / k, mode="same"), color="tab:blue", label="normal force")
+    ax.plot(displacement, running_mean(shear, k), color="tab:red", label="shear force")
+    ax.plot(displacement, running_mean(normal, k), color="tab:blue", label="normal force")
     if load is not None:
         ax.plot(displacement, load, "--", color="tab:blue", lw=0.8, label="applied load")
     for e in stage_edges if stage_edges is not None else ():

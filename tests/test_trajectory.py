@@ -172,3 +172,14 @@ def test_animation_has_every_frame_and_falls_back_to_gif_without_ffmpeg(tmp_path
     assert not list(tmp_path.glob(".*part*"))  # no temporary file left behind
     with pytest.raises(ValueError, match=".mp4 or .gif"):
         plot.animate(read_trajectory(path), tmp_path / "run.avi")
+
+
+def test_running_mean_of_the_traces_keeps_its_ends():
+    """The smoothing of the force traces averages what is there at the ends (a constant stays
+    constant; a line stays a line inside), not zeros beyond them."""
+    from dem_jax.plot import running_mean
+
+    np.testing.assert_allclose(running_mean(np.full(50, 4.0), 7), 4.0, rtol=1e-12)
+    line = np.arange(50.0)
+    np.testing.assert_allclose(running_mean(line, 7)[3:-3], line[3:-3], rtol=1e-12)
+    assert running_mean(line, 7)[0] == pytest.approx(np.mean(line[:4]))
