@@ -269,7 +269,8 @@ def _figures(out, ref, records, space, model, u_best, ev, trace, tester):
     start_ev = [np.asarray(r.nu[0]) for r in records]
     curves = {f"start {i} ({_fmt(r.start)})": (start_ev[i], None) for i, r in enumerate(records)}
     curves[f"fitted ({_fmt(space.to_physical(u_best))})"] = (ev.mean, ev.sem)
-    plot.save(plot.plot_fit(np.asarray(ref.loads), ref.nu, ref.sigma, curves, title="shear tester calibration"),
+    plot.save(plot.plot_fit(np.asarray(ref.loads), ref.nu, ref.sigma, curves,
+                            title="shear tester calibration" + (" (3-D cell)" if tester.dim == 3 else "")),
               out / "fit.png")
     hist = [{"loss": r.loss, "params": [[float(v) for v in space.to_physical(u).values()] for u in r.u],
              "label": f"start {i}"} for i, r in enumerate(records)]
