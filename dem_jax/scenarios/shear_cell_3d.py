@@ -81,6 +81,7 @@ class ShearCell3D(LoadStages):
     mu_r: Optional[float] = None
 
     dim = 3
+    round = True  # spheres (the 2-D tester's name for "no shape")
 
     def __post_init__(self):
         checks = {
@@ -99,8 +100,6 @@ class ShearCell3D(LoadStages):
         if self.mu_r is not None:
             raise ValueError("ShearCell3D: mu_r must be None: the 3-D engine has no rolling resistance yet")
         self._check_loads("cell")
-
-    round = True  # spheres
 
     @property
     def mean_volume(self) -> float:
