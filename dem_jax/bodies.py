@@ -266,8 +266,9 @@ def _check_free(free, mass, inertia, axis_norm, vel, omega, vib_amp, orbit_radiu
         if not free[i].any():
             continue
         if mass[i] <= 0:
-            raise ValueError(f"Bodies.mass: free body {i} needs a mass > 0 [kg per m depth]; got {mass[i]}")
-        if free[i, 2] and inertia[i] <= 0:
+            per = " per m depth" if d == 2 else ""
+            raise ValueError(f"Bodies.mass: free body {i} needs a mass > 0 [kg{per}]; got {mass[i]}")
+        if free[i, d] and inertia[i] <= 0:
             raise ValueError(f"Bodies.inertia: body {i} has a free angle and needs an inertia > 0 [kg m^2]; got {inertia[i]}")
         if axis_norm[i] > 0 and free[i, :d].any():
             raise ValueError(f"Bodies: body {i} has both a force-controlled axis and a free translation; keep one")

@@ -1,5 +1,5 @@
 """Planes moved by bodies in 3-D: a prescribed plane striking a sphere, a force-controlled lid
-at rest on a pile, derivatives through the lid's motion, the 3-D wall-friction shear cell's
+and a free piston at rest on a pile, derivatives through the lid's motion, the 3-D wall-friction shear cell's
 force balances, and the door checks of 3-D bodies."""
 
 import itertools
@@ -77,6 +77,27 @@ def test_force_controlled_lid_rests_on_a_pile():
     weight = 27 * MASS * G
     assert -np.mean(rec["floor"][last, 2]) == pytest.approx(weight + load + mass * G, rel=1e-3)
     np.testing.assert_allclose(np.asarray(res.state.bodies.force[0, :2]), 0.0, atol=1e-9)  # frictionless lid
+
+
+def test_free_piston_comes_to_rest_on_a_pile_with_its_weight_carried():
+    """A plane free to move along z (a piston of mass M, no prescribed motion) falls onto 27
+    spheres in a frictionless box and comes to rest: the pile then carries its weight, the
+    floor carries pile and piston, and it did not move sideways."""
+    sp, planes, params, lo, hi, z_lid = pile()
+    mass = 0.05
+    bodies = dj.make_bodies([[0.017, 0.017, z_lid]], free=[[0, 0, 1, 0]], mass=[mass])
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), lo, hi, walls=planes, max_neighbors=16)
+    res = dj.run(sp, params, cfg, 12_000, walls=planes, bodies=bodies, observe=lambda s, p: {
+        "lid": s.bodies.force[0], "q": s.bodies.q[0], "q_dot": s.bodies.q_dot[0], "floor": s.wall_force[4]},
+        record_every=50)
+    rec = res.records
+    last = slice(-20, None)
+    assert np.mean(rec["lid"][last, 2]) == pytest.approx(mass * G, rel=1e-3)
+    assert np.max(np.abs(rec["q_dot"][last, 2])) < 1e-4  # at rest
+    assert rec["q"][-1, 2] < -1e-4  # it fell onto the pile
+    np.testing.assert_array_equal(rec["q"][:, :2], 0.0)  # x, y are not free
+    assert -np.mean(rec["floor"][last, 2]) == pytest.approx(27 * MASS * G + mass * G, rel=1e-3)
+    assert float(res.state.walls.point[5, 2]) == pytest.approx(z_lid + float(rec["q"][-1, 2]), abs=1e-6)
 
 
 def test_gradient_through_a_moving_lid_matches_central_differences():
