@@ -1,0 +1,224 @@
+"""The calibration race: derivative-driven against gradient-free methods on one loss.
+
+The shear tester at the quick job's size (120 discs, a 20 mm chamber, 0.4 mm of shear per
+load state, 400/300/200/100 N); a reference made from ``--reference-members`` particle sets
+that the fits never see (keys 1000...) at a known truth (mu = mu_wall = 0.7, eps = 0.5, the
+tester's kn); every method minimises the same chi-square of the same ``--members`` samples
+(keys 0...) with the same fixed scale, in the same box, from the same starts, under a budget
+of simulator runs (a forward run of one member is one run; a tangent evaluation counts
+1 + P runs per member). Fitted parameters: 1 (mu, mu_wall tied to it), 2 (mu, mu_wall),
+4 (mu, mu_wall, eps, kn).
+
+"Reached": the best-so-far estimate lies within the statistical resolution of the truth, its
+Mahalanobis distance under the 95 % chi-square quantile for P parameters, with the sandwich
+covariance of the estimate at the truth (finite-difference Jacobian of these samples, the
+samples' and the reference's correlated errors: ``calibration.fit``). Reported per method:
+how many of the starts reach it, the median and range of the simulator runs and wall time to
+reach it, and where each ends after the budget.
+
+    python benchmarks/calibration_race.py                       # 1, 2, 4 parameters, 3 starts: ~80 min on 2 cores
+    python benchmarks/calibration_race.py --params 1 --starts 1 --budget 8 --methods nelder-mead   # a smoke run
+
+Writes ``--out``/race.json (after every method's run) and race.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import pathlib
+import platform
+import time
+
+import jax
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+
+from calibration import fit as fitting
+from calibration import optimizers as opt
+from calibration.job import JobSettings
+from calibration.reference import ReferenceData
+from calibration.shear import ShearModel
+from calibration.transforms import ParameterSpace
+from dem_jax.ensemble import use_cpu_cores
+from dem_jax.io import write_json
+
+PARAMS = {1: ("mu",), 2: ("mu", "mu_wall"), 4: ("mu", "mu_wall", "eps", "kn")}
+BOX = {"mu": (0.2, 1.6), "mu_wall": (0.2, 1.6), "eps": (0.1, 0.95), "kn": (0.25, 4.0)}  # kn: x tester.kn
+STARTS = {"mu": (0.35, 1.3), "mu_wall": (0.35, 1.3), "eps": (0.2, 0.85), "kn": (0.4, 2.5)}
+
+
+def physical_box(table, tester) -> dict:
+    return {n: (lo * tester.kn, hi * tester.kn) if n == "kn" else (lo, hi) for n, (lo, hi) in table.items()}
+
+
+def starts_for(names, tester, n: int, seed: int) -> list:
+    """n starts drawn uniformly (kn log-uniformly) from the start box, the same for every method."""
+    rng = np.random.default_rng(seed)
+    box = physical_box(STARTS, tester)
+    out = []
+    for _ in range(n):
+        s = {}
+        for name in PARAMS[4]:
+            lo, hi = box[name]
+            s[name] = float(math.exp(rng.uniform(math.log(lo), math.log(hi)))) if name == "kn" else float(rng.uniform(lo, hi))
+        out.append({k: s[k] for k in names})
+    return out
+
+
+def make_reference(tester, truth, members: int, first_key: int) -> ReferenceData:
+    """The truth's mean nu and its standard error over held-out particle sets."""
+    space = ParameterSpace.of(["mu"])
+    model = ShearModel(tester, [jax.random.key(first_key + i) for i in range(members)], space,
+                       fixed={k: v for k, v in truth.items() if k != "mu"})
+    ev = model.predict(space.to_unconstrained({"mu": truth["mu"]}))
+    return ReferenceData(loads=tuple(tester.loads), nu=ev.mean, sigma=ev.sem,
+                         meta={"source": f"dem-jax quick tester at {truth}, keys {first_key}..{first_key + members - 1}"})
+
+
+def summarise(traces, u_true, cov, threshold) -> dict:
+    """Per method: starts that reach the target, runs and wall to reach it, the final distance."""
+    rows = {}
+    for name, runs in traces.items():
+        reach_runs, reach_wall, final_d2, evaluations = [], [], [], []
+        for tr in runs:
+            best = tr.best_so_far()
+            d2 = np.array([opt.mahalanobis2(tr.u[i], u_true, cov) for i in best])
+            hit = np.flatnonzero(d2 <= threshold)
+            if hit.size:
+                reach_runs.append(tr.runs[hit[0]])
+                reach_wall.append(tr.wall[hit[0]])
+            final_d2.append(float(d2[-1]))
+            evaluations.append(len(tr.loss))
+        rows[name] = {
+            "reached": f"{len(reach_runs)}/{len(runs)}",
+            "runs_to_target": reach_runs, "wall_to_target_s": reach_wall,
+            "median_runs": float(np.median(reach_runs)) if len(reach_runs) == len(runs) else None,
+            "final_mahalanobis2": final_d2, "evaluations": evaluations,
+            "total_runs": [tr.runs[-1] for tr in runs], "total_wall_s": [tr.wall[-1] for tr in runs],
+            "stop_reasons": [tr.stop_reason for tr in runs],
+        }
+    return rows
+
+
+def figure(results: dict, path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = list(results["cases"].values())
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4), squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        for k, (name, runs) in enumerate(case["traces"].items()):
+            for j, tr in enumerate(runs):
+                ax.step(tr["runs"], np.maximum(tr["best_mahalanobis2"], 1e-3), where="post", color=f"C{k}",
+                        alpha=0.8, label=name if j == 0 else None)
+        ax.axhline(case["threshold"], color="k", ls="--", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel("simulator runs")
+        ax.set_ylabel("Mahalanobis distance^2 of the best-so-far estimate")
+        ax.set_title(f"{len(case['names'])} parameter(s): {', '.join(case['names'])}")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--params", type=int, nargs="+", default=[1, 2, 4], choices=sorted(PARAMS))
+    ap.add_argument("--starts", type=int, default=3, help="starts per method (the same for every method)")
+    ap.add_argument("--members", type=int, default=4, help="samples in the loss")
+    ap.add_argument("--reference-members", type=int, default=32)
+    ap.add_argument("--budget", type=int, nargs="+", default=None,
+                    help="budget per --params entry, in forward evaluations of the ensemble (default 25, 50, 80 "
+                         "for 1, 2, 4 parameters)")
+    ap.add_argument("--methods", nargs="+", default=list(opt.METHODS), choices=list(opt.METHODS), metavar="METHOD")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the starts and the stochastic methods")
+    ap.add_argument("--out", default="results/calibration_race")
+    args = ap.parse_args()
+    budgets = dict(zip(args.params, args.budget)) if args.budget else {1: 25, 2: 50, 4: 80}
+    if args.budget and len(args.budget) != len(args.params):
+        ap.error(f"--budget: give one per --params ({len(args.params)}), got {len(args.budget)}")
+    if args.members < 2 or args.reference_members < 2 or args.starts < 1:
+        ap.error("--members and --reference-members need at least 2, --starts at least 1")
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    use_cpu_cores()
+
+    t_start = time.perf_counter()
+    tester = JobSettings.quick().tester
+    truth = {"mu": 0.7, "mu_wall": 0.7, "eps": 0.5, "kn": tester.kn}
+    ref = make_reference(tester, truth, args.reference_members, first_key=1000)
+    print(f"reference: {args.reference_members} held-out sets at {truth}: nu = {np.round(ref.nu, 4)}, "
+          f"sigma = {np.round(ref.sigma, 4)} ({time.perf_counter() - t_start:.0f} s)", flush=True)
+    results = {"machine": platform.processor() or platform.machine(), "cores": os.cpu_count(), "truth": truth, "members": args.members,
+               "reference": {"nu": ref.nu.tolist(), "sigma": ref.sigma.tolist(), "members": args.reference_members},
+               "tester": {k: v for k, v in dataclasses.asdict(tester).items() if isinstance(v, (int, float, str, tuple))},
+               "cases": {}}
+    keys = [jax.random.key(i) for i in range(args.members)]
+    base = None
+    for p in args.params:
+        names = PARAMS[p]
+        space = ParameterSpace.of(names)
+        fixed = {k: v for k, v in truth.items() if k not in names and not (p == 1 and k == "mu_wall")}
+        model = (ShearModel(tester, keys, space, fixed=fixed) if base is None else base.with_space(space, fixed))
+        base = model
+        u_true = space.to_unconstrained({n: truth[n] for n in names})
+        box = physical_box(BOX, tester)
+        lo = space.to_unconstrained({n: box[n][0] for n in names})
+        hi = space.to_unconstrained({n: box[n][1] for n in names})
+        ev_true = model.predict(u_true)
+        model.evaluate(u_true)  # compile the tangents outside the timings
+        scale = fitting.scale_of(ev_true, ref)
+        sec = fitting.secant(model, u_true, 0.15)
+        cov = fitting.sandwich_covariance(sec.jac, scale, fitting.error_covariance(ev_true.nu, ref.sigma))
+        threshold = float(chi2_dist.ppf(0.95, p))
+        sigma_phys = np.sqrt(np.diag(cov)) * space.jacobian_diag(u_true)
+        print(f"\n{p} parameter(s) {names}: resolution (1 sigma) at the truth "
+              + ", ".join(f"{n} {s:.3g}" for n, s in zip(names, sigma_phys))
+              + f"; target Mahalanobis^2 <= {threshold:.2f}; loss at the truth "
+              f"{fitting.chi2(ev_true.mean, ref, scale)[0]:.2f}; budget {budgets[p]} evaluations "
+              f"({budgets[p] * args.members} runs)", flush=True)
+        starts = starts_for(names, tester, args.starts, args.seed)
+        traces = {}
+        case = {"names": list(names), "u_true": u_true.tolist(), "covariance_u": cov.tolist(),
+                "sigma_physical": sigma_phys.tolist(), "threshold": threshold, "starts": starts,
+                "budget_runs": budgets[p] * args.members, "traces": {}}
+        results["cases"][str(p)] = case
+        for name in args.methods:
+            traces[name] = []
+            for j, s in enumerate(starts):
+                obj = opt.Objective(model, ref, scale, lo, hi, budgets[p] * args.members, name)
+                tr = opt.METHODS[name](obj, space.to_unconstrained(s), seed=args.seed + j)
+                traces[name].append(tr)
+                best = tr.best_so_far()
+                u_best = tr.u[best[-1]]
+                d2 = [opt.mahalanobis2(tr.u[i], u_true, cov) for i in best]
+                case["traces"].setdefault(name, []).append({
+                    "runs": tr.runs, "wall": tr.wall, "loss": tr.loss, "u": [list(map(float, u)) for u in tr.u],
+                    "best_mahalanobis2": d2, "final": {k: float(v) for k, v in space.to_physical(u_best).items()},
+                    "stop_reason": tr.stop_reason})
+                print(f"  {name:34s} start {j}: {tr.runs[-1]:4d} runs {tr.wall[-1]:6.0f} s, final "
+                      + ", ".join(f"{k} {float(v):.3g}" for k, v in space.to_physical(u_best).items())
+                      + f" (Mahalanobis^2 {d2[-1]:.2f}); {tr.stop_reason}", flush=True)
+                write_json(out / "race.json", results)
+        case["summary"] = summarise(traces, u_true, cov, threshold)
+        print(f"  {'method':34s} reached  runs to target (median, range)   wall to target [s]", flush=True)
+        for name, row in case["summary"].items():
+            r, w = row["runs_to_target"], row["wall_to_target_s"]
+            runs = f"{np.median(r):6.0f} ({min(r)}-{max(r)})" if r else "      -"
+            wall = f"{np.median(w):6.0f} ({min(w):.0f}-{max(w):.0f})" if w else "      -"
+            print(f"  {name:34s} {row['reached']:7s}  {runs:30s} {wall}", flush=True)
+        write_json(out / "race.json", results)
+    results["wall_s"] = time.perf_counter() - t_start
+    write_json(out / "race.json", results)
+    figure(results, out / "race.png")
+    print(f"\nwall {results['wall_s'] / 60:.1f} min; wrote {out}/race.json, race.png")
+
+
+if __name__ == "__main__":
+    main()
