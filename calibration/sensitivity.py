@@ -4,7 +4,7 @@ are such studies, one parameter at a time).
 
 For each member (a particle set) and each parameter, a central difference of ln y in ln theta
 with relative step h, on the same member (common random numbers); then the ensemble mean and
-its Student-t interval (dem_jax.stats). The outcome is any host function, so a forward-mode
+its Student-t interval (dem_jax.measure.stats). The outcome is any host function, so a forward-mode
 derivative can stand in for the difference where it is trusted.
 """
 
@@ -15,7 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dem_jax import stats
+from dem_jax.measure import stats
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,27 +9,10 @@ try:
 except PackageNotFoundError:  # a source tree that was not installed
     __version__ = "unknown"
 
-from . import (
-    bodies,
-    checkpoint,
-    compile_options,
-    contact,
-    ensemble,
-    fits,
-    forces,
-    generate,
-    geometry,
-    measure,
-    particles,
-    shapes,
-    stats,
-    trajectory,
-)
-from .bodies import Bodies, Cables, make_bodies, make_cables, no_bodies
+from . import compile_options, contact, ensemble, forces, generate, io, measure, particles, walls
 from .contact import ContactParams, collision_time, damping_ratio, make_params
 from .errors import Diagnostics, ErrorCode, SimulationError
 from .particles import Particles, Spheres, make_discs, make_spheres, make_superellipses
-from .planes import Planes, box_planes, join_planes, make_planes, no_planes
 from .simulate import RunResult, init_state, rebuild_state, resize, rollout, run
 from .state import (
     Contacts,
@@ -44,9 +27,11 @@ from .state import (
 )
 from .timestep import shortest_collision_time, stable_timestep
 from .validate import validate_all
+from .walls.bodies import Bodies, Cables, make_bodies, make_cables, no_bodies
+from .walls.planes import Planes, box_planes, join_planes, make_planes, no_planes
 
 __all__ = [
-    "bodies", "checkpoint", "compile_options", "contact", "ensemble", "fits", "forces", "generate", "geometry", "measure", "particles", "shapes", "stats", "trajectory", "Bodies", "Cables", "make_bodies", "make_cables", "no_bodies", "join_walls",
+    "compile_options", "contact", "ensemble", "forces", "generate", "io", "measure", "particles", "walls", "Bodies", "Cables", "make_bodies", "make_cables", "no_bodies", "join_walls",
     "Contacts", "ContactParams", "Diagnostics", "ErrorCode", "Particles", "RunResult", "SimConfig",
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_superellipses", "make_params", "make_walls", "no_walls",

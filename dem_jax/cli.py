@@ -116,7 +116,7 @@ def parser() -> argparse.ArgumentParser:
     exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])
     exp.add_argument("--out", help="the .pvd or dump file (default: TRAJECTORY with .pvd or .lammpstrj)")
-    plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.trajectory)")
+    plo = sub.add_parser("plot", help="draw a frame of an H5MD trajectory (dem_jax.io.trajectory)")
     plo.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     plo.add_argument("--frame", type=int, default=-1, help="frame index (default: the last; negative counts back)")
     plo.add_argument("--color", choices=["species", "speed", "force"], default="species")
@@ -199,7 +199,7 @@ def _run(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import export
+    from .io.export import export
 
     try:
         written = export(args.trajectory, args.format, args.out)
@@ -214,7 +214,7 @@ def _plot(args) -> int:
     import pathlib
 
     from . import plot
-    from .trajectory import read_trajectory
+    from .io.trajectory import read_trajectory
 
     try:
         tr = read_trajectory(args.trajectory)

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from . import bodies as bodies_mod
 from .errors import ErrorCode
 from .forces import compute_forces
 from .particles import Particles
 from .space import minimum_image_dx
 from .state import SimConfig, SimState
+from .walls import bodies as bodies_mod
 
 
 def _accelerations(force, torque, particles: Particles, gravity):
@@ -52,7 +52,7 @@ def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
     """Loads on each body, and the corrector of its force-controlled DOF (m s'' = F . u + ...)
     and of its free DOFs (m q'' = F + m g + F_cables, I q_angle'' = T + T_cables).
 
-    ``b`` holds the moved s, q (:func:`dem_jax.bodies.predict`) and, in s_dot/s_acc and
+    ``b`` holds the moved s, q (:func:`dem_jax.walls.bodies.predict`) and, in s_dot/s_acc and
     q_dot/q_acc, the values of the previous step; ``predicted`` = (s_dot, q_dot) predicted.
     """
     if b.n == 0:

@@ -29,11 +29,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import Diagnostics, ErrorCode
-from .geometry import closest_point
 from .particles import Particles
-from .planes import Planes
 from .space import minimum_image_dx
 from .state import Contacts, SimConfig
+from .walls.planes import Planes
+from .walls.segments import closest_point
 
 
 def stencil(dim: int) -> tuple:

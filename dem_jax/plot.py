@@ -19,7 +19,7 @@ def _plt():
 
 
 def save(fig, path, dpi: int = 120) -> None:
-    from .io import atomic_path
+    from .io.files import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
@@ -156,7 +156,7 @@ def plot_lines(t, speed, rate, labels, title: str = ""):
 
 def wall_polylines(a, b, bulge, points_per_arc: int = 24):
     """[(P, 2) points] one per segment: straight segments as their ends, arcs sampled."""
-    from .geometry import arc_center_radius
+    from .walls.segments import arc_center_radius
 
     out = []
     for ai, bi, beta in zip(np.asarray(a, float), np.asarray(b, float), np.asarray(bulge, float)):
@@ -181,7 +181,7 @@ def outlines(pos, semi_axes, sharpness, angle, points: int = 48) -> np.ndarray:
 
 def frame_shapes(trajectory: dict, k: int):
     """The ``shapes`` argument of :func:`plot_snapshot` for frame ``k`` of a trajectory
-    (:func:`dem_jax.trajectory.read_trajectory`): None for discs."""
+    (:func:`dem_jax.io.trajectory.read_trajectory`): None for discs."""
     if trajectory.get("shape", "disc") == "disc" or "orientation" not in trajectory:
         return None
     return trajectory["semi_axes"], trajectory["sharpness"], trajectory["orientation"][k]
@@ -251,7 +251,7 @@ def plot_member_scores(scores: dict, expected: float = 100.0, ylabel: str = "sco
     """The seed's Figure 20a: each member's score (by member index) for each design in
     ``scores`` = {label: (M,)}, the expected value as a line, and each design's mean with its
     95 % Student-t interval as a band (NaN members are skipped)."""
-    from .stats import summarize
+    from .measure.stats import summarize
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -321,7 +321,7 @@ COLOR_LABELS = {"species": "material", "speed": "speed [m/s]", "force": "contact
 
 
 def frame_color(trajectory: dict, k: int, kind: str) -> np.ndarray:
-    """(N,) the colour values of frame k of a trajectory (dem_jax.trajectory.read_trajectory)
+    """(N,) the colour values of frame k of a trajectory (dem_jax.io.trajectory.read_trajectory)
     by ``kind``: "species", "speed" (needs velocity) or "force" (needs force)."""
     need = {"speed": "velocity", "force": "force"}.get(kind)
     if kind not in COLOR_LABELS:
@@ -350,7 +350,7 @@ def animate(trajectory: dict, path, color: str = "species", fps: int = 20, every
 
     from matplotlib import animation
 
-    from .io import atomic_path
+    from .io.files import atomic_path
 
     plt = _plt()
     path = pathlib.Path(path)

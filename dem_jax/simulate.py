@@ -26,7 +26,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import forces, forces3d, integrate, integrate3d
-from .bodies import Bodies, no_bodies, place, wall_displacement_bound
 from .compile_options import jit_forward
 from .contact import get_model
 from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, raise_failed
@@ -36,6 +35,7 @@ from .particles import Particles
 from .space import minimum_image_dx
 from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
+from .walls.bodies import Bodies, no_bodies, place, wall_displacement_bound
 
 
 def is_3d(particles) -> bool:
@@ -382,7 +382,7 @@ def run(
         raising. The returned ``config`` has the capacities used.
       progress: show a tqdm progress bar.
       callback: ``callback(state)`` on the host after every chunk (and once before the first),
-        for example a :class:`dem_jax.trajectory.TrajectoryWriter`'s ``append``; set
+        for example a :class:`dem_jax.io.trajectory.TrajectoryWriter`'s ``append``; set
         ``chunk_steps`` to its interval.
     Raises:
       ValueError for bad inputs (naming the field), SimulationError for an in-run failure.
@@ -453,8 +453,8 @@ def start_state(particles: Particles, params, config: SimConfig, walls: Optional
                 max_overlap: float = 0.05) -> tuple[SimState, SimConfig]:
     """The checked initial state of a run (the door checks of :func:`run`, then the first
     neighbour build, capacities grown to fit when ``grow``): (state, config)."""
-    from .planes import no_planes
     from .state import no_walls
+    from .walls.planes import no_planes
 
     if walls is None:
         walls = (no_planes if is_3d(particles) else no_walls)(particles.pos.dtype)

@@ -3,7 +3,7 @@
 Units are SI. In 2-D, discs of radius r and density rho carry mass ``rho * pi * r**2 * depth``
 (kg; with the default depth of 1 m this is kg per metre of depth) and moment of inertia
 ``m r**2 / 2``; forces are N (per metre of depth), stiffnesses N/m. In 3-D the particles are
-spheres (:mod:`dem_jax.particles.spheres`) and the walls planes (:mod:`dem_jax.planes`); the same
+spheres (:mod:`dem_jax.particles.spheres`) and the walls planes (:mod:`dem_jax.walls.planes`); the same
 state and config hold them, with 3-vectors.
 
 Shapes: N particles, K neighbour slots per particle, S wall segments, Mw particle-wall
@@ -19,19 +19,19 @@ from typing import Optional
 import jax.numpy as jnp
 import numpy as np
 
-from . import geometry
-from .bodies import Bodies
 from .errors import Diagnostics
 from .particles import Particles
-from .planes import Planes
 from .struct import pytree_dataclass
+from .walls import segments
+from .walls.bodies import Bodies
+from .walls.planes import Planes
 
 
 @pytree_dataclass
 class Walls:
-    """Wall segments from a to b: straight lines and circular arcs (dem_jax.geometry).
+    """Wall segments from a to b: straight lines and circular arcs (dem_jax.walls.segments).
 
-    A segment with ``body >= 0`` moves rigidly with that body (dem_jax.bodies): every step its
+    A segment with ``body >= 0`` moves rigidly with that body (dem_jax.walls.bodies): every step its
     geometry is placed from ``a0, b0`` (the end points at t = 0) by the body's pose, and its
     velocity field becomes the body's. A segment with ``body == -1`` is fixed; its ``vel`` and
     ``omega`` are then the *surface* velocity the contact law sees (a conveyor belt, a floor
@@ -76,7 +76,7 @@ def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None
     ``body`` (S,) int attaches segments to moving bodies (default -1: fixed); ``bulge`` (S,)
     makes arcs (default 0: straight). ``center`` defaults to the midpoint of a line and the
     centre of an arc (so a surface ``omega`` spins an arc about its own centre). Segments of
-    one body whose end points coincide are joined (see dem_jax.geometry.joint_shadowed).
+    one body whose end points coincide are joined (see dem_jax.walls.segments.joint_shadowed).
     """
     dtype = dtype or jnp.zeros(()).dtype
     a = np.asarray(a, np.float64).reshape(-1, 2)
@@ -84,12 +84,12 @@ def make_walls(a, b, material=None, vel=None, omega=None, center=None, body=None
     s = a.shape[0]
     body = np.broadcast_to(-1 if body is None else np.asarray(body), (s,)).astype(np.int32)
     bulge = np.broadcast_to(0.0 if bulge is None else np.asarray(bulge, np.float64), (s,))
-    joint, joint_end, a, b = geometry.find_joints(a, b, body)
+    joint, joint_end, a, b = segments.find_joints(a, b, body)
     if center is None:
         center = 0.5 * (a + b)
         arc = bulge != 0
         if np.any(arc):
-            cx, cy, _ = geometry.arc_center_radius(a[arc, 0], a[arc, 1], b[arc, 0], b[arc, 1], bulge[arc])
+            cx, cy, _ = segments.arc_center_radius(a[arc, 0], a[arc, 1], b[arc, 0], b[arc, 1], bulge[arc])
             center[arc] = np.stack([np.asarray(cx), np.asarray(cy)], axis=1)
     return Walls(
         a=jnp.asarray(a, dtype),
@@ -113,7 +113,7 @@ def join_walls(*groups: Walls) -> Walls:
     cat = Walls(*[jnp.concatenate([getattr(g, f.name) for g in groups]) for f in dataclasses.fields(Walls)])
     if cat.n == 0:
         return cat
-    joint, joint_end, a, b = geometry.find_joints(cat.a0, cat.b0, np.asarray(cat.body))
+    joint, joint_end, a, b = segments.find_joints(cat.a0, cat.b0, np.asarray(cat.body))
     dtype = cat.a.dtype
     a, b = jnp.asarray(a, dtype), jnp.asarray(b, dtype)
     return cat.replace(a=a, b=b, a0=a, b0=b, joint=jnp.asarray(joint, jnp.int32), joint_end=jnp.asarray(joint_end, jnp.int32))
@@ -171,7 +171,7 @@ class SimState:
     wall_moment: (S,) [N m] moment of that force about each segment's ``center``.
     step: () int32 number of steps taken. time = step * dt.
     diag: running :class:`Diagnostics`.
-    bodies: the moving boundary objects (dem_jax.bodies.Bodies; B may be 0).
+    bodies: the moving boundary objects (dem_jax.walls.bodies.Bodies; B may be 0).
     """
 
     particles: Particles
@@ -208,7 +208,7 @@ class SimConfig:
     periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
     outflow_y: [m] or None. An open bottom: an active particle whose centre drops below this
       height leaves the run (it turns inactive, at rest, parked two cells below the domain, so
-      its contacts end at once); ``measure.outflow`` counts what left. Without it a falling
+      its contacts end at once); the mass turned inactive is what left (the hopper's discharge). Without it a falling
       particle sets ESCAPED at the domain's floor.
     contact_model: the name of the contact law (dem_jax.contact; default "linear", the seed's
       eqs. 2-3); the run's params must be that model's parameter pytree.
@@ -308,7 +308,7 @@ def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     p = np.asarray(particles.pos, np.float64)
     a, b, bulge = (np.asarray(x, np.float64) for x in (walls.a, walls.b, walls.bulge))
     px, py = p[:, None, 0], p[:, None, 1]
-    qx, qy, _ = geometry.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None],
+    qx, qy, _ = segments.closest_point(px, py, a[None, :, 0], a[None, :, 1], b[None, :, 0], b[None, :, 1], bulge[None],
                                           xp=np)
     d = np.hypot(np.asarray(qx) - px, np.asarray(qy) - py)
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))

@@ -12,8 +12,8 @@ from .checks import require_finite
 from .contact import check_model, get_model, model_of
 from .particles import max_initial_overlap, max_initial_wall_overlap
 from .particles import superellipse as se
-from .planes import Planes
 from .timestep import MIN_STEPS_PER_COLLISION, shortest_collision_time
+from .walls.planes import Planes
 
 
 def _concrete(x) -> bool:
@@ -131,7 +131,7 @@ def validate_walls(walls, params=None) -> None:
     if np.any(bulge > MAX_BULGE):
         raise ValueError(
             f"Walls: segment {int(np.argmax(bulge > MAX_BULGE))} has |bulge| = {bulge.max():.4g} > {MAX_BULGE} "
-            "(an arc of nearly 360 degrees on a tiny chord); build a full circle from two arcs (dem_jax.shapes.circle)"
+            "(an arc of nearly 360 degrees on a tiny chord); build a full circle from two arcs (dem_jax.walls.shapes.circle)"
         )
     length = np.linalg.norm(np.asarray(walls.b) - np.asarray(walls.a), axis=1)
     if np.any(length <= 0):
@@ -275,7 +275,7 @@ def validate_all(particles, walls, params, config, allow_large_dt=False, max_ove
     validate_walls(walls, params)
     if (particles.shape == "sphere") != isinstance(walls, Planes):
         raise ValueError(f"Particles.shape={particles.shape!r} with {type(walls).__name__}: spheres take Planes "
-                         "(dem_jax.planes), discs and super-ellipses take Walls")
+                         "(dem_jax.walls.planes), discs and super-ellipses take Walls")
     if bodies is not None and bodies.n and bodies.dim != config.dim:
         raise ValueError(f"Bodies are {bodies.dim}-D (ref0 {tuple(bodies.ref0.shape)}) but the domain is {config.dim}-D: "
                          f"give each body's ref0, vel, axis ... with {config.dim} components")

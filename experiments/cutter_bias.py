@@ -29,9 +29,10 @@ import jax
 import numpy as np
 
 import dem_jax as dj
-from dem_jax import plot, stats
+from dem_jax import plot
 from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json, write_text
+from dem_jax.measure import stats
 from dem_jax.scenarios import cutter as ct
 
 SEED = {"bias_percent": -9.0, "ci_half_width_percent": 8.0, "members": 46,

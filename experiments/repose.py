@@ -59,7 +59,7 @@ def run_case(aspect, sharpness, mu_r, seed, n, mu, seconds):
     half = 0.25
     teeth = np.arange(-half, half + 1e-9, 2e-3)
     floor = np.stack([teeth, np.where(np.arange(len(teeth)) % 2 == 0, 0.0, 1e-3)], axis=1)
-    walls = dj.join_walls(dj.shapes.polyline(floor), dj.make_walls([[-half, 0.0], [half, 0.0]], [[-half, 0.05], [half, 0.05]]))
+    walls = dj.join_walls(dj.walls.shapes.polyline(floor), dj.make_walls([[-half, 0.0], [half, 0.0]], [[-half, 0.05], [half, 0.05]]))
     model = "linear-rolling" if mu_r > 0 else "linear"
     extra = {"mu_r": mu_r} if mu_r > 0 else {}
     params = dj.make_params(model, kn=2e5, mu=mu, eps=0.3, **extra)

@@ -23,8 +23,9 @@ import time
 import jax
 import numpy as np
 
-from dem_jax import fits, plot
+from dem_jax import plot
 from dem_jax.io import write_json
+from dem_jax.measure import fits
 from dem_jax.scenarios import tumbler as tb
 
 

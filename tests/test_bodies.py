@@ -107,12 +107,12 @@ def test_start_up_ramp_pose_velocity_and_gradient():
     T, w, v = 0.2, 3.0, 0.5
     b = dj.make_bodies([[1.0, 2.0]], omega=[w], vel=[[v, 0.0]], ramp_time=[T])
     for t in (0.05, 0.2, 0.5):
-        ref, angle, v_ref, spin = dj.bodies.pose_and_velocity(b, jnp.asarray(t))
+        ref, angle, v_ref, spin = dj.walls.bodies.pose_and_velocity(b, jnp.asarray(t))
         tau = t * t / (2 * T) if t < T else t - T / 2
         np.testing.assert_allclose([float(angle[0]), float(ref[0, 0])], [w * tau, 1.0 + v * tau], rtol=1e-12)
         np.testing.assert_allclose([float(spin[0]), float(v_ref[0, 0])], [w * min(1, t / T), v * min(1, t / T)], rtol=1e-12)
     # gradients flow through the motion parameters, ramp included: d angle / dT = -w / 2 after the ramp
-    g = jax.grad(lambda T_: dj.bodies.prescribed_pose(b.replace(ramp_time=jnp.array([T_])), 0.5)[1][0])(T)
+    g = jax.grad(lambda T_: dj.walls.bodies.prescribed_pose(b.replace(ramp_time=jnp.array([T_])), 0.5)[1][0])(T)
     assert float(g) == pytest.approx(-w / 2, rel=1e-12)
     with pytest.raises(ValueError, match="ramp_time"):
         dj.validate.validate_bodies(dj.make_bodies([[0.0, 0.0]], ramp_time=[-1.0]), dj.no_walls())
@@ -124,7 +124,7 @@ def test_orbit_with_counter_rotation_pose_and_velocity():
     r_o, W = 0.06, 2 * np.pi * 1000 / 60
     b = dj.make_bodies([[0.1, 0.0]], orbit_radius=[r_o], orbit_omega=[W], omega=[-W])
     for t in (0.0, 0.25 * np.pi / W, np.pi / (2 * W), 1.3 / W):
-        ref, angle, v_ref, spin = dj.bodies.pose_and_velocity(b, jnp.asarray(t))
+        ref, angle, v_ref, spin = dj.walls.bodies.pose_and_velocity(b, jnp.asarray(t))
         c = np.array([0.1 - r_o, 0.0])  # the arm's pivot
         np.testing.assert_allclose(ref[0], c + r_o * np.array([np.cos(W * t), np.sin(W * t)]), atol=1e-15)
         np.testing.assert_allclose(v_ref[0], r_o * W * np.array([-np.sin(W * t), np.cos(W * t)]), atol=1e-12)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import dem_jax as dj
-from dem_jax.checkpoint import load_checkpoint, save_checkpoint
+from dem_jax.io.checkpoint import load_checkpoint, save_checkpoint
 
 
 def scene(model="linear"):
@@ -47,7 +47,7 @@ def test_checkpoint_write_is_atomic_and_bad_files_are_refused(tmp_path, monkeypa
     save_checkpoint(path, state, cfg)
     before = path.read_bytes()
     # a write that dies half way leaves the old checkpoint as it was, and no stray file
-    import dem_jax.checkpoint as ck
+    import dem_jax.io.checkpoint as ck
 
     def boom(group, obj):
         group.create_dataset("partial", data=np.zeros(3))

@@ -12,7 +12,8 @@ import pytest
 import scipy.stats as ss
 
 import dem_jax as dj
-from dem_jax import ensemble, stats
+from dem_jax import ensemble
+from dem_jax.measure import stats
 
 HERE = os.path.dirname(__file__)
 

@@ -9,7 +9,7 @@ import pytest
 
 import dem_jax as dj
 from dem_jax import cli
-from dem_jax.trajectory import TrajectoryWriter, read_trajectory
+from dem_jax.io.trajectory import TrajectoryWriter, read_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def trajectory(tmp_path_factory):
     parts = dj.make_superellipses(pos, 1e-3, [1.0, 0.5, 0.7, 1.0, 0.6, 0.8], [2.0, 4.0, 2.0, 2.0, 6.0, 3.0],
                                   angle=rng.uniform(0, np.pi, 6), material=[0, 1, 0, 1, 0, 1],
                                   active=[True, True, True, False, True, True])
-    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.02, 0.03)), dj.shapes.circle((0.01, 0.006), 0.002, n=4))
+    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.02, 0.03)), dj.walls.shapes.circle((0.01, 0.006), 0.002, n=4))
     params = dj.make_params(kn=1e3, mu=0.3, eps=0.5, n_materials=2)
     cfg = dj.make_config(parts, 2e-5, (-1e-3, -1e-3), (0.021, 0.031), walls=walls)
     with TrajectoryWriter(path, parts, cfg, walls=walls) as w:

@@ -62,7 +62,7 @@ def reference_forces(state, params, cfg):
     force = jnp.stack([fx.sum(1), fy.sum(1)], axis=1)
     torque = r * ft.sum(1)
     # walls: closest points of the live slots (the geometry module's; joints handled there)
-    i, seg, px, py, qx, qy, live = dj.geometry.wall_pair_points(pos, w, c.wall_pid, c.wall_sid)
+    i, seg, px, py, qx, qy, live = dj.walls.segments.wall_pair_points(pos, w, c.wall_pid, c.wall_sid)
     ex, ey = qx - px, qy - py
     dw = jnp.sqrt(jnp.where(live, ex * ex + ey * ey, 1.0))
     ov = r[i] - dw

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import dem_jax as dj
-from dem_jax.bodies import winch_lengths
+from dem_jax.walls.bodies import winch_lengths
 
 G = 9.81
 
@@ -103,7 +103,7 @@ def one_body(free=(1, 1, 0), inertia=0.0, free_vel=(0.0, 0.0, 0.0), k=1e3, c=0.0
     walls = dj.join_walls(ledge, bar((0.0, 0.0)))
     params = dj.make_params(kn=1e4, mu=0.3, eps=0.5)
     cfg = dj.make_config(parts, 1e-4, (-3.0, -3.0), (3.0, 6.0), walls=walls)
-    writer = None if trajectory is None else dj.trajectory.TrajectoryWriter(trajectory, parts, cfg, walls, bodies)
+    writer = None if trajectory is None else dj.io.trajectory.TrajectoryWriter(trajectory, parts, cfg, walls, bodies)
     try:
         return dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, observe=one_body_obs, record_every=100,
                       callback=None if writer is None else writer.append).records
@@ -237,7 +237,7 @@ def test_free_bodies_and_cables_round_trip_through_a_checkpoint_group(tmp_path):
     bodies (no free DOFs, no cables) reads as a body with none."""
     import h5py
 
-    from dem_jax import checkpoint
+    from dem_jax.io import checkpoint
 
     cables = dj.make_cables([0, 0], [[0.1, 0.0], [-0.1, 0.0]], [[0.0, 1.0], [0.5, 1.0]], [1e3, 2e3], 5.0,
                             lengths=[[1.0, 0.8], [1.2, 1.1]], times=[[0.0, 1.0], [0.0, 2.0]])

@@ -6,8 +6,7 @@ import time
 
 import pytest
 
-from dem_jax import io
-from dem_jax.io import atomic_path, write_json
+from dem_jax.io import atomic_path, files, write_json
 
 
 def test_failed_write_keeps_the_old_file(tmp_path):
@@ -42,7 +41,7 @@ def test_written_files_honour_the_umask(tmp_path, umask):
 def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path):
     stale = tmp_path / ".r.json.abc123.part"  # what a writer killed before its rename leaves
     stale.write_text('{"x": ')
-    old = time.time() - 2 * io.STALE_PART_S
+    old = time.time() - 2 * files.STALE_PART_S
     os.utime(stale, (old, old))
     fresh = tmp_path / ".r.json.def456.part"  # a writer that may still be running
     fresh.write_text("")

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from dem_jax import cli
+from dem_jax.io.trajectory import read_trajectory
 from dem_jax.scenarios.catalog import SCENARIOS
-from dem_jax.trajectory import read_trajectory
 
 pytestmark = pytest.mark.slow
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import dem_jax as dj
-from dem_jax.checkpoint import load_checkpoint
+from dem_jax.io.checkpoint import load_checkpoint
+from dem_jax.io.trajectory import TrajectoryWriter, read_trajectory
 from dem_jax.scenarios.files import Key
 from dem_jax.scenarios.runner import Plan, RunFolderError, run_scenario
 from dem_jax.simulate import start_state
-from dem_jax.trajectory import TrajectoryWriter, read_trajectory
 
 
 @dataclasses.dataclass(frozen=True)

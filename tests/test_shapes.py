@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import dem_jax as dj
-from dem_jax import geometry, shapes
+from dem_jax.walls import segments, shapes
 
 G = 9.81
 
@@ -20,7 +20,7 @@ def arc_samples(a, b, bulge, n=20_001):
     if bulge == 0:
         t = np.linspace(0, 1, n)[:, None]
         return a + t * (b - a)
-    cx, cy, r = geometry.arc_center_radius(a[0], a[1], b[0], b[1], bulge)
+    cx, cy, r = segments.arc_center_radius(a[0], a[1], b[0], b[1], bulge)
     c = np.array([float(cx), float(cy)])
     start = math.atan2(*(a - c)[::-1])
     theta = 4 * math.atan(bulge)
@@ -35,7 +35,7 @@ def test_closest_point_matches_brute_force(bulge):
     np.testing.assert_allclose(pts[0], a, atol=1e-12)
     np.testing.assert_allclose(pts[-1], b, atol=1e-12)
     p = np.random.default_rng(1).uniform(-2, 2, (120, 2))
-    qx, qy, feature = geometry.closest_point(p[:, 0], p[:, 1], *a, *b, bulge)
+    qx, qy, feature = segments.closest_point(p[:, 0], p[:, 1], *a, *b, bulge)
     q = np.stack([qx, qy], axis=1)
     brute = np.min(np.linalg.norm(p[:, None] - pts[None], axis=-1), axis=1)
     spacing = np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1))
@@ -50,10 +50,10 @@ def test_closest_point_matches_brute_force(bulge):
 
 
 def test_closest_point_gradient_finite_at_centre_and_on_lines():
-    f = lambda p: geometry.closest_point(p[0], p[1], 1.0, 0.0, -1.0, 0.0, 1.0)[1]
+    f = lambda p: segments.closest_point(p[0], p[1], 1.0, 0.0, -1.0, 0.0, 1.0)[1]
     g = jax.grad(f)(jnp.zeros(2))  # a particle at the centre of a half circle
     assert np.all(np.isfinite(g))
-    h = jax.grad(lambda p: geometry.closest_point(p[0], p[1], 0.0, 0.0, 1.0, 0.0, 0.0)[0])(jnp.array([0.5, 0.3]))
+    h = jax.grad(lambda p: segments.closest_point(p[0], p[1], 0.0, 0.0, 1.0, 0.0, 0.0)[0])(jnp.array([0.5, 0.3]))
     np.testing.assert_allclose(h, [1.0, 0.0])
 
 
@@ -229,7 +229,7 @@ def test_fill_inside_a_drum_outline():
     parts = dj.generate.fill_polygon(jax.random.PRNGKey(2), poly, [dj.generate.Subgroup(dj.generate.constant(0.8e-3))], count=60)
     p, r = np.asarray(parts.pos), np.asarray(parts.radius)
     assert len(p) == 60 and np.all(np.linalg.norm(p, axis=1) + r <= R * (1 + 1e-9))
-    qx, qy, _ = geometry.closest_point(p[:, None, 0], p[:, None, 1], *(np.asarray(shell.a).T[:, None]),
+    qx, qy, _ = segments.closest_point(p[:, None, 0], p[:, None, 1], *(np.asarray(shell.a).T[:, None]),
                                        *(np.asarray(shell.b).T[:, None]), np.asarray(shell.bulge)[None])
     gap = np.min(np.hypot(np.asarray(qx) - p[:, None, 0], np.asarray(qy) - p[:, None, 1]), axis=1) - r
     assert gap.min() > -1e-6 * R  # polygon chords cut inside the arcs: no disc crosses the shell

@@ -107,7 +107,7 @@ def test_round_superellipses_agree_with_discs():
         a, b = np.broadcast_arrays(np.asarray(getattr(gd, field)), np.asarray(getattr(gs, field)))
         assert np.max(np.abs(np.where(mask, a - b, 0))) < 1e-10, field
     assert np.max(np.abs(np.where(mask, gs.off_i, 0))) < 1e-10 and bool(jnp.all(gs.converged))
-    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.03, 0.03)), dj.shapes.circle((0.015, 0.015), 0.01, n=4))
+    walls = dj.join_walls(dj.box_walls((0.0, 0.0), (0.03, 0.03)), dj.walls.shapes.circle((0.015, 0.015), 0.01, n=4))
     pid = jnp.asarray(np.repeat(np.arange(len(pos)), walls.n))
     sid = jnp.asarray(np.tile(np.arange(walls.n), len(pos)))
     wd = discs.wall_geometry(pd.pos, pd, walls, pid, sid, shadowed=True)[3]
@@ -293,8 +293,8 @@ def test_a_superellipse_state_round_trips_through_a_checkpoint(tmp_path):
     cfg = dj.make_config(parts, 2e-6, (-0.01, -0.005), (0.01, 0.01), walls=walls)
     state = dj.run(parts, params, cfg, 200, walls=walls).state
     path = tmp_path / "shapes.h5"
-    dj.checkpoint.save_checkpoint(path, state, cfg, params)
-    back, config, _ = dj.checkpoint.load_checkpoint(path)
+    dj.io.checkpoint.save_checkpoint(path, state, cfg, params)
+    back, config, _ = dj.io.checkpoint.load_checkpoint(path)
     assert back.particles.shape == "superellipse" and config == cfg
     for x, y in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(back)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

@@ -15,7 +15,7 @@ import pyh5md
 import pytest
 
 import dem_jax as dj
-from dem_jax.trajectory import TrajectoryWriter, read_trajectory, recover
+from dem_jax.io.trajectory import TrajectoryWriter, read_trajectory, recover
 
 sys.path.insert(0, os.path.dirname(__file__))
 from test_checkpoint import scene  # noqa: E402
@@ -69,7 +69,7 @@ WRITER = textwrap.dedent("""
     import jax
     jax.config.update("jax_enable_x64", True)
     import dem_jax as dj
-    from dem_jax.trajectory import TrajectoryWriter
+    from dem_jax.io.trajectory import TrajectoryWriter
     from test_checkpoint import scene
     parts, walls, bodies, params, cfg = scene()
     w = TrajectoryWriter({path!r}, parts, cfg, walls=walls, bodies=bodies)

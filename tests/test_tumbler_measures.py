@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dem_jax import fits, measure
+from dem_jax import measure
+from dem_jax.measure import fits
 
 GAMMA, PERIOD = 0.7, 0.61  # the seed's tumbler (per revolution)
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import closest_point, wall_pair_points
 from ..space import minimum_image_dx, near_pairs, safe_unit
 from ..struct import pytree_dataclass, static
+from ..walls.segments import closest_point, wall_pair_points
 
 
 @pytree_dataclass

@@ -47,8 +47,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from ..geometry import INTERIOR, closest_on_walls, joint_shadowed
 from ..space import minimum_image_dx, near_pairs, safe_unit
+from ..walls.segments import INTERIOR, closest_on_walls, joint_shadowed
 from .discs import PairGeometry, Particles, wall_candidates
 
 MIN_ASPECT, MAX_ASPECT = 0.1, 1.0

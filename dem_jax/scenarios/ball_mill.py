@@ -32,11 +32,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import generate, shapes
-from ..bodies import make_bodies
+from .. import generate
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
+from ..walls import shapes
+from ..walls.bodies import make_bodies
 from .files import Key
 
 RPM = 2 * math.pi / 60  # rad/s per rpm

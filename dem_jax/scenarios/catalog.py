@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import fits, plot
+from .. import plot
+from ..measure import fits
 from ..simulate import start_state
 from . import ball_mill as bm
 from . import centrifugal_mill as cm

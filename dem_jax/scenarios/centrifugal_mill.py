@@ -5,7 +5,7 @@ of ``path_diameter`` 12 cm (the arm turns at ``rpm`` = 1000 about the pivot) whi
 "counter-rotates at the same rate": we read this as relative to the arm, ``spin_ratio`` = -1,
 so that the cylinder's absolute spin W (1 + spin_ratio) is zero and it translates round its
 path (``spin_ratio`` = -2 is the other reading, an absolute spin of -W, which plasters the
-charge round the whole shell); one rigid body with a prescribed orbit (dem_jax/bodies.py),
+charge round the whole shell); one rigid body with a prescribed orbit (dem_jax/walls/bodies.py),
 four flat lifters (``lifter_height`` x ``lifter_width``, ours: the seed gives
 none), uniform 6 mm discs filling ``loading`` of the cross-section (as a bed at
 ``bed_solid_fraction``). Start-up ramp of ``ramp_revolutions`` arm turns.
@@ -30,12 +30,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import shapes
-from ..bodies import make_bodies
 from ..contact import collision_time, make_params
 from ..particles import make_discs
 from ..simulate import run
 from ..state import make_config
+from ..walls import shapes
+from ..walls.bodies import make_bodies
 from .files import Key
 
 RPM = 2 * math.pi / 60

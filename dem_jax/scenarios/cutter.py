@@ -39,11 +39,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import generate, shapes
-from ..bodies import make_bodies
+from .. import generate
 from ..contact import ContactParams, collision_time, make_params
 from ..particles import Particles
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from ..walls import shapes
+from ..walls.bodies import make_bodies
 from .files import Key
 
 G = 9.81

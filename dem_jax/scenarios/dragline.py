@@ -43,11 +43,11 @@ import math
 import numpy as np
 
 from .. import generate
-from ..bodies import make_bodies, make_cables
 from ..contact import collision_time, make_params
 from ..measure import to_body_frame
 from ..simulate import run
 from ..state import join_walls, make_config, make_walls
+from ..walls.bodies import make_bodies, make_cables
 from .files import Key
 
 G = 9.81

@@ -43,11 +43,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import generate, measure, shapes
+from .. import generate, measure
 from ..contact import ContactParams, make_params
 from ..particles import Particles
 from ..simulate import run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from ..walls import shapes
 from .files import Key
 from .timing import RecordPlan, disc_step
 

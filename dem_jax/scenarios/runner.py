@@ -33,11 +33,11 @@ from typing import Callable, Optional, Protocol
 
 import numpy as np
 
-from ..checkpoint import load_checkpoint, save_checkpoint
-from ..io import atomic_path, check_writable, write_json, write_text
+from ..io.checkpoint import load_checkpoint, save_checkpoint
+from ..io.files import atomic_path, check_writable, write_json, write_text
+from ..io.trajectory import TrajectoryWriter
 from ..simulate import run
 from ..state import SimConfig, SimState
-from ..trajectory import TrajectoryWriter
 from .files import settings_text as schema_text
 
 

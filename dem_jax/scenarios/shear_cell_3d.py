@@ -33,12 +33,12 @@ from typing import Optional
 import jax.numpy as jnp
 import numpy as np
 
-from ..bodies import make_bodies
 from ..contact import collision_time
 from ..generate import lattice_spheres
-from ..planes import join_planes, make_planes
 from ..simulate import run
 from ..state import SimConfig, SimState, make_config
+from ..walls.bodies import make_bodies
+from ..walls.planes import join_planes, make_planes
 from .files import Key, read_settings, settings_text
 from .shear_tester import LOAD_OVER_WEIGHT, MAX_LOAD_OVERLAP, SHEAR_TESTER_FILE, LoadStages, start_shear, tester_params
 

@@ -49,13 +49,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import generate
-from ..bodies import make_bodies
 from ..contact import ContactParams, RollingParams, collision_time, make_params
 from ..ensemble import stack
 from ..errors import CAPACITY_FIELDS
 from ..particles import superellipse
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, join_walls, make_config, make_walls
+from ..walls.bodies import make_bodies
 from .files import Key, read_settings, settings_text
 
 PLATE, CHAMBER = 1, 0  # wall materials: chamber walls and lid 0, plate 1

@@ -30,11 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import fits, generate, measure, shapes
-from ..bodies import make_bodies
+from .. import generate, measure
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
+from ..measure import fits
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
+from ..walls import shapes
+from ..walls.bodies import make_bodies
 from .files import Key
 
 

@@ -32,9 +32,9 @@ import math
 import jax.numpy as jnp
 
 from .. import generate, measure
-from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params
 from ..state import SimConfig, SimState, box_walls, make_config
+from ..walls.bodies import make_bodies
 
 G = 9.81
 

@@ -38,10 +38,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import generate, measure
-from ..bodies import make_bodies
 from ..contact import ContactParams, collision_time, make_params
 from ..particles import Particles, make_discs
 from ..state import SimConfig, SimState, box_walls, make_config
+from ..walls.bodies import make_bodies
 from .files import Key
 
 G = 9.81

@@ -63,8 +63,8 @@ class TrajectoryWriter:
                  author: str = "dem-jax user", compression: str = "gzip"):
         import h5py
 
-        from . import __version__
-        from .planes import Planes
+        from .. import __version__
+        from ..walls.planes import Planes
 
         d = particles.pos.shape[1]
         spheres = particles.shape == "sphere"
@@ -269,7 +269,7 @@ def recover(path) -> int:
     number of frames kept."""
     import h5py
 
-    from .io import atomic_path
+    from .files import atomic_path
 
     with h5py.File(path, "r", libver="latest", swmr=True) as src, atomic_path(path) as tmp:
         if "h5md" not in src or "particles/all" not in src:

@@ -1,6 +1,6 @@
 """Trajectories for other tools: ParaView's VTK time series and LAMMPS text dumps.
 
-Both read an H5MD trajectory of :class:`dem_jax.trajectory.TrajectoryWriter` and write only
+Both read an H5MD trajectory of :class:`dem_jax.io.trajectory.TrajectoryWriter` and write only
 the active particles (their row in the run is the ``id``); in 2-D the third coordinate is 0.
 
 * **VTK** (ParaView, VisIt, meshio): ``NAME.pvd``, a collection with one time step per frame,
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_path, write_text
-from .plot import wall_polylines
+from ..plot import wall_polylines
+from .files import atomic_path, write_text
 from .trajectory import read_trajectory
 
 FORMATS = ("vtk", "lammps-dump")

@@ -34,7 +34,7 @@ a piecewise-linear schedule (a winch paying out or hauling in).
 Segments carry local end points (in the body frame) and a body index; segment -1 bodies are
 fixed. ``place`` writes the world geometry and the rigid velocity field into ``Walls``.
 
-In 3-D (``ref0`` (B, 3)) bodies move planes (:class:`~dem_jax.planes.Planes`) and translate
+In 3-D (``ref0`` (B, 3)) bodies move planes (:class:`~dem_jax.walls.planes.Planes`) and translate
 only: a prescribed velocity, vibration, a force-controlled axis and free translations, no
 spin, orbit, free angle or cables (refused by :func:`make_bodies`).
 """
@@ -45,9 +45,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import geometry
+from ..struct import pytree_dataclass
+from . import segments
 from .planes import Planes
-from .struct import pytree_dataclass
 
 
 @pytree_dataclass
@@ -405,7 +405,7 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
     ref = bodies.ref[bi]
     reach = jnp.maximum(jnp.linalg.norm(walls.a - ref, axis=1), jnp.linalg.norm(walls.b - ref, axis=1))
     arc = walls.bulge != 0  # an arc reaches at most |centre - ref| + R
-    cx, cy, radius = geometry.arc_center_radius(
+    cx, cy, radius = segments.arc_center_radius(
         walls.a[:, 0], walls.a[:, 1], walls.b[:, 0], walls.b[:, 1], jnp.where(arc, walls.bulge, 1.0))
     arc_reach = jnp.hypot(cx - ref[:, 0], cy - ref[:, 1]) + radius
     reach = jnp.where(arc, jnp.maximum(reach, arc_reach), reach)

@@ -3,7 +3,7 @@
 A plane is a point and a unit normal pointing into the side where particles live; a sphere
 touches it when its centre is closer than its radius. A plane may carry a surface velocity
 (a belt, a floor sliding along itself) that the contact law sees, and may belong to a body
-(:mod:`dem_jax.bodies`) that translates it: its point then follows the body's reference
+(:mod:`dem_jax.walls.bodies`) that translates it: its point then follows the body's reference
 point and the contact law sees the body's velocity plus the surface velocity.
 """
 
@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .struct import pytree_dataclass
+from ..struct import pytree_dataclass
 
 
 @pytree_dataclass

@@ -1,14 +1,7 @@
-"""Bulk measures of a state. Pure, jittable; units SI (2-D: per unit depth).
-
-The energies, dissipation, momenta, coordination and wall loads take 2-D and 3-D (sphere)
-states alike; the rest of the toolkit is 2-D.
-
-Energies (kinetic, elastic), contact dissipation, momentum, wall loads, coordination, the
-centroid of a material and the mixing index, and part of the seed's toolkit (section 3):
-surface bins of wall forces, the smoothing of bin sequences, mass flow through a sample line,
-square bins (fixed, or moving and rotating with a boundary object), granular temperature,
-collision-intensity maps, wall impacts and Finnie wear.
-"""
+"""Binned fields and flows of the seed's toolkit (section 3), 2-D: the mixing and segregation
+index, surface bins of wall forces (and along a chain of segments), mass flow through a sample
+line, square bins fixed or moving with a boundary object, granular temperature and
+collision-intensity maps. Pure, jittable; units SI (per unit depth)."""
 
 from __future__ import annotations
 
@@ -18,124 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import forces, forces3d
-from .contact import get_model
-from .forces import wall_velocity_at
-from .particles import pair_geometry, wall_geometry
-from .state import SimConfig, SimState
-
-
-def kinetic_energy(state: SimState):
-    """Translational plus rotational kinetic energy [J] of the active particles."""
-    p = state.particles
-    spin2 = p.omega**2 if p.omega.ndim == 1 else jnp.sum(p.omega**2, axis=1)
-    e = 0.5 * p.mass * jnp.sum(p.vel**2, axis=1) + 0.5 * p.inertia * spin2
-    return jnp.sum(jnp.where(p.active, e, 0.0))
-
-
-def _is_3d(state: SimState) -> bool:
-    return state.particles.shape == "sphere"
-
-
-def _slot_geometry(state: SimState, config: SimConfig):
-    p, c = state.particles, state.contacts
-    n = p.n
-    return pair_geometry(p.pos, p, jnp.minimum(c.nbr_idx, n - 1), c.nbr_idx < n, config)
-
-
-def pair_overlaps(state: SimState, config: SimConfig):
-    """(N, K) overlap [m] of every neighbour slot (0 for empty slots and gaps)."""
-    g = _slot_geometry(state, config)
-    return jnp.where(g.touching, g.overlap, 0.0)
-
-
-def wall_overlaps(state: SimState):
-    """(Mw,) overlap [m] of every particle-wall pair slot (0 for empty, shadowed and open slots)."""
-    p, c, w = state.particles, state.contacts, state.walls
-    if w.n == 0:
-        return jnp.zeros(c.wall_xi.shape, p.pos.dtype)
-    g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)[3]
-    return jnp.where(g.touching, g.overlap, 0.0)
-
-
-def elastic_energy(state: SimState, params, config: SimConfig):
-    """Energy [J] stored in the contacts, as the contact model counts it (pairs are listed
-    twice: halved)."""
-    model = get_model(config.contact_model)
-    energy = model.elastic_energy_3d if _is_3d(state) else model.elastic_energy
-    p, c, w = state.particles, state.contacts, state.walls
-    n = p.n
-    j = jnp.minimum(c.nbr_idx, n - 1)
-    values = model.pair_values(params, p.material[:, None], p.material[j])
-    total = 0.5 * jnp.sum(energy(values, _slot_geometry(state, config), c.nbr_xi))
-    if w.n:
-        i, seg, _, g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)
-        total = total + jnp.sum(energy(model.wall_values(params, p.material[i], w.material[seg]), g, c.wall_xi))
-    return total
-
-
-def _pairs(state: SimState, params, config: SimConfig):
-    """The force path's contacts at this state (its velocities and springs): particle slots,
-    and wall slots (None without walls)."""
-    p, c, w = state.particles, state.contacts, state.walls
-    path = forces3d if _is_3d(state) else forces
-    pp = path.particle_pairs(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
-    pw = path.wall_pairs(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config, config.dt) if w.n else None
-    return pp, pw
-
-
-def contact_dissipation(state: SimState, params, config: SimConfig):
-    """Power [W] dissipated in all contacts at this state (the contact model's dissipation:
-    dashpots, and friction while sliding), evaluated with the state's velocities and springs.
-    In steady forcing its time average equals the power the boundary objects deliver."""
-    pp, pw = _pairs(state, params, config)
-    total = 0.5 * jnp.sum(pp.response.dissipation)  # each pair sits in both rows
-    if pw is not None:
-        total = total + jnp.sum(pw.response.dissipation)
-    return total
-
-
-def potential_energy(state: SimState, params):
-    """Gravitational potential energy [J], -sum m g . x."""
-    p = state.particles
-    return -jnp.sum(jnp.where(p.active, p.mass * (p.pos @ params.gravity), 0.0))
-
-
-def momentum(state: SimState):
-    """Total linear momentum (D,) [kg m/s]."""
-    p = state.particles
-    return jnp.sum(jnp.where(p.active[:, None], p.mass[:, None] * p.vel, 0.0), axis=0)
-
-
-def angular_momentum(state: SimState):
-    """Total angular momentum about the origin [kg m^2/s] (orbital + spin; a scalar in 2-D,
-    (3,) in 3-D)."""
-    p = state.particles
-    if p.pos.shape[1] == 3:
-        per = p.mass[:, None] * jnp.cross(p.pos, p.vel) + p.inertia[:, None] * p.omega
-        return jnp.sum(jnp.where(p.active[:, None], per, 0.0), axis=0)
-    orbital = p.mass * (p.pos[:, 0] * p.vel[:, 1] - p.pos[:, 1] * p.vel[:, 0])
-    return jnp.sum(jnp.where(p.active, orbital + p.inertia * p.omega, 0.0))
-
-
-def coordination(state: SimState, config: SimConfig):
-    """Mean number of particle-particle contacts per active particle."""
-    touching = pair_overlaps(state, config) > 0
-    act = state.particles.active
-    return jnp.sum(touching) / jnp.maximum(jnp.sum(act), 1)
-
-
-def total_wall_force(state: SimState):
-    """(D,) [N] total force the particles exert on all walls."""
-    return jnp.sum(state.wall_force, axis=0)
-
-
-def centroid(state: SimState, select, weight: str = "mass"):
-    """(2,) [m] centroid of the active particles where ``select`` (N,) bool is True,
-    mass-weighted (or ``weight="count"``). The tumbler's signal (seed, section 10)."""
-    p = state.particles
-    w = jnp.where(p.active & select, p.mass if weight == "mass" else 1.0, 0.0)
-    return jnp.sum(w[:, None] * p.pos, axis=0) / jnp.maximum(jnp.sum(w), jnp.finfo(p.pos.dtype).tiny)
+from ..state import SimConfig, SimState
+from .balances import contact_pairs
 
 
 def segregation_index(pos, value, active, lo, hi, bin_size: float, smooth: float = 0.0, weights=None):
@@ -214,7 +91,7 @@ def surface_bins(state: SimState, params, config: SimConfig, bin_size: float, ma
     if w.n == 0:
         z = jnp.zeros((0, max_bins), p.pos.dtype)
         return z, z
-    pair = _pairs(state, params, config)[1]
+    pair = contact_pairs(state, params, config)[1]
     seg, touching, qx, qy = pair.seg, pair.geometry.touching, pair.geometry.cx, pair.geometry.cy
     fx, fy = -pair.fx, -pair.fy  # on the wall
     ax, ay = w.a[seg, 0], w.a[seg, 1]
@@ -269,28 +146,6 @@ def chain_bins(per_segment, walls, chain, bin_size: float):
             starts.append(s0 + length - np.minimum((j[::-1] + 1) * bin_size, length))
         s0 += length
     return jnp.concatenate(values), np.concatenate(starts)
-
-
-def smoothing_lambda(spacing: float, cutoff: float, removal: float = 0.9) -> float:
-    """The penalty of :func:`smooth_sequence` that removes ``removal`` of any variation of
-    wavelength ``cutoff`` [m] (and more of shorter ones) for samples ``spacing`` [m] apart."""
-    g = (2 - 2 * np.cos(2 * np.pi * spacing / cutoff)) ** 2
-    return float((1 / (1 - removal) - 1) / g)
-
-
-def smooth_sequence(y, lam: float, axis: int = -1):
-    """Penalised least-squares smoothing of a bin sequence: argmin_f |y - f|^2 + lam |D2 f|^2
-    with D2 the second difference (the discrete cubic smoothing spline of the seed, section
-    3; Whittaker-Henderson). Its gain at wavenumber k is 1 / (1 + lam (2 - 2 cos k h)^2): choose
-    lam with :func:`smoothing_lambda` (the seed: remove > 90 % of variation below d_max)."""
-    y = jnp.moveaxis(jnp.asarray(y), axis, -1)
-    n = y.shape[-1]
-    if n < 3:
-        return jnp.moveaxis(y, -1, axis)
-    d2 = np.diff(np.eye(n), 2, axis=0)
-    a = jnp.asarray(np.eye(n) + lam * d2.T @ d2, y.dtype)
-    f = jnp.linalg.solve(a, y.reshape(-1, n).T).T.reshape(y.shape)
-    return jnp.moveaxis(f, -1, axis)
 
 
 def flow_through_line(pos0, pos1, mass, active, a, b):
@@ -360,36 +215,6 @@ def granular_temperature(state: SimState, lo, hi, bin_size: float, body=None):
     return jnp.where(count >= 2, t, 0.0).reshape(nx, ny)
 
 
-def finnie_wear(mass, speed, angle, hardness, efficiency: float = 0.1):
-    """Volume [m^3] (2-D: per unit depth when the mass is) cut by one impact (Finnie's model,
-    seed section 3): W = c m v^2 / p * f(alpha) with the impact angle alpha to the surface,
-    f = sin(2 alpha) - 3 sin^2(alpha) for tan(alpha) <= 1/3 and cos^2(alpha) / 3 above;
-    c: the wear efficiency (the seed's estimate 0.1 to 0.2), p: the surface's flow stress [Pa]."""
-    a = jnp.clip(angle, 0.0, 0.5 * jnp.pi)
-    shallow = jnp.tan(a) <= 1.0 / 3.0
-    f = jnp.where(shallow, jnp.sin(2 * a) - 3 * jnp.sin(a) ** 2, jnp.cos(a) ** 2 / 3)
-    return efficiency * mass * speed**2 / hardness * f
-
-
-def wall_impacts(before: SimState, after: SimState):
-    """The particle-wall contacts that began between two consecutive states (one step apart)
-    and their impact kinematics, over ``after``'s pair slots (Mw,):
-    (new (bool), speed [m/s] and angle [rad] to the surface of the particle relative to the
-    wall at the contact point, from ``before``'s velocities, segment index, contact point
-    (qx, qy))."""
-    p0, p1, w = before.particles, after.particles, after.walls
-    c = after.contacts
-    i, seg, _, g1 = wall_geometry(p1.pos, p1, w, c.wall_pid, c.wall_sid)
-    g0 = wall_geometry(p0.pos, p0, before.walls, c.wall_pid, jnp.minimum(c.wall_sid, before.walls.n), shadowed=True)[3]
-    new = g1.touching & ~(g0.overlap > 0)  # touching now, not within reach of the segment before
-    qx1, qy1 = g1.cx, g1.cy
-    rel = p0.vel[i] - jnp.stack(wall_velocity_at(w, seg, qx1, qy1), axis=1)
-    speed = jnp.sqrt(jnp.sum(rel * rel, axis=1))
-    vn = rel[:, 0] * g1.nx + rel[:, 1] * g1.ny  # towards the wall
-    angle = jnp.arcsin(jnp.clip(vn / jnp.where(speed > 0, speed, 1.0), -1.0, 1.0))
-    return new, speed, angle, seg, qx1, qy1
-
-
 def collision_intensity(state: SimState, params, config: SimConfig, lo, hi, bin_size: float, body=None):
     """Collision intensity [W/m^2, per metre of depth]: the power dissipated in contacts
     (dashpots and sliding friction, as :func:`contact_dissipation`) per unit area, in square
@@ -397,7 +222,7 @@ def collision_intensity(state: SimState, params, config: SimConfig, lo, hi, bin_
     contact's loss placed at its contact point. (nx, ny); its sum times the bin area is the
     dissipation inside the region. Record it with ``observe`` and average over time for the
     seed's Figure 9a."""
-    pp, pw = _pairs(state, params, config)
+    pp, pw = contact_pairs(state, params, config)
     points = [jnp.stack([pp.geometry.cx, pp.geometry.cy], axis=-1)]
     losses, masks = [0.5 * pp.response.dissipation], [state.contacts.nbr_idx < state.particles.n]  # each pair in both rows
     if pw is not None:

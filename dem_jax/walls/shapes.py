@@ -3,7 +3,7 @@
 Each builder returns :class:`dem_jax.state.Walls` (join several with ``join_walls``). The
 segments of one builder share ``material`` and ``body``; consecutive segments share end
 points exactly, so they are joined (a particle crossing a joint feels one contact,
-dem_jax.geometry). Angles in radians, lengths in metres, counter-clockwise positive.
+dem_jax.walls.segments). Angles in radians, lengths in metres, counter-clockwise positive.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from . import geometry
-from .state import Walls, make_walls
+from ..state import Walls, make_walls
+from . import segments
 
 
 def _point(center, radius, angle):
@@ -99,7 +99,7 @@ def outline(walls: Walls, points_per_arc: int = 16) -> np.ndarray:
         if bulge[i] == 0:
             pts.append(a[i][None])
             continue
-        cx, cy, _ = geometry.arc_center_radius(a[i, 0], a[i, 1], b[i, 0], b[i, 1], bulge[i])
+        cx, cy, _ = segments.arc_center_radius(a[i, 0], a[i, 1], b[i, 0], b[i, 1], bulge[i])
         c = np.array([float(cx), float(cy)])
         start = np.arctan2(*(a[i] - c)[::-1])
         t = start + 4 * np.arctan(bulge[i]) * np.arange(points_per_arc) / points_per_arc

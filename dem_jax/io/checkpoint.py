@@ -20,12 +20,12 @@ import json
 import jax.numpy as jnp
 import numpy as np
 
-from .bodies import Bodies, Cables, no_cables
-from .contact import get_model, model_names
-from .errors import Diagnostics
-from .io import atomic_path
-from .particles import Particles
-from .state import Contacts, SimConfig, SimState, Walls
+from ..contact import get_model, model_names
+from ..errors import Diagnostics
+from ..particles import Particles
+from ..state import Contacts, SimConfig, SimState, Walls
+from ..walls.bodies import Bodies, Cables, no_cables
+from .files import atomic_path
 
 FORMAT, VERSION = "dem-jax checkpoint", 3  # 2: particles carry their shape; 3: bodies free DOFs and cables
 CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Cables, Diagnostics)}
