@@ -78,29 +78,47 @@ def make_reference(tester, truth, members: int, first_key: int) -> ReferenceData
                          meta={"source": f"dem-jax quick tester at {truth}, keys {first_key}..{first_key + members - 1}"})
 
 
-def summarise(traces, u_true, cov, threshold) -> dict:
-    """Per method: starts that reach the target, runs and wall to reach it, the final distance."""
-    rows = {}
-    for name, runs in traces.items():
-        reach_runs, reach_wall, final_d2, evaluations = [], [], [], []
-        for tr in runs:
-            best = tr.best_so_far()
-            d2 = np.array([opt.mahalanobis2(tr.u[i], u_true, cov) for i in best])
-            hit = np.flatnonzero(d2 <= threshold)
-            if hit.size:
-                reach_runs.append(tr.runs[hit[0]])
-                reach_wall.append(tr.wall[hit[0]])
-            final_d2.append(float(d2[-1]))
-            evaluations.append(len(tr.loss))
-        rows[name] = {
-            "reached": f"{len(reach_runs)}/{len(runs)}",
-            "runs_to_target": reach_runs, "wall_to_target_s": reach_wall,
-            "median_runs": float(np.median(reach_runs)) if len(reach_runs) == len(runs) else None,
-            "final_mahalanobis2": final_d2, "evaluations": evaluations,
-            "total_runs": [tr.runs[-1] for tr in runs], "total_wall_s": [tr.wall[-1] for tr in runs],
-            "stop_reasons": [tr.stop_reason for tr in runs],
-        }
-    return rows
+LEVELS = (0.95, 0.5)  # targets: the estimate inside the truth's 95 % and 50 % resolution ellipsoids
+
+
+def summarise(case: dict) -> dict:
+    """Per target level and method: starts that reach it, runs and wall time to reach it
+    (median and range over the starts), and the final Mahalanobis^2 after the budget."""
+    p = len(case["names"])
+    table = {}
+    for level in LEVELS:
+        threshold = float(chi2_dist.ppf(level, p))
+        rows = {}
+        for name, runs in case["traces"].items():
+            reach_runs, reach_wall = [], []
+            for tr in runs:
+                hit = np.flatnonzero(np.asarray(tr["best_mahalanobis2"]) <= threshold)
+                if hit.size:
+                    reach_runs.append(tr["runs"][hit[0]])
+                    reach_wall.append(tr["wall"][hit[0]])
+            rows[name] = {"reached": len(reach_runs), "starts": len(runs), "runs_to_target": reach_runs,
+                          "wall_to_target_s": reach_wall,
+                          "final_mahalanobis2": [tr["best_mahalanobis2"][-1] for tr in runs],
+                          "total_runs": [tr["runs"][-1] for tr in runs]}
+        table[str(level)] = {"threshold": threshold, "methods": rows}
+    return table
+
+
+def report(case: dict) -> str:
+    """The case's table as markdown: per method and target, reached / starts and the median
+    (range) of the runs to reach it; the final Mahalanobis^2 (median, range)."""
+    head = "| method | " + " | ".join(f"{100 * lv:.0f} % target: reached, runs (median, range)" for lv in LEVELS)
+    lines = [head + " | Mahalanobis^2 after the budget (median, range) |", "|---" * (len(LEVELS) + 2) + "|"]
+    summary = case["summary"]
+    for name in case["traces"]:
+        cells = []
+        for lv in LEVELS:
+            row = summary[str(lv)]["methods"][name]
+            r = row["runs_to_target"]
+            cells.append(f"{row['reached']}/{row['starts']}" + (f", {np.median(r):.0f} ({min(r)}-{max(r)})" if r else ""))
+        final = summary[str(LEVELS[0])]["methods"][name]["final_mahalanobis2"]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {np.median(final):.2g} ({min(final):.2g}-{max(final):.2g}) |")
+    return "\n".join(lines)
 
 
 def figure(results: dict, path: pathlib.Path) -> None:
@@ -116,7 +134,8 @@ def figure(results: dict, path: pathlib.Path) -> None:
             for j, tr in enumerate(runs):
                 ax.step(tr["runs"], np.maximum(tr["best_mahalanobis2"], 1e-3), where="post", color=f"C{k}",
                         alpha=0.8, label=name if j == 0 else None)
-        ax.axhline(case["threshold"], color="k", ls="--", lw=0.8)
+        for lv in LEVELS:
+            ax.axhline(case["summary"][str(lv)]["threshold"], color="k", ls="--" if lv == LEVELS[0] else ":", lw=0.8)
         ax.set_yscale("log")
         ax.set_xlabel("simulator runs")
         ax.set_ylabel("Mahalanobis distance^2 of the best-so-far estimate")
@@ -139,7 +158,20 @@ def main():
     ap.add_argument("--methods", nargs="+", default=list(opt.METHODS), choices=list(opt.METHODS), metavar="METHOD")
     ap.add_argument("--seed", type=int, default=0, help="seed of the starts and the stochastic methods")
     ap.add_argument("--out", default="results/calibration_race")
+    ap.add_argument("--summarise", metavar="RACE_JSON", help="print the tables and draw the figure of a finished race")
     args = ap.parse_args()
+    if args.summarise:
+        import json
+
+        path = pathlib.Path(args.summarise)
+        results = json.loads(path.read_text())
+        for p, case in results["cases"].items():
+            case["summary"] = summarise(case)
+            print(f"\n{p} parameter(s) {case['names']}, 1-sigma resolution "
+                  + ", ".join(f"{n} {s:.3g}" for n, s in zip(case["names"], case["sigma_physical"])))
+            print(report(case))
+        figure(results, path.with_suffix(".png"))
+        return
     budgets = dict(zip(args.params, args.budget)) if args.budget else {1: 25, 2: 50, 4: 80}
     if args.budget and len(args.budget) != len(args.params):
         ap.error(f"--budget: give one per --params ({len(args.params)}), got {len(args.budget)}")
@@ -176,7 +208,7 @@ def main():
         scale = fitting.scale_of(ev_true, ref)
         sec = fitting.secant(model, u_true, 0.15)
         cov = fitting.sandwich_covariance(sec.jac, scale, fitting.error_covariance(ev_true.nu, ref.sigma))
-        threshold = float(chi2_dist.ppf(0.95, p))
+        threshold = float(chi2_dist.ppf(LEVELS[0], p))
         sigma_phys = np.sqrt(np.diag(cov)) * space.jacobian_diag(u_true)
         print(f"\n{p} parameter(s) {names}: resolution (1 sigma) at the truth "
               + ", ".join(f"{n} {s:.3g}" for n, s in zip(names, sigma_phys))
@@ -184,17 +216,14 @@ def main():
               f"{fitting.chi2(ev_true.mean, ref, scale)[0]:.2f}; budget {budgets[p]} evaluations "
               f"({budgets[p] * args.members} runs)", flush=True)
         starts = starts_for(names, tester, args.starts, args.seed)
-        traces = {}
         case = {"names": list(names), "u_true": u_true.tolist(), "covariance_u": cov.tolist(),
-                "sigma_physical": sigma_phys.tolist(), "threshold": threshold, "starts": starts,
+                "sigma_physical": sigma_phys.tolist(), "starts": starts,
                 "budget_runs": budgets[p] * args.members, "traces": {}}
         results["cases"][str(p)] = case
         for name in args.methods:
-            traces[name] = []
             for j, s in enumerate(starts):
                 obj = opt.Objective(model, ref, scale, lo, hi, budgets[p] * args.members, name)
                 tr = opt.METHODS[name](obj, space.to_unconstrained(s), seed=args.seed + j)
-                traces[name].append(tr)
                 best = tr.best_so_far()
                 u_best = tr.u[best[-1]]
                 d2 = [opt.mahalanobis2(tr.u[i], u_true, cov) for i in best]
@@ -206,13 +235,8 @@ def main():
                       + ", ".join(f"{k} {float(v):.3g}" for k, v in space.to_physical(u_best).items())
                       + f" (Mahalanobis^2 {d2[-1]:.2f}); {tr.stop_reason}", flush=True)
                 write_json(out / "race.json", results)
-        case["summary"] = summarise(traces, u_true, cov, threshold)
-        print(f"  {'method':34s} reached  runs to target (median, range)   wall to target [s]", flush=True)
-        for name, row in case["summary"].items():
-            r, w = row["runs_to_target"], row["wall_to_target_s"]
-            runs = f"{np.median(r):6.0f} ({min(r)}-{max(r)})" if r else "      -"
-            wall = f"{np.median(w):6.0f} ({min(w):.0f}-{max(w):.0f})" if w else "      -"
-            print(f"  {name:34s} {row['reached']:7s}  {runs:30s} {wall}", flush=True)
+        case["summary"] = summarise(case)
+        print(report(case), flush=True)
         write_json(out / "race.json", results)
     results["wall_s"] = time.perf_counter() - t_start
     write_json(out / "race.json", results)

@@ -204,10 +204,14 @@ def gauss_newton(obj: Objective, u0, jacobian: str = "fd", h: float = 0.15, radi
 
 def cma_es(obj: Objective, u0, sigma0: float = 0.3, seed: int = 0, popsize: Optional[int] = None) -> Trace:
     """CMA-ES (``cma``) from mean u0 with step sigma0 in u, bounded to the box; the
-    population's members one evaluation each."""
+    population's members one evaluation each. In one dimension ``cma``'s bound handling fails
+    (its per-coordinate step limit needs two), so there the objective's clip to the box
+    stands in for it."""
     import cma
 
-    opts = {"bounds": [list(obj.lo), list(obj.hi)], "seed": seed + 1, "verbose": -9, "tolx": 1e-3, "tolfun": 1e-3}
+    opts = {"seed": seed + 1, "verbose": -9, "tolx": 1e-3, "tolfun": 1e-3}
+    if obj.dim > 1:
+        opts["bounds"] = [list(obj.lo), list(obj.hi)]
     if popsize:
         opts["popsize"] = popsize
     es = cma.CMAEvolutionStrategy(list(obj.clip(u0)), sigma0, opts)

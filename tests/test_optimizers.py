@@ -90,3 +90,17 @@ def test_mahalanobis_distance_and_door_checks():
     _, obj = _objective("gn")
     with pytest.raises(ValueError, match="jacobian="):
         opt.gauss_newton(obj, np.zeros(2), jacobian="adjoint")
+
+
+def test_cma_es_runs_in_one_dimension_up_to_the_box():
+    """A 1-D loss that falls towards the box's edge drives the step size up (where ``cma``'s
+    own bound handling breaks); the estimate ends at the edge."""
+    model = ToyModel()
+    model.b = np.abs(model.b[:, :1])
+    ref = ReferenceData(loads=(400.0, 300.0, 200.0, 100.0), nu=model.c + 1.5, sigma=np.full(4, 0.01), meta={})
+    u_true = U_TRUE[:1]
+    model._nu = lambda u: (model.c + np.tanh(model.b @ (np.asarray(u) - u_true)), None)
+    obj = opt.Objective(model, ref, np.full(4, 0.01), lo=[-2.0], hi=[2.0], budget_runs=3 * 40, method="cma-es")
+    trace = opt.cma_es(obj, np.array([0.5]), seed=1)
+    assert np.all(np.abs(np.asarray(trace.u)) <= 2.0)
+    assert trace.best()[0][0] == pytest.approx(2.0)
