@@ -230,6 +230,36 @@ def test_dragline_settings_are_checked_at_the_door():
         Dragline(lift_time=12.0, duration=10.0)
     with pytest.raises(ValueError, match="sizes"):
         Dragline(sizes=(0.3, 0.1))
+    with pytest.raises(ValueError, match="wear_window"):
+        Dragline(wear_window=(5.0, 7.0))  # past the lift at 6 s
+
+
+@pytest.mark.slow
+def test_a_small_dragline_fill_stitches_its_wear_window_and_wears_the_lip_most():
+    """A 10 m bed: the fill runs to the impact window, steps through it counting impacts and
+    runs on; the records are continuous (one every record_every steps, the window's
+    included), the bucket ends with material in it, the wear along the bucket (the impacts'
+    Finnie wear and the dissipated power's) is non-negative, and the dissipated power wears
+    the first metre from the lip tip most, as in the seed's Figure 15. (Where the impacts of
+    one small bed over 0.8 s wear most varies from run to run.)"""
+    from dem_jax.scenarios import dragline as dg
+
+    dl = dg.Dragline(bed_length=10.0, bed_depth=1.2, sizes=(0.15, 0.25), duration=4.0, lift_time=2.5)
+    bed, _ = dg.prepare(dl, jax.random.PRNGKey(0))
+    out = dg.fill(dl, bed)
+    n = dl.n_steps // dl.record_every
+    np.testing.assert_allclose(out["t"], (np.arange(n) + 1) * dl.record_every * dl.dt, rtol=1e-12)
+    assert out["drag"].shape == out["mass"].shape == (n,) and np.all(np.isfinite(out["drag"]))
+    assert out["final_mass"] > 0.02
+    s = out["wear"]["s"]
+    for kind in ("impact", "dissipated"):
+        w = out["wear"][kind]["wear"]
+        assert np.all(w >= 0) and out["wear"][kind]["peak"] > 0
+    w = out["wear"]["dissipated"]["wear"]
+    per_metre = [w[(s >= a) & (s < a + 1)].mean() for a in range(int(s.max()))]
+    assert np.argmax(per_metre) == 0, per_metre
+    assert out["peak_wear"] == out["wear"]["impact"]["peak"]
+    assert out["wear"]["dissipated"]["peak"] > out["wear"]["impact"]["peak"]  # sliding adds to the impacts
 
 
 def test_free_bodies_and_cables_round_trip_through_a_checkpoint_group(tmp_path):

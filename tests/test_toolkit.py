@@ -90,7 +90,7 @@ def test_finnie_wear_of_single_impacts_against_the_closed_form():
     shape: zero at grazing incidence, 0.3 c m v^2 / p at tan(alpha) = 1/3 from both branches,
     maximal at alpha = atan(2/3) / 2 (16.8 degrees), zero at normal incidence."""
     impacts = jax.jit(measure.wall_impacts)
-    m_, v = 1e-3, 2.0
+    v = 2.0
     for deg in (10.0, 18.43, 30.0, 60.0):
         a = np.radians(deg)
         r, dt = 0.5e-3, 2e-6
@@ -101,18 +101,24 @@ def test_finnie_wear_of_single_impacts_against_the_closed_form():
         cfg = dj.make_config(parts, dt, (-0.011, -1e-3), (0.021, 0.004), walls=floor)
         state = dj.init_state(parts, floor, params, cfg)
         step = jax.jit(lambda s: dj.rollout(s, params, cfg, 1)[0])
-        found = []
+        binned = jax.jit(lambda s0, s1: measure.impact_wear_bins(s0, s1, 1e9, 1e-3, 40, efficiency=0.1))
+        found, total = [], np.zeros((1, 40))
         for _ in range(30):
             nxt = step(state)
             new, speed, angle, seg, qx, qy = (np.asarray(x) for x in impacts(state, nxt))
-            found += [(s, an) for s, an in zip(speed[new], angle[new])]
+            found += [(s, an, x) for s, an, x in zip(speed[new], angle[new], qx[new])]
+            total += np.asarray(binned(state, nxt))
             state = nxt
         assert len(found) == 1
-        speed, angle = found[0]
+        speed, angle, x_hit = found[0]
         assert speed == pytest.approx(v, rel=1e-12) and angle == pytest.approx(a, rel=1e-9)
-        w = float(measure.finnie_wear(m_, speed, angle, hardness=1e9, efficiency=0.1))
+        w = float(measure.finnie_wear(float(parts.mass[0]), speed, angle, hardness=1e9, efficiency=0.1))
         f = np.sin(2 * a) - 3 * np.sin(a) ** 2 if np.tan(a) <= 1 / 3 else np.cos(a) ** 2 / 3
-        assert w == pytest.approx(0.1 * m_ * v**2 / 1e9 * f, rel=1e-9)
+        assert w == pytest.approx(0.1 * float(parts.mass[0]) * v**2 / 1e9 * f, rel=1e-9)
+        # the binned wear of the steps: that one impact, in the bin of its contact point (1 mm bins from x = -0.01)
+        expect = np.zeros(40)
+        expect[int((x_hit + 0.01) // 1e-3)] = w
+        np.testing.assert_allclose(total[0], expect, rtol=1e-12, atol=1e-30)
     wear = lambda deg: float(measure.finnie_wear(1.0, 1.0, np.radians(deg), 1.0, 1.0))
     k = np.degrees(np.arctan(1 / 3))
     assert wear(k - 1e-6) == pytest.approx(wear(k + 1e-6), rel=1e-5) == pytest.approx(0.3, rel=1e-5)
@@ -192,3 +198,28 @@ def test_chain_bins_follow_a_polyline_through_its_joints():
         assert seq[k] == pytest.approx(m * G, rel=1e-9)
     with pytest.raises(ValueError, match="share no end point"):
         measure.chain_bins(np.asarray(normal), floor, [0, 2], b)
+
+
+def test_wall_power_bins_hold_each_sliding_disc_friction_power_under_it():
+    """Discs resting on a floor and launched sideways without spin slide: each dissipates
+    mu m g v0 in the bin under it; later, rolling and sliding, the bins sum to the model's
+    whole dissipation (no disc touches another); the wear rate is that power over p h."""
+    r, kn, mu = 0.5e-3, 1e4, 0.4
+    xs, v0 = np.array([1.2e-3, 4.1e-3, 7.3e-3]), np.array([0.05, -0.1, 0.2])
+    parts = dj.make_discs(np.stack([xs, np.full(3, r)], axis=1), r, vel=np.stack([v0, np.zeros(3)], axis=1))
+    m = float(parts.mass[0])
+    parts = parts.replace(pos=parts.pos.at[:, 1].set(r - m * G / kn))  # at equilibrium
+    floor = dj.make_walls([[0.0, 0.0]], [[0.01, 0.0]])
+    params = dj.make_params(kn=kn, mu=mu, eps=0.5)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3, -1e-3), (0.011, 0.005), walls=floor)
+    state = dj.init_state(parts, floor, params, cfg)
+    bin_size = 0.375e-3
+    power = np.asarray(measure.wall_power_bins(state, params, cfg, bin_size, 32))
+    expect = np.zeros(32)
+    expect[(xs // bin_size).astype(int)] = mu * m * G * np.abs(v0)
+    np.testing.assert_allclose(power[0], expect, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(measure.wear_rate(power, 1e9, bin_size, 0.1), 0.1 * power / (1e9 * bin_size), rtol=1e-15)
+    observe = lambda s, p: (measure.wall_power_bins(s, p, cfg, bin_size, 32).sum(), measure.contact_dissipation(s, p, cfg))
+    _, (binned, total) = jax.jit(lambda s: dj.rollout(s, params, cfg, 400, observe=observe, record_every=20))(state)
+    assert float(np.min(total)) > 0
+    np.testing.assert_allclose(binned, total, rtol=1e-12)

@@ -35,12 +35,13 @@ from .fields import (
     granular_temperature,
     grid_sum,
     mixing_index,
+    segment_bin_sum,
     segregation_index,
     surface_bins,
     to_body_frame,
 )
 from .series import smooth_sequence, smoothing_lambda
-from .wear import finnie_wear, wall_impacts
+from .wear import finnie_wear, impact_wear_bins, wall_impacts, wall_power_bins, wear_rate
 
 __all__ = [
     "fits",
@@ -59,6 +60,7 @@ __all__ = [
     "centroid",
     "segregation_index",
     "mixing_index",
+    "segment_bin_sum",
     "surface_bins",
     "chain_bins",
     "flow_through_line",
@@ -70,5 +72,8 @@ __all__ = [
     "smoothing_lambda",
     "smooth_sequence",
     "finnie_wear",
+    "impact_wear_bins",
     "wall_impacts",
+    "wall_power_bins",
+    "wear_rate",
 ]

@@ -92,18 +92,25 @@ def surface_bins(state: SimState, params, config: SimConfig, bin_size: float, ma
         z = jnp.zeros((0, max_bins), p.pos.dtype)
         return z, z
     pair = contact_pairs(state, params, config)[1]
-    seg, touching, qx, qy = pair.seg, pair.geometry.touching, pair.geometry.cx, pair.geometry.cy
     fx, fy = -pair.fx, -pair.fy  # on the wall
-    ax, ay = w.a[seg, 0], w.a[seg, 1]
-    ex, ey = w.b[seg, 0] - ax, w.b[seg, 1] - ay
-    length = jnp.sqrt(ex * ex + ey * ey)
+    ex, ey = w.b[pair.seg, 0] - w.a[pair.seg, 0], w.b[pair.seg, 1] - w.a[pair.seg, 1]
     normal = fx * pair.geometry.nx + fy * pair.geometry.ny  # n points from the particle into the wall
-    along = (fx * ex + fy * ey) / length
-    s = ((qx - ax) * ex + (qy - ay) * ey) / length
+    along = (fx * ex + fy * ey) / jnp.sqrt(ex * ex + ey * ey)
+    g = pair.geometry
+    return tuple(segment_bin_sum(w, pair.seg, g.cx, g.cy, g.touching, v, bin_size, max_bins) for v in (normal, along))
+
+
+def segment_bin_sum(walls, seg, qx, qy, mask, values, bin_size: float, max_bins: int):
+    """(S, max_bins) sums of per-contact ``values`` (Mw,) where ``mask``, in the bins of the
+    contact points (qx, qy) along their segments ``seg`` (bins of ``bin_size`` [m] from the
+    end a; past ``max_bins`` into the last)."""
+    ax, ay = walls.a[seg, 0], walls.a[seg, 1]
+    ex, ey = walls.b[seg, 0] - ax, walls.b[seg, 1] - ay
+    s = ((qx - ax) * ex + (qy - ay) * ey) / jnp.sqrt(ex * ex + ey * ey)
     k = jnp.clip(jnp.floor(s / bin_size).astype(jnp.int32), 0, max_bins - 1)
-    flat = jnp.where(touching, seg * max_bins + k, w.n * max_bins)
-    bins = lambda v: jax.ops.segment_sum(jnp.where(touching, v, 0.0), flat, w.n * max_bins + 1)[:-1].reshape(w.n, max_bins)
-    return bins(normal), bins(along)
+    flat = jnp.where(mask, seg * max_bins + k, walls.n * max_bins)
+    total = jax.ops.segment_sum(jnp.where(mask, values, 0.0), flat, walls.n * max_bins + 1)
+    return total[:-1].reshape(walls.n, max_bins)
 
 
 def chain_bins(per_segment, walls, chain, bin_size: float):

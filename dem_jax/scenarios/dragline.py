@@ -38,20 +38,27 @@ Scalings: kn = 1e7 N/m, 20 steps per collision of the lightest pair; discs, not 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import time
+from typing import Optional
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .. import generate
 from ..contact import collision_time, make_params
-from ..measure import to_body_frame
-from ..simulate import run
+from ..errors import raise_failed
+from ..measure import chain_bins, impact_wear_bins, smooth_sequence, smoothing_lambda, to_body_frame, wall_power_bins
+from ..simulate import rollout, run
 from ..state import join_walls, make_config, make_walls
 from ..walls.bodies import make_bodies, make_cables
 from .files import Key
 
 G = 9.81
 TAKE_UP = 1.0  # [s]
+MM_PER_1000H = 1e3 * 3.6e6  # [m/s] -> [mm per 1000 h]
 
 
 def _arc_points(center, radius, start, stop, n):
@@ -118,13 +125,16 @@ class Dragline:
     mu: float = 0.6
     eps: float = 0.3
     kn: float = 1.0e7
+    steel_flow_stress: float = 1.5e9  # [Pa] the bucket's steel for the wear (ours: a toughened steel)
+    wear_window: Optional[tuple] = None  # [s] the window whose impacts are counted step by step (None: the
+    # middle third of the filling phase)
     steps_per_collision: int = 20
     record_every: int = 100
     settle_steps: int = 60_000
 
     def __post_init__(self):
         bad = [k for k in ("density", "drag_speed", "duration", "bed_length", "bed_depth", "bucket_mass",
-                           "cable_stiffness", "kn", "hoist_speed") if not getattr(self, k) > 0]
+                           "cable_stiffness", "kn", "hoist_speed", "steel_flow_stress") if not getattr(self, k) > 0]
         if self.bucket not in ("esco", "hp"):
             bad.append("bucket")
         if not (len(self.sizes) == 2 and 0 < self.sizes[0] <= self.sizes[1] < 0.25 * self.bed_depth):
@@ -133,10 +143,18 @@ class Dragline:
             bad.append("slope_deg")
         if not 0 < self.lift_time < self.duration:
             bad.append("lift_time")
+        w = self.window
+        if not (len(w) == 2 and 0 < w[0] < w[1] <= self.lift_time):
+            bad.append("wear_window (within the filling phase, before lift_time)")
         if self.start_x + self.length + self.drag_speed * self.duration > self.bed_length + 2 * self.length:
             bad.append("duration (the bucket would leave the bed far behind)")
         if bad:
             raise ValueError(f"Dragline: invalid {', '.join(bad)} ({self!r})")
+
+    @property
+    def window(self) -> tuple:
+        """[s] the impact-wear window: ``wear_window``, or the middle third of the filling phase."""
+        return tuple(self.wear_window) if self.wear_window is not None else (self.lift_time / 3, 2 * self.lift_time / 3)
 
     @property
     def outline(self) -> np.ndarray:
@@ -262,6 +280,96 @@ def observe(state, params):
             "local": to_body_frame(state, state.particles.pos, 0)}
 
 
+def wear_bins(dl: Dragline) -> tuple:
+    """(bin size [m], bins per segment) of the bucket's wear: d_min / 2 (the seed's bin size,
+    section 3), enough for its longest segment."""
+    bin_size = 0.5 * dl.sizes[0]
+    return bin_size, int(math.ceil(np.max(np.linalg.norm(np.diff(dl.outline, axis=0), axis=1)) / bin_size))
+
+
+@functools.lru_cache(maxsize=16)
+def wear_observer(config, n_bucket: int, bin_size: float, bins: int):
+    """:func:`observe` plus ``power`` (n_bucket, bins) [W/m]: the power the particles dissipate
+    on each of the bucket's segments (the last ``n_bucket`` of the walls) in bins from each
+    segment's first end. Cached, so that every fill with this config runs one program."""
+
+    def obs(state, p):
+        return {**observe(state, p), "power": wall_power_bins(state, p, config, bin_size, bins)[-n_bucket:]}
+
+    return obs
+
+
+@functools.lru_cache(maxsize=16)
+def _impact_window(config, n_blocks: int, record_every: int, n_bucket: int, bin_size: float, bins: int,
+                   flow_stress: float):
+    obs = wear_observer(config, n_bucket, bin_size, bins)
+
+    def window(state, p):
+        def one(carry, _):
+            s, acc = carry
+            nxt = rollout(s, p, config, 1)[0]
+            return (nxt, acc + impact_wear_bins(s, nxt, flow_stress, bin_size, bins)[-n_bucket:]), None
+
+        def block(carry, _):
+            carry, _ = jax.lax.scan(one, carry, None, length=record_every)
+            return carry, obs(carry[0], p)
+
+        zero = jnp.zeros((n_bucket, bins), state.particles.pos.dtype)
+        return jax.lax.scan(block, (state, zero), None, length=n_blocks)
+
+    return jax.jit(window)
+
+
+def impact_window(dl: Dragline, state, p, config, n_steps: int, n_bucket: int):
+    """Continue a fill for ``n_steps`` (whole records), one step at a time, summing the Finnie
+    wear (:func:`dem_jax.measure.impact_wear_bins`, efficiency 1) of every particle impact on
+    the bucket's segments (the last ``n_bucket`` of the walls). Returns (final state, records
+    as :func:`wear_observer` writes them, impact wear (n_bucket, bins) [m^2 per metre])."""
+    bin_size, bins = wear_bins(dl)
+    fn = _impact_window(config, n_steps // dl.record_every, dl.record_every, n_bucket, bin_size, bins,
+                        float(dl.steel_flow_stress))
+    (final, wear), rec = fn(state, p)
+    raise_failed(final.diag, config, "dragline: the impact-wear window")
+    return final, jax.tree_util.tree_map(np.asarray, rec), np.asarray(wear)
+
+
+def _along_bucket(dl: Dragline, per_segment) -> tuple:
+    """(values per bin, mid-points s [m], bin lengths [m]) of per-segment bins (n_bucket, bins),
+    along the bucket from the lip tip round to the top of the back."""
+    bin_size, _ = wear_bins(dl)
+    outline = np.asarray(dl.outline)
+    segments = make_walls(outline[:-1], outline[1:])
+    chain = list(range(len(outline) - 2, -1, -1))
+    values, s = chain_bins(np.asarray(per_segment), segments, chain, bin_size)
+    lengths = np.diff(np.append(s, np.sum(np.linalg.norm(np.diff(outline, axis=0), axis=1))))  # segments end in part bins
+    keep = lengths > 1e-3 * bin_size  # round-off slivers where a segment is a whole number of bins long
+    return np.asarray(values)[keep], s[keep] + 0.5 * lengths[keep], lengths[keep]
+
+
+def bucket_wear(dl: Dragline, t, power, impacts, window_s: float) -> dict:
+    """The wear along the bucket from the lip tip (seed, section 6, Figure 15), both idealised
+    (efficiency 1: multiply by the seed's 0.1 for a real rate), in mm of steel per 1000 h:
+    ``impact``: the Finnie wear of the impacts (``impacts`` (n_bucket, bins) [m^2], summed over
+    ``window_s`` seconds of the filling phase), the seed's model; ``dissipated``: the power
+    the particles dissipate on each bin (``power`` (R, n_bucket, bins) at times ``t``,
+    averaged over the filling phase, t <= lift_time) over the flow stress: the wear if all of
+    it, sliding included, went into cutting (an upper bound). Each smoothed so that > 90 % of
+    variation below d_max goes (the seed's smoothing); the peaks and where they lie."""
+    lam = smoothing_lambda(wear_bins(dl)[0], dl.sizes[1])
+    out = {}
+    for name, per_segment, scale in (
+        ("impact", impacts, MM_PER_1000H / window_s),
+        ("dissipated", np.asarray(power)[np.asarray(t) <= dl.lift_time].mean(axis=0) / dl.steel_flow_stress, MM_PER_1000H),
+    ):
+        values, s, lengths = _along_bucket(dl, per_segment)
+        rate = values / lengths * scale
+        smooth = np.asarray(smooth_sequence(rate, lam))
+        k = int(np.argmax(smooth))
+        out[name] = {"wear": rate, "wear_smoothed": smooth, "peak": float(smooth[k]), "peak_at": float(s[k])}
+    out["s"] = s
+    return out
+
+
 def mass_inside(local, mass, active, outline_cm) -> np.ndarray:
     """(R,) [kg/m] the mass of the particles whose centres lie in the bucket's outline (closed
     from the lip tip back to the top of the back), from ``local`` (R, N, 2) positions in the
@@ -282,22 +390,33 @@ def config_for(dl: Dragline, particles, walls):
 def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress: bool = False) -> dict:
     """Drag and lift the bucket through the bed. Returns the time series (t [s], drag / W,
     mass in the bucket / m_bucket, the bucket's position, angle [rad], cable tensions [N/m]),
-    the headline outcomes (drag coefficient [1/s], peak drag / W, final spoil mass / m) and,
-    for each of ``snapshot_times`` [s], the particles' and the bucket outline's world positions."""
+    the headline outcomes (drag coefficient [1/s], peak drag / W, final spoil mass / m), the
+    idealised wear along the bucket (``wear``: :func:`bucket_wear`; ``peak_wear`` [mm per
+    1000 h] and ``peak_wear_at`` [m from the lip tip], the impacts' Finnie wear, counted step
+    by step over ``wear_window``) and, for each of ``snapshot_times`` [s], the particles' and
+    the bucket outline's world positions."""
+    t0 = time.perf_counter()
     pr = params(dl, mu, eps)
     walls, bodies, outline_cm = rig(dl, particles)
     cfg = config_for(dl, particles, walls)
-    res = run(particles, pr, cfg, dl.n_steps, walls=walls, bodies=bodies, observe=observe,
-              record_every=dl.record_every, grow=True, progress=progress, max_overlap=0.2)
-    rec = res.records
+    n_bucket = len(outline_cm) - 1
+    bin_size, bins = wear_bins(dl)
+    w0, w1 = (dl.record_every * int(round(t / dl.dt / dl.record_every)) for t in dl.window)
+    kw = dict(record_every=dl.record_every, grow=True, progress=progress)
+    head = run(particles, pr, cfg, w0, walls=walls, bodies=bodies, observe=wear_observer(cfg, n_bucket, bin_size, bins),
+               max_overlap=0.2, **kw)
+    state, rec_window, impacts = impact_window(dl, head.state, pr, head.config, w1 - w0, n_bucket)
+    res = run(state, pr, head.config, dl.n_steps - w1, observe=wear_observer(head.config, n_bucket, bin_size, bins), **kw)
+    rec = jax.tree_util.tree_map(lambda *a: np.concatenate(a), head.records, rec_window, res.records)
+    times = (np.arange(dl.n_steps // dl.record_every) + 1) * dl.record_every * dl.dt
     p = res.state.particles
     mass = mass_inside(rec["local"], p.mass, p.active, outline_cm)
     travel = np.asarray([-1.0, 0.0])  # the particles resist the bucket's travel up the slope (+x)
     down = np.asarray(dl.gravity) / G
-    out = {"t": np.asarray(res.times), "drag": np.asarray(rec["force"]) @ travel / dl.weight,
+    out = {"t": times, "drag": np.asarray(rec["force"]) @ travel / dl.weight,
            "load": np.asarray(rec["force"]) @ down / dl.weight,
            "mass": mass / dl.bucket_mass, "ref": np.asarray(rec["ref"]), "angle": np.asarray(rec["angle"]),
-           "tension": np.asarray(rec["tension"]), "wall_time": res.wall_time, "snapshots": []}
+           "tension": np.asarray(rec["tension"]), "snapshots": []}
     for ts in snapshot_times:
         k = int(np.argmin(np.abs(out["t"] - ts)))
         c, s = np.cos(out["angle"][k]), np.sin(out["angle"][k])
@@ -305,6 +424,9 @@ def fill(dl: Dragline, particles, mu=None, eps=None, snapshot_times=(), progress
         out["snapshots"].append({"t": float(out["t"][k]), "pos": out["ref"][k] + np.asarray(rec["local"][k]) @ turn.T,
                                  "bucket": out["ref"][k] + np.asarray(outline_cm) @ turn.T})
     out.update(headline(dl, out))
+    out["wear"] = bucket_wear(dl, times, rec["power"], impacts, (w1 - w0) * dl.dt)
+    out["peak_wear"], out["peak_wear_at"] = out["wear"]["impact"]["peak"], out["wear"]["impact"]["peak_at"]
+    out["wall_time"] = time.perf_counter() - t0
     return out
 
 
