@@ -5,7 +5,8 @@
 - :mod:`.fields`: the seed's toolkit (section 3): mixing and segregation index, surface bins,
   flow through a sample line, fixed and moving square bins, granular temperature, collision
   intensity;
-- :mod:`.wear`: wall impacts and Finnie wear; :mod:`.series`: smoothing of bin sequences;
+- :mod:`.wear`: wall impacts, their Finnie wear and the dissipated power in bins along the
+  walls; :mod:`.series`: smoothing of bin sequences;
 - :mod:`.fits`: the decaying-sinusoid fit (off the gradient path); :mod:`.stats`: summaries
   and paired tests over ensembles (host).
 
