@@ -31,6 +31,7 @@ import os
 import pathlib
 import platform
 import time
+from typing import Optional
 
 import jax
 import numpy as np
@@ -79,45 +80,63 @@ def make_reference(tester, truth, members: int, first_key: int) -> ReferenceData
 
 
 LEVELS = (0.95, 0.5)  # targets: the estimate inside the truth's 95 % and 50 % resolution ellipsoids
+LOSS_LEVEL = 0.5  # and the loss within 1/2 chi2_P(0.5) of the lowest any method found
+
+
+def _first(values, ok) -> Optional[int]:
+    hit = np.flatnonzero(ok)
+    return int(hit[0]) if hit.size else None
 
 
 def summarise(case: dict) -> dict:
-    """Per target level and method: starts that reach it, runs and wall time to reach it
-    (median and range over the starts), and the final Mahalanobis^2 after the budget."""
+    """Per target and method: starts that reach it, runs and wall time to reach it, and the
+    final Mahalanobis^2 after the budget. Targets: the best-so-far estimate inside the
+    truth's resolution ellipsoid at each of LEVELS ("truth 95 %", "truth 50 %"), and its loss
+    within 1/2 chi2_P(LOSS_LEVEL) of the lowest loss any method found on this loss ("loss
+    minimum": for a quadratic loss whose weights match the errors, the estimate inside the
+    50 % ellipsoid of the resolution about the loss's own minimum, which is where the samples
+    put the answer)."""
     p = len(case["names"])
-    table = {}
-    for level in LEVELS:
-        threshold = float(chi2_dist.ppf(level, p))
+    best_loss = min(min(tr["loss"]) for runs in case["traces"].values() for tr in runs)
+    targets = {f"truth {100 * lv:.0f} %": ("d2", float(chi2_dist.ppf(lv, p))) for lv in LEVELS}
+    targets["loss minimum"] = ("loss", best_loss + 0.5 * float(chi2_dist.ppf(LOSS_LEVEL, p)))
+    table = {"best_loss": best_loss}
+    for label, (kind, threshold) in targets.items():
         rows = {}
         for name, runs in case["traces"].items():
             reach_runs, reach_wall = [], []
             for tr in runs:
-                hit = np.flatnonzero(np.asarray(tr["best_mahalanobis2"]) <= threshold)
-                if hit.size:
-                    reach_runs.append(tr["runs"][hit[0]])
-                    reach_wall.append(tr["wall"][hit[0]])
+                values = (np.asarray(tr["best_mahalanobis2"]) if kind == "d2"
+                          else np.minimum.accumulate(np.asarray(tr["loss"])))
+                k = _first(values, values <= threshold)
+                if k is not None:
+                    reach_runs.append(tr["runs"][k])
+                    reach_wall.append(tr["wall"][k])
             rows[name] = {"reached": len(reach_runs), "starts": len(runs), "runs_to_target": reach_runs,
                           "wall_to_target_s": reach_wall,
                           "final_mahalanobis2": [tr["best_mahalanobis2"][-1] for tr in runs],
-                          "total_runs": [tr["runs"][-1] for tr in runs]}
-        table[str(level)] = {"threshold": threshold, "methods": rows}
+                          "final_loss": [min(tr["loss"]) for tr in runs], "total_runs": [tr["runs"][-1] for tr in runs]}
+        table[label] = {"kind": kind, "threshold": threshold, "methods": rows}
     return table
 
 
 def report(case: dict) -> str:
     """The case's table as markdown: per method and target, reached / starts and the median
-    (range) of the runs to reach it; the final Mahalanobis^2 (median, range)."""
-    head = "| method | " + " | ".join(f"{100 * lv:.0f} % target: reached, runs (median, range)" for lv in LEVELS)
-    lines = [head + " | Mahalanobis^2 after the budget (median, range) |", "|---" * (len(LEVELS) + 2) + "|"]
+    (range) of the runs to reach it; the final Mahalanobis^2 and loss (median, range)."""
     summary = case["summary"]
+    labels = [k for k in summary if k != "best_loss"]
+    lines = ["| method | " + " | ".join(f"{k}: reached, runs (median, range)" for k in labels)
+             + " | Mahalanobis^2 after the budget | loss after the budget |", "|---" * (len(labels) + 3) + "|"]
     for name in case["traces"]:
         cells = []
-        for lv in LEVELS:
-            row = summary[str(lv)]["methods"][name]
+        for k in labels:
+            row = summary[k]["methods"][name]
             r = row["runs_to_target"]
             cells.append(f"{row['reached']}/{row['starts']}" + (f", {np.median(r):.0f} ({min(r)}-{max(r)})" if r else ""))
-        final = summary[str(LEVELS[0])]["methods"][name]["final_mahalanobis2"]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {np.median(final):.2g} ({min(final):.2g}-{max(final):.2g}) |")
+        row = summary[labels[0]]["methods"][name]
+        d2, loss = row["final_mahalanobis2"], row["final_loss"]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {np.median(d2):.2g} ({min(d2):.2g}-{max(d2):.2g}) | "
+                     f"{np.median(loss):.3g} ({min(loss):.3g}-{max(loss):.3g}) |")
     return "\n".join(lines)
 
 
@@ -134,8 +153,8 @@ def figure(results: dict, path: pathlib.Path) -> None:
             for j, tr in enumerate(runs):
                 ax.step(tr["runs"], np.maximum(tr["best_mahalanobis2"], 1e-3), where="post", color=f"C{k}",
                         alpha=0.8, label=name if j == 0 else None)
-        for lv in LEVELS:
-            ax.axhline(case["summary"][str(lv)]["threshold"], color="k", ls="--" if lv == LEVELS[0] else ":", lw=0.8)
+        for lv, ls in zip(LEVELS, ("--", ":")):
+            ax.axhline(case["summary"][f"truth {100 * lv:.0f} %"]["threshold"], color="k", ls=ls, lw=0.8)
         ax.set_yscale("log")
         ax.set_xlabel("simulator runs")
         ax.set_ylabel("Mahalanobis distance^2 of the best-so-far estimate")
@@ -158,13 +177,18 @@ def main():
     ap.add_argument("--methods", nargs="+", default=list(opt.METHODS), choices=list(opt.METHODS), metavar="METHOD")
     ap.add_argument("--seed", type=int, default=0, help="seed of the starts and the stochastic methods")
     ap.add_argument("--out", default="results/calibration_race")
-    ap.add_argument("--summarise", metavar="RACE_JSON", help="print the tables and draw the figure of a finished race")
+    ap.add_argument("--summarise", metavar="RACE_JSON", nargs="+",
+                    help="print the tables and draw the figure of finished races (their cases merged)")
     args = ap.parse_args()
     if args.summarise:
         import json
 
-        path = pathlib.Path(args.summarise)
-        results = json.loads(path.read_text())
+        paths = [pathlib.Path(p) for p in args.summarise]
+        results = json.loads(paths[0].read_text())
+        for path in paths[1:]:
+            results["cases"].update(json.loads(path.read_text())["cases"])
+        results["cases"] = dict(sorted(results["cases"].items(), key=lambda kv: int(kv[0])))
+        path = paths[0]
         for p, case in results["cases"].items():
             case["summary"] = summarise(case)
             print(f"\n{p} parameter(s) {case['names']}, 1-sigma resolution "
