@@ -37,14 +37,14 @@ def one_count(args) -> dict:
     import numpy as np
     from timing import best_of
 
-    from calibration.job import JobSettings, _keys, _stage_loads
+    from calibration.job import JobSettings, _keys
     from calibration.reference import SEED_REFERENCE, load_reference
-    from calibration.shear import ShearModel
+    from calibration.shear import SHEAR_TESTER, ShearModel
     from calibration.transforms import ParameterSpace
 
     jax.config.update("jax_enable_x64", args.float64)
     settings = JobSettings()
-    tester = _stage_loads(settings.tester, load_reference(SEED_REFERENCE))
+    tester = SHEAR_TESTER.with_reference(settings.protocol, load_reference(SEED_REFERENCE))
     space = ParameterSpace.of(tuple(args.fit))
     fixed = {"eps": tester.eps} if "eps" not in space.names else {}
     t0 = time.perf_counter()

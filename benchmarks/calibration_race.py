@@ -206,13 +206,13 @@ def main():
     use_cpu_cores()
 
     t_start = time.perf_counter()
-    tester = JobSettings.quick().tester
+    tester = JobSettings.quick().setup
     truth = {"mu": 0.7, "mu_wall": 0.7, "eps": 0.5, "kn": tester.kn}
     ref = make_reference(tester, truth, args.reference_members, first_key=1000)
-    print(f"reference: {args.reference_members} held-out sets at {truth}: nu = {np.round(ref.nu, 4)}, "
+    print(f"reference: {args.reference_members} held-out sets at {truth}: nu = {np.round(ref.values, 4)}, "
           f"sigma = {np.round(ref.sigma, 4)} ({time.perf_counter() - t_start:.0f} s)", flush=True)
     results = {"machine": platform.processor() or platform.machine(), "cores": os.cpu_count(), "truth": truth, "members": args.members,
-               "reference": {"nu": ref.nu.tolist(), "sigma": ref.sigma.tolist(), "members": args.reference_members},
+               "reference": {"nu": ref.values.tolist(), "sigma": ref.sigma.tolist(), "members": args.reference_members},
                "tester": {k: v for k, v in dataclasses.asdict(tester).items() if isinstance(v, (int, float, str, tuple))},
                "cases": {}}
     keys = [jax.random.key(i) for i in range(args.members)]
@@ -231,7 +231,7 @@ def main():
         model.evaluate(u_true)  # compile the tangents outside the timings
         scale = fitting.scale_of(ev_true, ref)
         sec = fitting.secant(model, u_true, 0.15)
-        cov = fitting.sandwich_covariance(sec.jac, scale, fitting.error_covariance(ev_true.nu, ref.sigma))
+        cov = fitting.sandwich_covariance(sec.jac, scale, fitting.error_covariance(ev_true.outcomes, ref.sigma))
         threshold = float(chi2_dist.ppf(LEVELS[0], p))
         sigma_phys = np.sqrt(np.diag(cov)) * space.jacobian_diag(u_true)
         print(f"\n{p} parameter(s) {names}: resolution (1 sigma) at the truth "

@@ -2,9 +2,10 @@
 an HDF5 history, the secant polish of the estimate, its uncertainty (Gauss-Newton, or the
 sandwich covariance for correlated load states), and a sensitivity report.
 
-Loss (chi-square with per-point uncertainties):
-  L(u) = 1/2 sum_k ((nu_k(u) - nu_ref_k) / s_k)^2,  s_k^2 = sigma_ref_k^2 + sem_k^2
-where sem_k is the ensemble's standard error of nu_k at the start point (held fixed during
+Loss (chi-square with per-point uncertainties), over the reference's outcomes y_k (the
+shear tester's nu per load state, :mod:`calibration.reference`):
+  L(u) = 1/2 sum_k ((y_k(u) - y_ref_k) / s_k)^2,  s_k^2 = sigma_ref_k^2 + sem_k^2
+where sem_k is the ensemble's standard error of y_k at the start point (held fixed during
 a fit so that the loss does not move under the optimiser).
 """
 
@@ -41,7 +42,7 @@ class FitSettings:
 
 
 def chi2(mean, ref: ReferenceData, scale):
-    r = (np.asarray(mean) - ref.nu) / scale
+    r = (np.asarray(mean) - ref.values) / scale
     return 0.5 * float(np.sum(r * r)), r
 
 
@@ -59,7 +60,7 @@ class StartRecord:
     u: list = dataclasses.field(default_factory=list)
     loss: list = dataclasses.field(default_factory=list)
     grad: list = dataclasses.field(default_factory=list)
-    nu: list = dataclasses.field(default_factory=list)
+    outcomes: list = dataclasses.field(default_factory=list)
     sem: list = dataclasses.field(default_factory=list)
     lr: list = dataclasses.field(default_factory=list)
     wall: list = dataclasses.field(default_factory=list)
@@ -89,7 +90,7 @@ def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings
         rec.u.append(u.copy())
         rec.loss.append(loss)
         rec.grad.append(g)
-        rec.nu.append(ev.mean)
+        rec.outcomes.append(ev.mean)
         rec.sem.append(ev.sem)
         rec.lr.append(float(schedule(it)))
         rec.wall.append(time.perf_counter() - t0)
@@ -105,6 +106,51 @@ def fit_one(model, ref: ReferenceData, start: dict, scale, settings: FitSettings
         if calm >= settings.patience:
             rec.stop_reason = f"converged: |du| < {settings.tol_u} for {settings.patience} iterations"
             break
+    else:
+        rec.stop_reason = f"max_iterations={settings.max_iterations} reached"
+    return rec
+
+
+def fit_secant(model, ref: ReferenceData, start: dict, scale, settings: FitSettings,
+               on_iteration: Optional[Callable] = None, t0: Optional[float] = None, step: float = 0.15,
+               max_step: float = 0.6) -> StartRecord:
+    """Gauss-Newton from ``start`` on secant Jacobians, for models without a tangent: each
+    iteration evaluates the ensemble at u and its :class:`Secant` (2 P + 1 runs) and steps
+    to the least-squares point of the response surface, |du| <= a trust radius (``max_step``
+    in u, halved after a step that raised the loss, the step then taken again from the best
+    point). Stops when every |du| < max(tol_u, step / 3), a step well inside the secant's
+    reach (below it the chaotic jitter of the ensemble mean decides the loss, and
+    :func:`polish_until_inside` takes over), or after ``max_iterations``."""
+    t0 = time.perf_counter() if t0 is None else t0
+    u = model.space.to_unconstrained(start)
+    rec = StartRecord(dict(start))
+    radius, best_u = max_step, None
+    for it in range(settings.max_iterations):
+        ev = model.predict(u)
+        sec = secant(model, u, step)
+        loss, r = chi2(ev.mean, ref, scale)
+        if not rec.loss or loss < min(rec.loss):
+            rec.best_evaluation, best_u = ev, u
+        else:
+            radius *= 0.5
+        rec.u.append(u.copy())
+        rec.loss.append(loss)
+        rec.grad.append(np.einsum("k,kp->p", r / scale, sec.jac))
+        rec.outcomes.append(ev.mean)
+        rec.sem.append(ev.sem)
+        rec.lr.append(radius)
+        rec.wall.append(time.perf_counter() - t0)
+        if on_iteration is not None:
+            on_iteration(rec)
+        centre = ev.mean if u is best_u else rec.best_evaluation.mean
+        a = sec.jac / scale[:, None]
+        du = np.linalg.lstsq(a, (ref.values - centre) / scale, rcond=None)[0]
+        du = np.clip(du, -radius, radius)
+        tol = max(settings.tol_u, step / 3)
+        if np.max(np.abs(du)) < tol:
+            rec.stop_reason = f"converged: |du| < {tol:.3g}"
+            break
+        u = best_u + du
     else:
         rec.stop_reason = f"max_iterations={settings.max_iterations} reached"
     return rec
@@ -130,7 +176,7 @@ def secant(model, u, step: float = 0.15) -> Secant:
     for p in range(len(u)):
         e = np.zeros(len(u))
         e[p] = step
-        up, down = model.predict(u + e).nu, model.predict(u - e).nu  # (M, L), paired members
+        up, down = model.predict(u + e).outcomes, model.predict(u - e).outcomes  # (M, L), paired members
         mean, se = members_mean((up - down) / (2 * step))
         cols.append(mean)
         ses.append(se)
@@ -158,7 +204,7 @@ def polish(sec: Secant, centre_nu, ref: ReferenceData, scale) -> np.ndarray:
     scales below the step, on which the lowest-loss iterate of the loop sits at random."""
     nu_bar = (np.asarray(centre_nu) + sec.nu_sum) / (2 * len(sec.u) + 1)
     a = sec.jac / scale[:, None]
-    du = np.linalg.lstsq(a, (ref.nu - nu_bar) / scale, rcond=None)[0]
+    du = np.linalg.lstsq(a, (ref.values - nu_bar) / scale, rcond=None)[0]
     return sec.u + np.clip(du, -sec.step, sec.step)
 
 
@@ -232,9 +278,9 @@ def sandwich_covariance(jac, scale, error_cov) -> np.ndarray:
 
 
 def sensitivity_report(jac_phys, se_phys, names, values, scale) -> list:
-    """Per parameter: d nu_k / d p with its standard error, whether any load state's slope is
+    """Per parameter: d y_k / d p with its standard error, whether any outcome's slope is
     significant (> 2 se), and sigma_alone, the 1-sigma the test alone would give the
-    parameter with the others known, (sum_k (d nu_k / d p / s_k)^2)^-1/2. ``identifiable``:
+    parameter with the others known, (sum_k (d y_k / d p / s_k)^2)^-1/2. ``identifiable``:
     a significant slope and sigma_alone under 20 % of the value."""
     rows = []
     for j, name in enumerate(names):
@@ -244,7 +290,7 @@ def sensitivity_report(jac_phys, se_phys, names, values, scale) -> list:
         sigma_alone = 1.0 / math.sqrt(info) if info > 0 else math.inf
         rel = sigma_alone / abs(values[name]) if values[name] else math.inf
         rows.append({
-            "parameter": name, "value": float(values[name]), "dnu_dp": col.tolist(), "dnu_dp_se": se.tolist(),
+            "parameter": name, "value": float(values[name]), "dy_dp": col.tolist(), "dy_dp_se": se.tolist(),
             "significant": significant, "sigma_alone": sigma_alone, "relative_sigma_alone": rel,
             "identifiable": bool(significant and rel < 0.2),
         })
@@ -260,9 +306,13 @@ def write_history(path, records: Sequence[StartRecord], names, ref: ReferenceDat
             for k, v in meta.items():
                 f.attrs[k] = v if isinstance(v, (int, float, str)) else str(v)
             f.attrs["parameters"] = ",".join(names)
-            f.create_dataset("reference/normal_force", data=np.asarray(ref.loads)).attrs["units"] = "N"
-            f.create_dataset("reference/nu", data=ref.nu).attrs["units"] = "-"
-            f.create_dataset("reference/nu_sigma", data=ref.sigma).attrs["units"] = "-"
+            fmt = ref.format
+            f.create_dataset(f"reference/{fmt.condition.name}", data=np.asarray(ref.conditions)).attrs["units"] = \
+                fmt.condition.unit
+            for k, col in enumerate(fmt.outcomes):
+                f.create_dataset(f"reference/{col.name}", data=ref.rows(ref.values)[:, k]).attrs["units"] = col.unit
+                f.create_dataset(f"reference/{col.name}_sigma", data=ref.rows(ref.sigma)[:, k]).attrs["units"] = col.unit
+            f.create_dataset("reference/labels", data=np.array(ref.labels, dtype=h5py.string_dtype()))
             for i, rec in enumerate(records):
                 g = f.create_group(f"start_{i}")
                 g.attrs["stop_reason"] = rec.stop_reason
@@ -273,8 +323,8 @@ def write_history(path, records: Sequence[StartRecord], names, ref: ReferenceDat
                 g.create_dataset("u", data=np.asarray(rec.u)).attrs["units"] = "unconstrained"
                 g.create_dataset("loss", data=np.asarray(rec.loss)).attrs["units"] = "-"
                 g.create_dataset("grad", data=np.asarray(rec.grad)).attrs["units"] = "1/u"
-                g.create_dataset("nu", data=np.asarray(rec.nu)).attrs["units"] = "-"
-                g.create_dataset("nu_sem", data=np.asarray(rec.sem)).attrs["units"] = "-"
+                g.create_dataset("outcomes", data=np.asarray(rec.outcomes)).attrs["units"] = "as reference/labels"
+                g.create_dataset("outcomes_sem", data=np.asarray(rec.sem)).attrs["units"] = "as reference/labels"
                 g.create_dataset("learning_rate", data=np.asarray(rec.lr))
                 g.create_dataset("wall_time", data=np.asarray(rec.wall)).attrs["units"] = "s"
 
@@ -285,6 +335,6 @@ def start_scale(model, ref: ReferenceData, u) -> np.ndarray:
     return scale_of(ev, ref), ev
 
 
-__all__ = ["FitSettings", "StartRecord", "fit_one", "Secant", "secant", "fd_jacobian", "polish", "Polished",
+__all__ = ["FitSettings", "StartRecord", "fit_one", "fit_secant", "Secant", "secant", "fd_jacobian", "polish", "Polished",
            "polish_until_inside", "scale_of", "covariance", "error_covariance", "sandwich_covariance",
            "sensitivity_report", "write_history", "start_scale", "chi2", "loss_gradient", "members_mean"]

@@ -117,7 +117,7 @@ class Objective:
 
     def residual(self, ev: Evaluation) -> np.ndarray:
         """(L,) weighted residuals (nu - nu_ref) / scale."""
-        return (np.asarray(ev.mean) - self.ref.nu) / self.scale
+        return (np.asarray(ev.mean) - self.ref.values) / self.scale
 
 
 def adam(obj: Objective, u0, learning_rate: float = 0.3, decay: float = 0.9, tol_u: float = 0.01,

@@ -11,19 +11,23 @@ finite-difference Jacobian of the ensemble mean (:func:`calibration.fit.fd_jacob
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Mapping, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dem_jax import plot
 from dem_jax.compile_options import jit_forward
 from dem_jax.ensemble import dividing_devices, member_sharding, stack_members
 from dem_jax.errors import adapted_config, merged_flags, raise_failed, worst
+from dem_jax.scenarios import shear_cell_3d
 from dem_jax.scenarios import shear_tester as st
 from dem_jax.simulate import resize
 
-from .model import Evaluation
+from .model import Evaluation, Experiment
+from .reference import SEED_REFERENCE, SHEAR_FORMAT, SYNTHETIC_REFERENCE_3D
 from .transforms import ParameterSpace
 
 GRADIENT_MEMORY = 100.0  # [steps], see the module docstring
@@ -89,6 +93,23 @@ class ShearModel:
         t = (np.arange(rec["shear"].shape[0]) + 1) * self.tester.record_every * self.tester.dt
         stage = np.minimum((t / (self.tester.steps_per_stage * self.tester.dt)).astype(int), len(self.tester.loads) - 1)
         return {"time": t, "load": np.asarray(self.tester.loads)[stage], **rec}
+
+    @property
+    def tied(self) -> dict:
+        """{parameter: the one it follows}: the wall friction follows mu unless fitted or fixed."""
+        return {"mu_wall": "mu"} if "mu_wall" not in self.space.names and "mu_wall" not in self.fixed else {}
+
+    def all_values(self, values) -> dict:
+        """Every tester parameter at the fitted ``values`` (the walls' at their tied values;
+        mu_r where the tester has rolling friction)."""
+        v = {"mu": None, "mu_wall": None, "eps": self.tester.eps, "eps_wall": None, "kn": self.tester.kn}
+        v.update(self.fixed)
+        v.update(values)
+        v["mu_wall"] = v["mu"] if v["mu_wall"] is None else v["mu_wall"]
+        v["eps_wall"] = v["eps"] if v["eps_wall"] is None else v["eps_wall"]
+        if self.tester.mu_r is not None:
+            v.setdefault("mu_r", self.tester.mu_r)
+        return v
 
     def physical(self, u) -> dict:
         """All tester parameters at u: fitted ones from u, the rest fixed or defaults."""
@@ -157,3 +178,62 @@ def _resize_all(states, config):
     n = states.step.shape[0]
     members = [resize(jax.tree_util.tree_map(lambda a: a[i], states), config) for i in range(n)]
     return stack_members(members)
+
+
+# ---- the experiment (dem-jax calibrate shear-tester [--dim 3]) ------------------------------
+
+
+def _with_loads(tester, ref):
+    return dataclasses.replace(tester, loads=tuple(float(v) for v in ref.conditions))
+
+
+def _model(tester, keys, space, progress=False) -> ShearModel:
+    fixed = {"eps": tester.eps} if "eps" not in space.names else {}
+    return ShearModel(tester, keys, space, fixed=fixed, progress=progress)
+
+
+def _starts(name, tester) -> tuple:
+    """The two default starts of a fitted parameter (kn: half and twice the tester's; the 3-D
+    cell's friction from 0.2 and 0.8, either side of its shipped reference's 0.4)."""
+    friction = (0.2, 0.8) if tester.dim == 3 else (0.4, 1.0)
+    return {"mu": friction, "mu_wall": friction, "eps": (0.3, 0.8), "eps_wall": (0.3, 0.8),
+            "kn": (0.5 * tester.kn, 2.0 * tester.kn), "mu_r": (0.05, 0.3)}[name]
+
+
+def _describe(tester) -> str:
+    kind = ("spheres" if tester.dim == 3 else "discs" if tester.round
+            else f"super-ellipses (A = {tester.aspect:g}, n = {tester.sharpness:g})")
+    return f"{tester.n_particles} {kind} ({tester.n_steps} shear steps each, dt = {tester.dt:.3g} s)"
+
+
+def _trace_figure(out, model: ShearModel, u) -> list:
+    """shear_trace.png: sample 0's force trace at u (one run)."""
+    tester, trace = model.tester, model.trace(u)
+    disp = trace["time"] * tester.shear_speed * 1e3
+    edges = np.arange(1, len(tester.loads)) * tester.stage_shear * 1e3
+    values = ", ".join(f"{k}={float(v):.3f}" for k, v in model.space.to_physical(u).items())
+    plot.save(plot.plot_shear_trace(disp, trace["shear"], trace["normal"], edges, load=trace["load"],
+                                    title=f"sample 0 at {values}"), out / "shear_trace.png")
+    return ["shear_trace.png"]
+
+
+_SHEAR = dict(
+    format=SHEAR_FORMAT, conditions=lambda tester: tester.loads, with_reference=_with_loads, model=_model,
+    starts=_starts, describe=_describe, figures=_trace_figure, required=("mu",), tangent=True, setup_name="tester",
+    required_reason="the particle friction mu must be among the fitted parameters (mu_wall, eps, eps_wall, kn "
+                    "can be fitted alongside it)",
+)
+SHEAR_TESTER = Experiment(
+    name="shear-tester", summary="the seed's wall-friction shear tester (section 12): nu = shear / normal force per load state",
+    default_reference=SEED_REFERENCE, parameters=("mu", "mu_wall", "eps", "eps_wall", "kn", "mu_r"),
+    setup=lambda quick=False: st.quick_tester() if quick else st.ShearTester(),
+    read_config=st.read_tester, config_text=st.tester_text,
+    units=lambda tester: "forces in N on discs of length tester.depth; nu dimensionless", **_SHEAR,
+)
+SHEAR_CELL_3D = Experiment(
+    name="shear-tester", summary="the 3-D wall-friction cell of spheres: nu per load state", dim=3,
+    default_reference=SYNTHETIC_REFERENCE_3D, parameters=("mu", "mu_wall", "eps", "eps_wall", "kn"),
+    setup=lambda quick=False: shear_cell_3d.quick_cell() if quick else shear_cell_3d.ShearCell3D(),
+    read_config=shear_cell_3d.read_cell, config_text=shear_cell_3d.cell_text,
+    units=lambda cell: "forces in N on spheres; nu dimensionless", **_SHEAR,
+)

@@ -1,11 +1,12 @@
 """The ``dem-jax`` command.
 
-  dem-jax calibrate shear-tester [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
-                                 [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
-                                 [--mu-r R] [--shape A,N] [--config TESTER.toml] [--dim 2|3]
+  dem-jax calibrate EXPERIMENT [--reference FILE] [--out DIR] [--quick] [--fit mu[,mu_wall,...]]
+                               [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
+                               [--config FILE.toml] [--mu-r R] [--shape A,N] [--dim 2|3]
+      EXPERIMENT: shear-tester (the main job), vibrated-bed
   dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K]
       NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
-  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester)]
+  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester)]     NAME: a scenario or vibrated-bed
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -16,6 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+EXPERIMENTS = ["shear-tester", "vibrated-bed"]  # calibration.experiments.NAMES (not imported: JAX starts later)
+SCENARIOS = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor", "centrifugal-mill",
+             "dragline"]  # dem_jax.scenarios.catalog.SCENARIOS
 
 
 def _parse_start(text: str) -> dict:
@@ -56,13 +61,15 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dem-jax", description="dem-jax: differentiable DEM of granular flow")
     sub = p.add_subparsers(dest="command", required=True)
     cal = sub.add_parser("calibrate", help="fit contact parameters to reference data")
-    cal.add_argument("scenario", choices=["shear-tester"], help="the calibration experiment")
-    cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: the seed's table; with --dim 3 "
-                     "the synthetic 3-D reference calibration/data/shear_synthetic_3d.csv, made at mu = 0.4)")
-    cal.add_argument("--out", default="results/calibrate-shear-tester", help="output folder (default: %(default)s)")
+    cal.add_argument("experiment", choices=EXPERIMENTS, help="the calibration experiment: shear-tester (nu per load "
+                     "state: friction), vibrated-bed (h/d and <v^2> per shaking strength: restitution)")
+    cal.add_argument("--reference", help="reference data file (CSV or HDF5; default: shear-tester the seed's table, "
+                     "with --dim 3 the synthetic 3-D reference calibration/data/shear_synthetic_3d.csv made at mu = "
+                     "0.4; vibrated-bed calibration/data/vibrated_bed_synthetic.csv made at eps = 0.7)")
+    cal.add_argument("--out", help="output folder (default: results/calibrate-EXPERIMENT)")
     cal.add_argument("--quick", action="store_true", help="reduced smoke version (< 3 min; not a calibration)")
-    cal.add_argument("--fit", default="mu", help="comma-separated parameters to fit: mu, mu_wall, eps, eps_wall, kn, mu_r "
-                     "(default: mu, with the wall friction tied to it)")
+    cal.add_argument("--fit", help="comma-separated parameters to fit (shear-tester: mu, mu_wall, eps, eps_wall, kn, "
+                     "mu_r, default mu with the wall friction tied to it; vibrated-bed: eps, mu, default eps)")
     cal.add_argument("--start", type=_parse_start, action="append",
                      help="a start point, e.g. mu=0.4 (repeat for multi-start; default: two starts)")
     cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2)")
@@ -72,18 +79,18 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--iterations", type=_positive_int, help="max iterations per start (default 12; quick 8)")
     cal.add_argument("--seed", type=int, default=0, help="first particle-set key (default 0)")
     cal.add_argument("--mu-r", type=float, default=None,
-                     help="rolling friction of the tester's particles and walls (contact model linear-rolling): "
+                     help="shear-tester: rolling friction of the tester's particles and walls (contact model linear-rolling): "
                           "the value the samples are prepared with, and the fixed value unless --fit names mu_r "
                           "(default: none)")
     cal.add_argument("--shape", type=_parse_shape, default=None, metavar="A,N",
-                     help="the tester's particles as super-ellipses of aspect ratio A in [0.1, 1] and sharpness N "
+                     help="shear-tester: the tester's particles as super-ellipses of aspect ratio A in [0.1, 1] and sharpness N "
                           "in [2, 20], e.g. 0.5,4 (default: discs; a shape costs tens of times the run time)")
-    cal.add_argument("--config", metavar="TESTER.toml",
-                     help="the tester's geometry, particles, contact and protocol from a settings file, with units "
-                          "(`dem-jax show-config shear-tester` prints the defaults to start from; keys left out keep "
+    cal.add_argument("--config", metavar="FILE.toml",
+                     help="the experiment's geometry, particles, contact and protocol from a settings file, with units "
+                          "(`dem-jax show-config EXPERIMENT` prints the defaults to start from; keys left out keep "
                           "them, or --quick's; --mu-r and --shape override the file)")
     cal.add_argument("--dim", type=int, choices=[2, 3], default=2,
-                     help="2: the 2-D tester of discs (default); 3: the 3-D cell of spheres "
+                     help="shear-tester: 2, the 2-D tester of discs (default); 3, the 3-D cell of spheres "
                           "(dem_jax.scenarios.shear_cell_3d; `dem-jax show-config shear-tester --dim 3` prints its "
                           "settings file; no --shape or --mu-r)")
     cal.add_argument("--no-polish", action="store_true",
@@ -92,10 +99,8 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--cores", type=_positive_int,
                      help="CPU cores to run the samples on, one JAX device each, the members sharded over them "
                           "(default: every core this process may use; 1: one device)")
-    names = ["ball-mill", "tumbler", "hopper", "shear-tester", "cutter", "shaken-box", "conveyor", "centrifugal-mill",
-             "dragline"]  # dem_jax.scenarios.catalog.SCENARIOS
     rn = sub.add_parser("run", help="run a scenario into a folder: trajectory, outcomes, figures (resumable)")
-    rn.add_argument("scenario", choices=names)
+    rn.add_argument("scenario", choices=SCENARIOS)
     rn.add_argument("--config", metavar="FILE.toml", help="the scenario's settings, with units (`dem-jax show-config "
                     "NAME` prints the defaults; keys left out keep them, or --quick's)")
     rn.add_argument("--quick", action="store_true", help="a small, fast version of the scenario (minutes)")
@@ -108,7 +113,7 @@ def parser() -> argparse.ArgumentParser:
                     "checkpoint and a trajectory frame (default 50)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
-    show.add_argument("scenario", choices=names)
+    show.add_argument("scenario", choices=SCENARIOS + [e for e in EXPERIMENTS if e not in SCENARIOS])
     show.add_argument("--quick", action="store_true", help="the settings of `dem-jax run NAME --quick`")
     show.add_argument("--dim", type=int, choices=[2, 3], default=2,
                       help="shear-tester only: 3 prints the settings file of the 3-D cell (`calibrate --dim 3`)")
@@ -139,30 +144,28 @@ def main(argv=None) -> int:
     if args.command == "run":
         return _run(args)
     if args.command == "show-config":
-        from .scenarios.catalog import SCENARIOS
-        from .scenarios.files import settings_text
-
-        spec = SCENARIOS[args.scenario]
-        if args.dim == 3:
-            if args.scenario != "shear-tester":
-                print(f"dem-jax show-config: error: --dim 3 is for shear-tester (the 3-D cell); {args.scenario} is 2-D",
-                      file=sys.stderr)
-                return 2
-            from calibration.job import JobSettings
-
-            from .scenarios import shear_cell_3d
-
-            cell = JobSettings.quick(dim=3).tester if args.quick else shear_cell_3d.ShearCell3D()
-            print(shear_cell_3d.cell_text(cell), end="")
-        elif args.scenario == "shear-tester" and not args.quick:
-            from .scenarios import shear_tester as st
-
-            print(st.tester_text(), end="")
-        else:
-            print(settings_text(spec.quick() if args.quick else spec.settings(), spec.schema,
-                                f"dem-jax {spec.name}: {spec.summary}"), end="")
-        return 0
+        return _show_config(args)
     return 2
+
+
+def _show_config(args) -> int:
+    from .scenarios.catalog import SCENARIOS as CATALOG
+    from .scenarios.files import settings_text
+
+    if args.dim == 3 and args.scenario != "shear-tester":
+        print(f"dem-jax show-config: error: --dim 3 is for shear-tester (the 3-D cell); {args.scenario} is 2-D",
+              file=sys.stderr)
+        return 2
+    if args.dim == 3 or args.scenario not in CATALOG or (args.scenario == "shear-tester" and not args.quick):
+        from calibration import experiments  # a calibration experiment's file
+
+        spec = experiments.get(args.scenario, args.dim)
+        print(spec.config_text(spec.setup(args.quick)), end="")
+        return 0
+    spec = CATALOG[args.scenario]
+    print(settings_text(spec.quick() if args.quick else spec.settings(), spec.schema,
+                        f"dem-jax {spec.name}: {spec.summary}"), end="")
+    return 0
 
 
 def _run(args) -> int:
@@ -262,47 +265,50 @@ def _calibrate(args) -> int:
 
     use_cpu_cores(args.cores)  # before JAX starts
     use_compilation_cache()  # a second run reads its compiled programs back
-    from calibration import job
+    from calibration import experiments, job
     from calibration.reference import ReferenceError
-    from calibration.transforms import ParameterSpace
 
-    from .scenarios import shear_cell_3d
     from .scenarios import shear_tester as st
 
-    fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
+    out = args.out or f"results/calibrate-{args.experiment}"
     try:
-        ParameterSpace.of(fit)
-        for s in args.start or ():
-            if set(s) != set(fit):
-                raise ValueError(f"--start {s}: give a value for each fitted parameter {list(fit)}, and only those")
-        if args.dim == 3:
-            given = [name for name, v in (("--shape", args.shape), ("--mu-r", args.mu_r)) if v is not None]
-            given += ["--fit mu_r"] if "mu_r" in fit else []
-            if given:
-                raise ValueError(f"{', '.join(given)}: the 3-D cell has spheres without rolling resistance; "
-                                 "drop them or use --dim 2")
+        spec = experiments.get(args.experiment, args.dim)
+        shear = spec.name == "shear-tester"
+        given = [name for name, v in (("--shape", args.shape), ("--mu-r", args.mu_r)) if v is not None]
+        if given and not shear:
+            raise ValueError(f"{', '.join(given)}: options of shear-tester (its particle shape and rolling "
+                             f"friction); {spec.name} has no such setting")
+        if given and spec.dim == 3:
+            raise ValueError(f"{', '.join(given)}: the 3-D cell has spheres without rolling resistance; "
+                             "drop them or use --dim 2")
+        fit = tuple(n.strip() for n in args.fit.split(",") if n.strip()) if args.fit else None
         make = job.JobSettings.quick if args.quick else job.JobSettings.full
-        settings = make(fit, args.start, dim=args.dim)
+        settings = make(fit, args.start, dim=args.dim, experiment=spec.name)
+        for s in args.start or ():
+            if set(s) != set(settings.fit):
+                raise ValueError(f"--start {s}: give a value for each fitted parameter {list(settings.fit)}, "
+                                 "and only those")
+        job.check_fit(spec, settings.fit, settings.starts)
+        setup = settings.setup
         changes = {"seed": args.seed, "polish": not args.no_polish}
-        if args.config is not None and args.dim == 3:
-            changes["tester"] = shear_cell_3d.read_cell(args.config, base=settings.tester)
-        elif args.config is not None:
-            changes["tester"] = st.read_tester(args.config, base=settings.tester)
-            ignored = st.run_section(args.config)
+        if args.config is not None:
+            setup = spec.read_config(args.config, base=setup)
+            ignored = st.run_section(args.config) if shear and spec.dim == 2 else []
             if ignored:
                 print(f"dem-jax calibrate: note: {args.config}: [run] ({', '.join(ignored)}) is for "
                       "`dem-jax run`; the calibration fits the friction and takes its loads from the reference",
                       file=sys.stderr)
-        if args.mu_r is not None:
-            if not args.mu_r >= 0:
-                raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")
-            changes["tester"] = dataclasses.replace(changes.get("tester", settings.tester), mu_r=args.mu_r)
-        elif "mu_r" in fit and changes.get("tester", settings.tester).mu_r is None:
-            raise ValueError("--fit mu_r needs --mu-r R (or contact.mu_r in --config): the rolling friction the "
-                             "samples are prepared with")
-        if args.shape is not None:
-            tester = changes.get("tester", settings.tester)
-            changes["tester"] = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])
+        if shear and spec.dim == 2:
+            if args.mu_r is not None:
+                if not args.mu_r >= 0:
+                    raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")
+                setup = dataclasses.replace(setup, mu_r=args.mu_r)
+            elif "mu_r" in settings.fit and setup.mu_r is None:
+                raise ValueError("--fit mu_r needs --mu-r R (or contact.mu_r in --config): the rolling friction the "
+                                 "samples are prepared with")
+            if args.shape is not None:
+                setup = dataclasses.replace(setup, aspect=args.shape[0], sharpness=args.shape[1])
+        changes["setup"] = setup
         if args.members is not None:
             if args.members < 2:
                 raise ValueError("--members must be >= 2 (the uncertainty needs an ensemble)")
@@ -312,7 +318,7 @@ def _calibrate(args) -> int:
         if args.iterations is not None:
             changes["fit_settings"] = dataclasses.replace(settings.fit_settings, max_iterations=args.iterations)
         settings = dataclasses.replace(settings, **changes)
-        result = job.run_job(args.out, args.reference, settings, progress=not args.no_progress)
+        result = job.run_job(out, args.reference, settings, progress=not args.no_progress)
     except (ReferenceError, ValueError) as e:
         print(f"dem-jax calibrate: error: {e}", file=sys.stderr)
         return 2
@@ -321,7 +327,7 @@ def _calibrate(args) -> int:
               file=sys.stderr)
         return 130
     print(job.summary(result))
-    print(f"wrote {args.out}/result.json, history.h5, fit.png, convergence.png, shear_trace.png")
+    print(f"wrote {out}/result.json, history.h5, " + ", ".join(result["figures"]))
     return 0
 
 

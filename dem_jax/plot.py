@@ -26,19 +26,28 @@ def save(fig, path, dpi: int = 120) -> None:
     _plt().close(fig)
 
 
-def plot_fit(loads, nu_ref, sigma_ref, curves: dict, title: str = ""):
-    """Effective friction nu vs normal force: the reference with error bars and model
-    curves {label: (nu (L,), sem (L,) or None)}."""
+def plot_fit(x, y_ref, sigma_ref, curves: dict, title: str = "", xlabel: str = "normal force N [N]",
+             ylabels=("effective friction  nu = shear / normal",)):
+    """A reference against model curves, one panel per outcome: y_ref and sigma_ref (R, O)
+    or (R,) at the conditions x (R,) with error bars, curves {label: (y, sem or None)} of the
+    same shape; ylabels (O,)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.errorbar(loads, nu_ref, yerr=sigma_ref, fmt="ko", capsize=4, label="reference")
-    for label, (nu, sem) in curves.items():
-        ax.errorbar(np.asarray(loads) * 1.0, nu, yerr=sem, fmt="s--", capsize=3, label=label, alpha=0.85)
-    ax.set_xlabel("normal force N [N]")
-    ax.set_ylabel("effective friction  nu = shear / normal")
-    ax.set_title(title)
-    ax.legend()
-    ax.grid(alpha=0.3)
+    y_ref = np.asarray(y_ref, float).reshape(len(x), -1)
+    sigma_ref = np.asarray(sigma_ref, float).reshape(y_ref.shape)
+    n = y_ref.shape[1]
+    fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    for o, ax in enumerate(axes[0]):
+        ax.errorbar(x, y_ref[:, o], yerr=sigma_ref[:, o], fmt="ko", capsize=4, label="reference")
+        for label, (y, sem) in curves.items():
+            y = np.asarray(y, float).reshape(y_ref.shape)[:, o]
+            sem = None if sem is None else np.asarray(sem, float).reshape(y_ref.shape)[:, o]
+            ax.errorbar(np.asarray(x) * 1.0, y, yerr=sem, fmt="s--", capsize=3, label=label, alpha=0.85)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabels[o])
+        ax.set_title(title)
+        ax.legend()
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
     return fig
 
 

@@ -32,6 +32,8 @@ w("range.toml", '[particles]\naspect = 0.05\n')
 w("noref.csv", "normal_force [N],nu [-]\n400,0.5\n")
 w("fast_mill.toml", '[run]\nspeed = 4.0\n')
 w("mill_typo.toml", '[mill]\nlifter = 8\n')
+w("weak.csv", "gamma [-],h_over_d [-],h_over_d_sigma [-],v2 [m^2/s^2],v2_sigma [m^2/s^2]\n0.8,5,0.1,0.1,0.01\n")
+w("bed.toml", "[shaking]\ngammas = [10, 0.5]\n")
 os.makedirs("held")
 w("held/settings.toml", "# a run started with other settings\n")
 w("held/run.json", "{}")
@@ -49,6 +51,11 @@ cases = [
  ("--shape 0.5", ["calibrate","shear-tester","--quick","--shape","0.5","--out","o"]),
  ("--dim 3 with the seed's 400 N reference", ["calibrate","shear-tester","--dim","3","--quick","--reference",SEED,"--out","o"]),
  ("--dim 3 --mu-r 0.1", ["calibrate","shear-tester","--dim","3","--mu-r","0.1","--out","o"]),
+ ("vibrated bed: the shear tester's table", ["calibrate","vibrated-bed","--quick","--reference",SEED,"--out","o"]),
+ ("vibrated bed: a strength of 0.8 g", ["calibrate","vibrated-bed","--quick","--reference","weak.csv","--out","o"]),
+ ("vibrated bed: a parameter it does not have", ["calibrate","vibrated-bed","--quick","--fit","kn","--out","o"]),
+ ("vibrated bed: --shape", ["calibrate","vibrated-bed","--quick","--shape","0.5,4","--out","o"]),
+ ("vibrated bed file: a strength of 0.5 g", ["calibrate","vibrated-bed","--quick","--config","bed.toml","--out","o"]),
  ("export of a non-HDF5 file", ["export","junk.h5","--format","vtk"]),
  ("export to a .vtu name", ["export","junk.h5","--format","vtk","--out","x.vtu"]),
  ("plot of a non-HDF5 file", ["plot","junk.h5"]),

@@ -41,7 +41,7 @@ STARTS = ({"mu": 0.8, "eps": 0.9}, {"mu": 0.3, "eps": 0.45})
 
 
 def models(keys, space):
-    return (ShearModel(JobSettings.quick().tester, keys, space), VibratedBedModel(vb.VibratedBed(), keys, space))
+    return (ShearModel(JobSettings.quick().setup, keys, space), VibratedBedModel(vb.VibratedBed(), keys, space))
 
 
 def references(shear, bed, space):

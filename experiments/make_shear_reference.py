@@ -18,12 +18,9 @@ import datetime
 import subprocess
 import time
 
-import jax
-import numpy as np
-
-from calibration.reference import SYNTHETIC_REFERENCE, SYNTHETIC_REFERENCE_3D, ReferenceData, save_reference
-from calibration.shear import ShearModel
-from calibration.transforms import ParameterSpace
+from calibration.job import synthetic_reference
+from calibration.reference import SYNTHETIC_REFERENCE, SYNTHETIC_REFERENCE_3D, save_reference
+from calibration.shear import SHEAR_CELL_3D, SHEAR_TESTER
 from dem_jax.ensemble import use_cpu_cores
 from dem_jax.scenarios import shear_cell_3d
 from dem_jax.scenarios import shear_tester as st
@@ -58,35 +55,21 @@ def main():
         tester = dataclasses.replace(tester, aspect=args.shape[0], sharpness=args.shape[1])
     if args.mu_r is not None:
         tester = dataclasses.replace(tester, mu_r=args.mu_r)
-    space = ParameterSpace.of(["mu"])
-    u = space.to_unconstrained({"mu": args.mu})
     t0 = time.perf_counter()
-    nus = []
-    for start in range(0, args.members, args.batch):
-        keys = [jax.random.key(args.first_key + i) for i in range(start, min(args.members, start + args.batch))]
-        model = ShearModel(tester, keys, space, fixed={"eps": tester.eps}, progress=True)
-        nus.append(model.predict(u).nu)
-        print(f"{start + len(keys)} / {args.members} samples, {time.perf_counter() - t0:.0f} s", flush=True)
-    nu = np.concatenate(nus)
-    mean, sem = nu.mean(0), nu.std(0, ddof=1) / np.sqrt(len(nu))
     commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True).stdout.strip()
     meta = {
         "quantity": "effective wall friction nu = shear force / normal force, one value per load state",
         "source": f"synthetic: dem-jax {commit}, experiments/make_shear_reference.py, "
                   f"{datetime.date.today().isoformat()}",
-        "true_mu": f"{args.mu}", "true_mu_wall": f"{args.mu} (tied to mu)", "true_eps": f"{tester.eps}",
-        "particle_sets": f"jax.random.key({args.first_key}) .. key({args.first_key + args.members - 1})",
+        "true_mu_wall": f"{args.mu} (tied to mu)", "true_eps": f"{tester.eps}",
         "tester": f"{type(tester).__module__}.{type(tester).__name__}(" + ", ".join(
             f"{f.name}={getattr(tester, f.name)!r}" for f in dataclasses.fields(tester)
             if getattr(tester, f.name) != f.default) + ")",
-        "nu_sigma": f"standard error of the mean over {args.members} samples",
-        "members_std": " ".join(f"{v:.4f}" for v in nu.std(0, ddof=1)),
     }
-    ref = ReferenceData(tester.loads, mean, sem, meta)
+    ref = synthetic_reference(SHEAR_CELL_3D if three else SHEAR_TESTER, tester, {"mu": args.mu}, args.members,
+                              args.first_key, args.batch, meta)
     save_reference(args.out, ref)
-    print(f"wrote {args.out} in {time.perf_counter() - t0:.0f} s")
-    for load, m, s in zip(tester.loads, mean, sem):
-        print(f"  {load:5.4g} N   nu = {m:.4f} +- {s:.4f}")
+    print(f"wrote {args.out} in {time.perf_counter() - t0:.0f} s\n{ref.text()}")
 
 
 if __name__ == "__main__":

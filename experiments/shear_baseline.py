@@ -39,7 +39,7 @@ def main():
     args = ap.parse_args()
     use_cpu_cores()  # members side by side, one per core
     ref = load_reference(args.reference)
-    tester = st.ShearTester(loads=ref.loads)
+    tester = st.ShearTester(loads=ref.conditions)
     space = ParameterSpace.of(["mu"])
     model = ShearModel(tester, [jax.random.key(i) for i in range(args.members)], space, fixed={"eps": tester.eps})
     u0 = space.to_unconstrained({"mu": args.start})

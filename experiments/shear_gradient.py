@@ -42,8 +42,8 @@ def main():
     dmu_du = space.jacobian_diag(u)[0]
     rows = []
     t0 = time.perf_counter()
-    up = model.predict(space.to_unconstrained({"mu": args.mu + args.h})).nu
-    down = model.predict(space.to_unconstrained({"mu": args.mu - args.h})).nu
+    up = model.predict(space.to_unconstrained({"mu": args.mu + args.h})).outcomes
+    down = model.predict(space.to_unconstrained({"mu": args.mu - args.h})).outcomes
     fd, fd_sem = members_mean((up - down) / (2 * args.h))  # paired: same particle sets
     t_fd = time.perf_counter() - t0
     rows.append({"estimator": f"FD of ensemble mean, h = {args.h}", "dnu_dmu": fd.tolist(), "sem": fd_sem.tolist(),

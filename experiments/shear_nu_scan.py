@@ -67,7 +67,7 @@ def main():
                        fixed={"eps": tester.eps}, progress=True)
     nus = []
     for mu in mus:
-        nus.append(model.predict(space.to_unconstrained({"mu": mu})).nu)
+        nus.append(model.predict(space.to_unconstrained({"mu": mu})).outcomes)
         mean, sem = members_mean(nus[-1])
         print(f"mu = {mu:.2f}: nu = " + "  ".join(f"{m:.3f} +- {s:.3f}" for m, s in zip(mean, sem))
               + f"   ({time.perf_counter() - t0:.0f} s)", flush=True)

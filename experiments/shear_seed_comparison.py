@@ -42,7 +42,7 @@ def main():
     model = ShearModel(tester, [jax.random.key(i) for i in range(args.members)], space, fixed={"eps": 0.5})
     u = space.to_unconstrained({"mu": 0.75})
     ev = model.predict(u)
-    plain = ev.nu
+    plain = ev.outcomes
     trace = model.trace(u)
     height = float(np.mean(trace["lid_y"]))
     inertial = st.inertial_numbers(tester, height)
@@ -52,14 +52,14 @@ def main():
     print("normal force [N]   seed nu   ours nu (mean +- sem)   members std   inertial number")
     std = plain.std(0, ddof=1)
     for i, load in enumerate(tester.loads):
-        print(f"{load:16.0f}   {seed.nu[i]:.2f}      {mean[i]:.3f} +- {sem[i]:.3f}          {std[i]:.3f}         {inertial[i]:.2g}")
+        print(f"{load:16.0f}   {seed.values[i]:.2f}      {mean[i]:.3f} +- {sem[i]:.3f}          {std[i]:.3f}         {inertial[i]:.2g}")
     out = pathlib.Path(args.out)
     disp = trace["time"] * tester.shear_speed * 1e3
     edges = np.arange(1, len(tester.loads)) * tester.stage_shear * 1e3
     plot.save(plot.plot_shear_trace(disp, trace["shear"], trace["normal"], edges, load=trace["load"],
                                     title="shear tester, mu = 0.75, eps = 0.5 (sample 0)"), out.with_suffix(".png"))
     write_json(out.with_suffix(".json"), {
-        "loads": list(tester.loads), "seed_nu": seed.nu.tolist(), "nu_mean": mean.tolist(), "nu_sem": sem.tolist(),
+        "loads": list(tester.loads), "seed_nu": seed.values.tolist(), "nu_mean": mean.tolist(), "nu_sem": sem.tolist(),
         "nu_members": plain.tolist(), "inertial_number": inertial.tolist(), "sample_height_m": height,
         "tester": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(tester).items()},
     })

@@ -33,7 +33,7 @@ def test_quick_job_writes_every_file(quick_run, capsys):
     assert 0 < mu["value"] < 5 and mu["sigma"] > 0
     assert result["iterations"] >= 1 and result["simulator_calls"] > result["iterations"]
     assert result["wall_time_s"] > 0
-    assert len(result["model_nu"]) == len(result["reference"]["nu"]) == 4
+    assert len(result["model"]) == len(result["reference"]["values"]) == 4
     # the estimate is the polish of the lowest-loss iterate: each step within the secant's reach
     best_start = min(result["starts"], key=lambda r: r["best_loss"])
     assert result["polished"] and result["best_iterate"]["values"] == best_start["best"]
@@ -98,7 +98,7 @@ def test_refine_members_make_the_final_evaluations(quick_run):
     # refine: 3 members at the iterate, then at +-step and the new centre per polish step
     steps = len(result["polish_path"]) - 1
     assert result["simulator_calls"] == 2 * (1 + iterations) + 1 + 3 * (1 + 3 * steps)
-    assert np.isfinite(result["model_nu_sem"]).all() and result["fitted"]["mu"]["sigma"] > 0
+    assert np.isfinite(result["model_sem"]).all() and result["fitted"]["mu"]["sigma"] > 0
 
 
 def test_argparse_refuses_nonsense(capsys):
@@ -143,5 +143,5 @@ def test_a_users_own_tester_and_reference_calibrate_end_to_end(tmp_path, capsys)
     result = json.loads((out / "result.json").read_text())
     tester = result["tester"]
     assert (tester["width"], tester["d_min"], tester["d_max"], tester["n_particles"]) == (0.025, 0.001, 0.0016, 90)
-    assert tester["loads"] == [250.0, 150.0, 80.0] and len(result["model_nu"]) == 3
+    assert tester["loads"] == [250.0, 150.0, 80.0] and len(result["model"]) == 3
     assert 0 < result["fitted"]["mu"]["value"] < 5 and result["fitted"]["mu"]["sigma"] > 0

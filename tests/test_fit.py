@@ -55,6 +55,38 @@ def test_adam_reaches_the_least_squares_optimum_and_stops():
     assert rec.loss[rec.best] < 1e-2 * rec.loss[0]
 
 
+class CurvedModel(LinearModel):
+    """nu_k(mu) = a_k + b_k mu^2: Gauss-Newton on secants needs several steps."""
+
+    def _nu(self, u):
+        mu = float(self.space.to_physical(np.asarray(u))["mu"])
+        return self.a + self.b * mu**2 + self.offsets[:, None], mu
+
+
+def test_gauss_newton_on_secants_reaches_the_optimum_of_a_curved_model():
+    model = CurvedModel(A, B, OFFSETS)
+    ref = ReferenceData((300.0, 200.0, 100.0), A + B * 0.7**2, np.full(3, 0.01), {})
+    rec = fitting.fit_secant(model, ref, {"mu": 0.2}, np.full(3, 0.01), fitting.FitSettings(max_iterations=20, tol_u=1e-4),
+                             step=3e-4)  # a narrow secant: the loop's tolerance is a third of it
+    mu = float(model.space.to_physical(rec.u[rec.best])["mu"])
+    assert mu == pytest.approx(0.7, abs=1e-3)
+    assert rec.stop_reason.startswith("converged") and len(rec.loss) < 12
+    assert np.all(np.abs(np.diff(rec.u, axis=0)) <= 0.6 + 1e-12)  # within the trust radius
+    assert model.n_calls == len(rec.loss) * 3 * model.n_members  # centre and secant per iteration
+
+
+def test_gauss_newton_on_secants_halves_its_radius_after_a_rise():
+    """A loss that rises past the optimum of a steep model: the step is retaken from the best point."""
+    model = CurvedModel(A, 10 * B, OFFSETS)
+    ref = ReferenceData((300.0, 200.0, 100.0), A + 10 * B * 0.5**2, np.full(3, 0.01), {})
+    rec = fitting.fit_secant(model, ref, {"mu": 2.0}, np.full(3, 0.01), fitting.FitSettings(max_iterations=30, tol_u=1e-4),
+                             step=3e-4)
+    assert float(model.space.to_physical(rec.u[rec.best])["mu"]) == pytest.approx(0.5, abs=1e-3)
+    raised = [k for k in range(1, len(rec.loss)) if rec.loss[k] >= min(rec.loss[:k])]
+    for k in raised:
+        assert rec.lr[k] == pytest.approx(0.5 * rec.lr[k - 1])
+
+
 def test_fd_jacobian_and_covariance_are_the_analytic_ones():
     model = LinearModel(A, B, OFFSETS)
     space = model.space

@@ -41,7 +41,7 @@ def bounce_like(mu, eps):
 def test_joint_fit_recovers_known_parameters_and_the_analytic_covariance():
     truth = {"mu": 0.5, "eps": 0.7}
     a, b = Analytic(friction_like), Analytic(bounce_like)
-    ref_a, ref_b = np.mean(a.predict(SPACE.to_unconstrained(truth)).nu, 0), np.mean(b.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    ref_a, ref_b = np.mean(a.predict(SPACE.to_unconstrained(truth)).outcomes, 0), np.mean(b.predict(SPACE.to_unconstrained(truth)).outcomes, 0)
     sig_a, sig_b = np.array([0.01, 0.02]), np.array([0.05])
     targets = [Target("shear", a, ref_a, sig_a), Target("bed", b, ref_b, sig_b, weight=2.0)]
     fit = fit_joint(targets, SPACE, {"mu": 0.8, "eps": 0.45}, JointSettings(max_iterations=20, fd_step=1e-4, tol_u=1e-7))
@@ -77,11 +77,11 @@ def test_vibrated_bed_outcomes_rise_with_restitution():
     model = VibratedBedModel(bed, [jax.random.PRNGKey(k) for k in range(3)], SPACE)
     lo = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.4}))
     hi = model.predict(SPACE.to_unconstrained({"mu": 0.5, "eps": 0.8}))
-    assert lo.nu.shape == (3, 2)
-    diff = hi.nu - lo.nu  # matched members
+    assert lo.outcomes.shape == (3, 2)
+    diff = hi.outcomes - lo.outcomes  # matched members
     assert np.all(diff > 0)  # both h/d and <v^2>, every member
     assert np.all(diff.mean(0) > 4 * diff.std(0, ddof=1) / math.sqrt(3))
-    assert np.all(lo.nu[:, 0] > 1.0)  # the layer stands above the base (h/d)
+    assert np.all(lo.outcomes[:, 0] > 1.0)  # the layer stands above the base (h/d)
 
 
 def test_history_file_holds_every_iteration(tmp_path):
@@ -91,9 +91,9 @@ def test_history_file_holds_every_iteration(tmp_path):
 
     truth = {"mu": 0.5, "eps": 0.7}
     a = Analytic(friction_like)
-    ref = np.mean(a.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    ref = np.mean(a.predict(SPACE.to_unconstrained(truth)).outcomes, 0)
     b = Analytic(bounce_like)
-    ref_b = np.mean(b.predict(SPACE.to_unconstrained(truth)).nu, 0)
+    ref_b = np.mean(b.predict(SPACE.to_unconstrained(truth)).outcomes, 0)
     targets = [Target("shear", a, ref, 0.01), Target("bed", b, ref_b, 0.05)]
     fit = fit_joint(targets, SPACE, {"mu": 0.3, "eps": 0.5}, JointSettings(max_iterations=3))
     write_history(tmp_path / "h.h5", fit, targets, {"note": "test"})

@@ -40,7 +40,7 @@ class ToyModel:
 
 def _objective(method, budget=600):
     model = ToyModel()
-    ref = ReferenceData(loads=(400.0, 300.0, 200.0, 100.0), nu=model.c.copy(), sigma=np.full(4, 0.01), meta={})
+    ref = ReferenceData(conditions=(400.0, 300.0, 200.0, 100.0), values=model.c.copy(), sigma=np.full(4, 0.01), meta={})
     return model, opt.Objective(model, ref, np.full(4, 0.01), lo=[-2.0, -2.0], hi=[2.0, 2.0], budget_runs=budget,
                                 method=method)
 
@@ -82,7 +82,7 @@ def test_mahalanobis_distance_and_door_checks():
     cov = np.array([[4.0, 0.0], [0.0, 0.25]])
     assert opt.mahalanobis2([2.0, 0.5], [0.0, 0.0], cov) == pytest.approx(2.0)
     model = ToyModel()
-    ref = ReferenceData(loads=(400.0, 300.0, 200.0, 100.0), nu=model.c, sigma=np.full(4, 0.01), meta={})
+    ref = ReferenceData(conditions=(400.0, 300.0, 200.0, 100.0), values=model.c, sigma=np.full(4, 0.01), meta={})
     with pytest.raises(ValueError, match="lo < hi"):
         opt.Objective(model, ref, np.ones(4), lo=[0.0, 1.0], hi=[1.0, 1.0], budget_runs=30, method="x")
     with pytest.raises(ValueError, match="less than one evaluation"):
@@ -97,7 +97,7 @@ def test_cma_es_runs_in_one_dimension_up_to_the_box():
     own bound handling breaks); the estimate ends at the edge."""
     model = ToyModel()
     model.b = np.abs(model.b[:, :1])
-    ref = ReferenceData(loads=(400.0, 300.0, 200.0, 100.0), nu=model.c + 1.5, sigma=np.full(4, 0.01), meta={})
+    ref = ReferenceData(conditions=(400.0, 300.0, 200.0, 100.0), values=model.c + 1.5, sigma=np.full(4, 0.01), meta={})
     u_true = U_TRUE[:1]
     model._nu = lambda u: (model.c + np.tanh(model.b @ (np.asarray(u) - u_true)), None)
     obj = opt.Objective(model, ref, np.full(4, 0.01), lo=[-2.0], hi=[2.0], budget_runs=3 * 40, method="cma-es")

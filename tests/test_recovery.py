@@ -11,9 +11,9 @@ import json
 import numpy as np
 import pytest
 
-from calibration.job import JobSettings, _keys, _stage_loads
+from calibration.job import JobSettings, _keys
 from calibration.reference import SYNTHETIC_REFERENCE, ReferenceData, load_reference, save_reference
-from calibration.shear import ShearModel
+from calibration.shear import SHEAR_TESTER, ShearModel
 from calibration.transforms import ParameterSpace
 from dem_jax import cli
 
@@ -24,13 +24,13 @@ TRUE_MU = 0.7
 def test_main_job_recovers_the_friction_of_its_own_samples(tmp_path):
     quick = JobSettings.quick()
     loads = load_reference(SYNTHETIC_REFERENCE)
-    tester = _stage_loads(quick.tester, loads)
+    tester = SHEAR_TESTER.with_reference(quick.setup, loads)
     space = ParameterSpace.of(["mu"])
     model = ShearModel(tester, _keys(quick.seed, quick.members), space, fixed={"eps": tester.eps}, progress=False)
     ev = model.predict(space.to_unconstrained({"mu": TRUE_MU}))
     path = tmp_path / "ref.csv"
     # an uncertainty like the shipped references' (the two samples' own is not an estimate of it)
-    save_reference(path, ReferenceData(loads=loads.loads, nu=np.asarray(ev.mean), sigma=np.full(len(loads.loads), 0.01),
+    save_reference(path, ReferenceData(conditions=loads.conditions, values=np.asarray(ev.mean), sigma=np.full(len(loads.conditions), 0.01),
                                        meta={"true_mu": TRUE_MU}))
     rc = cli.main(["calibrate", "shear-tester", "--quick", "--reference", str(path), "--start", "mu=1.0",
                    "--out", str(tmp_path / "out"), "--no-progress"])
@@ -47,12 +47,12 @@ def test_3d_job_recovers_the_friction_of_its_own_samples(tmp_path):
     under two loads, the job started at mu = 0.15."""
     true_mu = 0.4
     quick = JobSettings.quick(dim=3)
-    tester = dataclasses.replace(quick.tester, loads=(2.0, 1.0))
+    tester = dataclasses.replace(quick.setup, loads=(2.0, 1.0))
     space = ParameterSpace.of(["mu"])
     model = ShearModel(tester, _keys(quick.seed, quick.members), space, fixed={"eps": tester.eps}, progress=False)
     ev = model.predict(space.to_unconstrained({"mu": true_mu}))
     path = tmp_path / "ref.csv"
-    save_reference(path, ReferenceData(loads=tester.loads, nu=np.asarray(ev.mean), sigma=np.full(2, 0.01),
+    save_reference(path, ReferenceData(conditions=tester.loads, values=np.asarray(ev.mean), sigma=np.full(2, 0.01),
                                        meta={"true_mu": true_mu}))
     rc = cli.main(["calibrate", "shear-tester", "--dim", "3", "--quick", "--reference", str(path), "--start",
                    "mu=0.15", "--out", str(tmp_path / "out"), "--no-progress"])

@@ -24,17 +24,17 @@ def write(tmp_path, text, name="ref.csv"):
 
 def test_shipped_references_load():
     seed = load_reference(SEED_REFERENCE)
-    assert seed.loads == (400.0, 300.0, 200.0, 100.0)
-    np.testing.assert_allclose(seed.nu, [0.51, 0.54, 0.73, 0.78])
+    assert seed.conditions == (400.0, 300.0, 200.0, 100.0)
+    np.testing.assert_allclose(seed.values, [0.51, 0.54, 0.73, 0.78])
     for path, mu in ((SYNTHETIC_REFERENCE, 0.7), (SYNTHETIC_REFERENCE_MU09, 0.9)):
         synth = load_reference(path)
-        assert float(synth.meta["true_mu"]) == mu and synth.loads == seed.loads
+        assert float(synth.meta["true_mu"]) == mu and synth.conditions == seed.conditions
         assert np.all(synth.sigma > 0)
 
 
 def test_units_are_converted_and_metadata_read(tmp_path):
     ref = load_reference(write(tmp_path, "# source: lab 3\nnu [-],normal_force [kN],nu_sigma [1]\n0.5,0.4,0.01\n0.6,0.2,0.01\n"))
-    assert ref.loads == (400.0, 200.0)
+    assert ref.conditions == (400.0, 200.0)
     assert ref.meta["source"] == "lab 3"
 
 
@@ -70,11 +70,11 @@ def test_missing_file(tmp_path):
 
 def test_csv_round_trip(tmp_path):
     ref = load_reference(write(tmp_path, GOOD))
-    ref2 = ReferenceData(ref.loads, ref.nu, ref.sigma, {"true_mu": "0.7"})
+    ref2 = ReferenceData(ref.conditions, ref.values, ref.sigma, {"true_mu": "0.7"})
     save_reference(tmp_path / "out.csv", ref2)
     back = load_reference(tmp_path / "out.csv")
-    assert back.loads == ref.loads and back.meta == {"true_mu": "0.7"}
-    np.testing.assert_allclose(back.nu, ref.nu)
+    assert back.conditions == ref.conditions and back.meta == {"true_mu": "0.7"}
+    np.testing.assert_allclose(back.values, ref.values)
     np.testing.assert_allclose(back.sigma, ref.sigma)
 
 
@@ -88,7 +88,7 @@ def test_hdf5_reference(tmp_path):
         f.create_dataset("nu_sigma", data=[0.01, 0.01]).attrs["units"] = "-"
         f.attrs["source"] = "test"
     ref = load_reference(p)
-    assert ref.loads == (400.0, 300.0) and ref.meta["source"] == "test"
+    assert ref.conditions == (400.0, 300.0) and ref.meta["source"] == "test"
     with h5py.File(p, "a") as f:
         f["nu"].attrs["units"] = "%"
     with pytest.raises(ReferenceError, match="dataset 'nu' has units '%'"):

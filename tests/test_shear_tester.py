@@ -149,7 +149,7 @@ def test_members_sharded_over_two_devices_give_one_devices_numbers():
         model = ShearModel(SMALL, keys, space)
         assert len(model.states.particles.pos.sharding.device_set) == 2
         u = space.to_unconstrained({{"mu": 0.5}})
-        sharded = model.predict(u).nu
+        sharded = model.predict(u).outcomes
         one = jax.device_put(model.states, jax.devices()[0])
         plain = np.asarray(model._predict(one, jax.numpy.asarray(u))[0])
         np.testing.assert_allclose(sharded, plain, rtol=1e-9)

@@ -210,7 +210,7 @@ class ShearTesterRun(_Base):
     schema = st.TESTER_RUN_FILE
 
     def quick(self):
-        return st.TesterRun(tester=st.ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015))
+        return st.TesterRun(tester=st.quick_tester())
 
     def prepare(self, s: st.TesterRun, key, progress: bool):
         state, config = st.prepare(s.tester, key, progress)

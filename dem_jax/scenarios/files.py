@@ -33,6 +33,7 @@ UNITS = {
     "stiffness": {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6},
     "time": {"s": 1.0, "ms": 1e-3},
     "mass": {"kg": 1.0, "g": 1e-3},
+    "frequency": {"Hz": 1.0},
 }
 PLAIN = ("number", "count", "text")  # kinds written without a unit
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S+)\s*$")

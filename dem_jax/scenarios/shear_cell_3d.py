@@ -152,6 +152,11 @@ SHEAR_CELL_3D_FILE = (
 are not in it: they are the reference's."""
 
 
+def quick_cell() -> ShearCell3D:
+    """The smoke-test cell of ``calibrate --dim 3 --quick``: 150 spheres, 7 mm wide."""
+    return ShearCell3D(n_particles=150, width=7e-3, stage_shear=0.3e-3, preshear=0.5e-3)
+
+
 def read_cell(path, base: ShearCell3D = ShearCell3D()) -> ShearCell3D:
     """The cell of a TOML settings file (keys left out keep ``base``'s values)."""
     return read_settings(path, ShearCell3D, SHEAR_CELL_3D_FILE, base)

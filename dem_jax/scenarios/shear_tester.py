@@ -225,6 +225,11 @@ SHEAR_TESTER_FILE = (
 it: they are the reference's."""
 
 
+def quick_tester() -> ShearTester:
+    """The smoke-test tester of ``--quick`` (calibrate and run): 120 discs in a 20 mm chamber."""
+    return ShearTester(n_particles=120, width=0.02, stage_shear=0.4e-3, prep_time=0.015)
+
+
 @dataclasses.dataclass(frozen=True)
 class TesterRun:
     """The shear tester (:class:`~dem_jax.scenarios.shear_tester.ShearTester`) run at one
