@@ -45,7 +45,7 @@ from .transforms import ParameterSpace
 class JobSettings:
     """What the job runs. ``experiment`` and ``dim`` name it (:mod:`calibration.experiments`);
     ``setup``: its protocol (None: the experiment's default). ``quick``: the reduced smoke
-    version (smaller sample, 2 members, one start, few iterations): it checks the pipeline,
+    version (smaller sample, ``quick_members`` members, one start, few iterations): it checks the pipeline,
     its numbers are not a calibration."""
 
     fit: tuple = ("mu",)
@@ -77,7 +77,7 @@ class JobSettings:
         fit = tuple(fit or _default_fit(spec))
         check_fit(spec, fit)
         return cls(
-            fit=fit, starts=tuple(starts or ({n: spec.starts(n, setup)[0] for n in fit},)), members=2,
+            fit=fit, starts=tuple(starts or ({n: spec.starts(n, setup)[0] for n in fit},)), members=spec.quick_members,
             fit_settings=fitting.FitSettings(max_iterations=8, learning_rate=0.3), experiment=experiment, dim=dim,
             setup=setup, sensitivity=False,
         )

@@ -89,8 +89,8 @@ class Experiment:
     default_reference: the file used when none is given. parameters: the names it can fit;
     required: those every fit must include (with ``required_reason``); tangent: whether
     ``model.evaluate`` gives a Jacobian (the fit then runs Adam on it; without one,
-    Gauss-Newton on secants, :func:`calibration.fit.fit_secant`). setup_name: the key of the
-    setup in result.json.
+    Gauss-Newton on secants, :func:`calibration.fit.fit_secant`); quick_members: the samples of
+    the ``--quick`` job. setup_name: the key of the setup in result.json.
 
     Functions: setup(quick) the default protocol (quick: the smoke version);
     conditions(setup) the conditions it runs (a reference's first column); with_reference(setup,
@@ -119,6 +119,7 @@ class Experiment:
     required: tuple = ()
     required_reason: str = ""
     tangent: bool = False
+    quick_members: int = 2
     setup_name: str = "setup"
     dim: int = 2
 

@@ -51,13 +51,15 @@ class ReferenceError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class Column:
     """A column: its name, its units (name -> factor to the first, the unit used inside),
-    what it is, and the open range (low, high) its values must lie in, in the first unit."""
+    what it is, the range (low, high) its values must lie in, in the first unit, and why
+    (for the message)."""
 
     name: str
     units: dict
     doc: str = ""
     low: float = -math.inf
     high: float = math.inf
+    why: str = ""
 
     @property
     def unit(self) -> str:
@@ -166,10 +168,11 @@ def _check(where, fmt: TableFormat, cond, values, sigma):
     for col, x in columns:
         if col.name.endswith("_sigma") and np.any(x <= 0):
             raise ReferenceError(f"{where}: {col.name} must be > 0 (a standard uncertainty); got {x.tolist()}")
+        why = f" ({col.why})" if col.why else ""
         if col.high == math.inf and col.low > -math.inf and np.any(x <= col.low):
-            raise ReferenceError(f"{where}: {col.name} must be > {col.low:g}; got {x.tolist()}")
+            raise ReferenceError(f"{where}: {col.name} must be > {col.low:g}{why}; got {x.tolist()}")
         if col.high < math.inf and (np.any(x < col.low) or np.any(x > col.high)):
-            raise ReferenceError(f"{where}: {col.name} must lie in [{col.low:g}, {col.high:g}]; got {x.tolist()}")
+            raise ReferenceError(f"{where}: {col.name} must lie in [{col.low:g}, {col.high:g}]{why}; got {x.tolist()}")
     if fmt.decreasing and n > 1 and np.any(np.diff(cond) >= 0):
         raise ReferenceError(f"{where}: {fmt.condition.name} must be strictly decreasing in the order applied "
                              f"({fmt.order_reason}); got {cond.tolist()}")

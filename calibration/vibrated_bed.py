@@ -31,7 +31,8 @@ from .transforms import ParameterSpace
 
 FORMAT = TableFormat(
     experiment="vibrated-bed test",
-    condition=Column("gamma", {"-": 1.0, "1": 1.0}, "peak base acceleration / g", low=1.0),
+    condition=Column("gamma", {"-": 1.0, "1": 1.0}, "peak base acceleration / g", low=1.0,
+                     why="at or below 1 the base never pulls away from the layer"),
     outcomes=(Column("h_over_d", {"-": 1.0, "1": 1.0}, "centre-of-mass height over the mean diameter", low=0.0),
               Column("v2", {"m^2/s^2": 1.0}, "mean squared speed of the discs", low=0.0)),
     row_name="shaking strength", max_rows=6,
@@ -185,5 +186,6 @@ EXPERIMENT = Experiment(
     conditions=lambda test: test.gammas, with_reference=_with_reference, model=_model,
     starts=lambda name, test: {"mu": (0.2, 1.0), "eps": (0.3, 0.9)}[name], describe=_describe,
     read_config=read_bed_test, config_text=bed_test_text, setup_name="bed",
+    quick_members=4,  # 2 samples' scatter at Gamma = 14 exceeds the effect of eps over 0.3 - 0.45
     units=lambda test: "h_over_d in mean diameters, v2 in m^2/s^2, gamma = peak base acceleration / g",
 )

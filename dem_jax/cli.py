@@ -72,7 +72,7 @@ def parser() -> argparse.ArgumentParser:
                      "mu_r, default mu with the wall friction tied to it; vibrated-bed: eps, mu, default eps)")
     cal.add_argument("--start", type=_parse_start, action="append",
                      help="a start point, e.g. mu=0.4 (repeat for multi-start; default: two starts)")
-    cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2)")
+    cal.add_argument("--members", type=_positive_int, help="samples in the ensemble (default 6; quick 2, vibrated-bed 4)")
     cal.add_argument("--refine-members", type=_positive_int,
                      help="a larger ensemble (> --members) for the final secant, polish and uncertainty: "
                           "their precision grows like its square root (default: none)")

@@ -45,7 +45,8 @@ def _objective(method, budget=600):
                                 method=method)
 
 
-@pytest.mark.parametrize("name", list(opt.METHODS))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "bayesian optimisation" else n
+                                  for n in opt.METHODS])  # the Gaussian process costs 25 s
 def test_each_method_finds_the_optimum_of_a_smooth_loss(name):
     budget = 3 * (40 if name == "bayesian optimisation" else 120)  # evaluations of 3 runs (the GP costs ~0.3 s each)
     model, obj = _objective(name, budget=budget)
