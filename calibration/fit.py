@@ -142,9 +142,8 @@ def fit_secant(model, ref: ReferenceData, start: dict, scale, settings: FitSetti
         rec.wall.append(time.perf_counter() - t0)
         if on_iteration is not None:
             on_iteration(rec)
-        centre = ev.mean if u is best_u else rec.best_evaluation.mean
-        a = sec.jac / scale[:, None]
-        du = np.linalg.lstsq(a, (ref.values - centre) / scale, rcond=None)[0]
+        a = sec.jac / scale[:, None]  # the secant at u, the step from the best point
+        du = np.linalg.lstsq(a, (ref.values - rec.best_evaluation.mean) / scale, rcond=None)[0]
         du = np.clip(du, -radius, radius)
         tol = max(settings.tol_u, step / 3)
         if np.max(np.abs(du)) < tol:

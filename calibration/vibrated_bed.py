@@ -54,10 +54,6 @@ class BedTest:
             raise ValueError(f"BedTest: gammas {list(self.gammas)}: need at least one, each > 1 (peak base "
                              "acceleration / g; at or below 1 the layer never leaves the base)")
 
-    @property
-    def beds(self) -> tuple:
-        return tuple(dataclasses.replace(self.bed, gamma=float(g)) for g in self.gammas)
-
 
 BED_FILE = (
     Key("box", "width", "bed.width", "length", "mm", "inner width of the shaken box"),
