@@ -10,7 +10,7 @@ from .shear import SHEAR_CELL_3D, SHEAR_TESTER
 from .vibrated_bed import EXPERIMENT as VIBRATED_BED
 
 _REGISTRY = [SHEAR_TESTER, SHEAR_CELL_3D, VIBRATED_BED]
-NAMES = ("shear-tester", "vibrated-bed")  # the shipped ones
+NAMES = tuple(dict.fromkeys(e.name for e in _REGISTRY))  # the shipped ones
 
 
 def register(experiment: Experiment) -> Experiment:

@@ -288,7 +288,6 @@ def _calibrate(args) -> int:
             if set(s) != set(settings.fit):
                 raise ValueError(f"--start {s}: give a value for each fitted parameter {list(settings.fit)}, "
                                  "and only those")
-        job.check_fit(spec, settings.fit, settings.starts)
         setup = settings.setup
         changes = {"seed": args.seed, "polish": not args.no_polish}
         if args.config is not None:
