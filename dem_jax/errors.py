@@ -73,13 +73,16 @@ class SimulationError(RuntimeError):
       code: the :class:`ErrorCode` bits that were set.
       needed: for capacity errors, a dict {config field: value that would have sufficed}.
       member: the ensemble member index, where the run was batched.
+      state: the last good state (the start of the chunk that failed) where the driver kept
+        one, else None: a run can be inspected, stepped or resumed from it.
     """
 
-    def __init__(self, message, code, needed=None, member=None):
+    def __init__(self, message, code, needed=None, member=None, state=None):
         super().__init__(message)
         self.code = ErrorCode(int(code))
         self.needed = needed or {}
         self.member = member
+        self.state = state
 
 
 def describe(diag, config, step_range=None) -> tuple[str, dict]:
@@ -173,9 +176,10 @@ def adapted_config(config, diag, skin: bool = False):
     return None
 
 
-def raise_failed(diag, config, context: str = "", step_range=None) -> None:
+def raise_failed(diag, config, context: str = "", step_range=None, last_state=None) -> None:
     """Raise :class:`SimulationError` for a run (or an ensemble: the failed members are named)
-    whose ``diag`` set a flag; return quietly otherwise."""
+    whose ``diag`` set a flag; return quietly otherwise. ``last_state`` (the state before the
+    failing steps) travels with the error as its ``state``."""
     flags = np.asarray(diag.flags)
     if not merged_flags(flags):
         return
@@ -189,4 +193,4 @@ def raise_failed(diag, config, context: str = "", step_range=None) -> None:
         prefix += f"ensemble members {bad.tolist()} failed; member {member}: "
     else:
         message, needed = describe(diag, config, step_range)
-    raise SimulationError(prefix + message, merged_flags(flags), needed, member)
+    raise SimulationError(prefix + message, merged_flags(flags), needed, member, last_state)

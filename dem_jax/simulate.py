@@ -427,7 +427,7 @@ def run(
                     config = adapted_config(config, new_state.diag)
                     state = resize(state, config)
                     continue
-                raise_failed(new_state.diag, config, escaped_bodies(new_state, config), (start_step, start_step + n))
+                raise_failed(new_state.diag, config, escaped_bodies(new_state, config), (start_step, start_step + n), state)
             state = new_state
             if callback is not None:
                 callback(state)

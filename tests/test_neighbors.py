@@ -121,8 +121,15 @@ def test_too_fast_particle_is_caught():
     parts = dj.make_discs([[0.01, 0.018]], 0.5e-3)
     params = dj.make_params(kn=1e4, gravity=(0.0, -500.0))
     cfg = dj.make_config(parts, 1e-4, (0.0, 0.0), (0.02, 0.02), rebuild="fixed", rebuild_every=50, skin=0.2e-3)
-    with pytest.raises(dj.SimulationError, match="SKIN_EXCEEDED"):
-        dj.run(parts, params, cfg, 1000, walls=dj.box_walls((0.0, 0.0), (0.02, 0.02)), allow_large_dt=True)
+    walls = dj.box_walls((0.0, 0.0), (0.02, 0.02))
+    with pytest.raises(dj.SimulationError, match="SKIN_EXCEEDED") as err:
+        dj.run(parts, params, cfg, 1000, walls=walls, allow_large_dt=True, chunk_steps=100)
+    # the error holds the state at the start of the failing chunk: a run from it fails in that chunk
+    last = err.value.state
+    step = int(last.step)
+    assert step % 100 == 0 and f"steps {step}..{step + 100}" in str(err.value) and not int(last.diag.flags)
+    with pytest.raises(dj.SimulationError, match=f"steps {step}..{step + 100}"):
+        dj.run(last, params, cfg, 100, allow_large_dt=True, chunk_steps=100)
 
 
 def test_rebuild_keeps_the_tangential_spring_of_sustained_contacts():
