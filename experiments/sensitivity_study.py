@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import pathlib
 import time
 
@@ -36,22 +35,13 @@ from dem_jax.scenarios import ball_mill as bm
 from dem_jax.scenarios import tumbler as tb
 
 
-def small_mill(scale: float = 20.0) -> bm.BallMill:
-    """The seed's mill shrunk by ``scale`` in diameter (ball sizes by scale / 2; see module doc)."""
-    base = bm.BallMill()
-    return bm.BallMill(diameter=base.diameter / scale, lifter_height=base.lifter_height / (2 * scale),
-                       lifter_width=base.lifter_width / (2 * scale),
-                       sizes=tuple((d / 10, f) for d, f in base.sizes), critical_rpm=base.critical_rpm * math.sqrt(scale),
-                       kn=base.kn / scale, measure=1.5)
-
-
 def summary(res) -> dict:
     return {"point": res.point, "names": list(res.names), "members": res.members.tolist(),
             "mean": [s.mean for s in res.summaries], "lo": [s.lo for s in res.summaries], "hi": [s.hi for s in res.summaries]}
 
 
 def mill_study(args, out: pathlib.Path, t0: float) -> None:
-    mill = small_mill()
+    mill = bm.BallMill.scaled()
     beds = [bm.prepare(mill, jax.random.PRNGKey(i))[0] for i in range(args.members)]
     cfgs = {i: bm.config(mill, b) for i, b in enumerate(beds)}
     print(f"{args.members} charges of {beds[0].n} balls in a {mill.diameter} m mill, critical {mill.critical_rpm:.1f} rpm "

@@ -1,6 +1,6 @@
-"""The ball-mill scenario on a small mill: the charge fills what was asked, the power is
-what the torque says, and forward-mode derivatives of the mean power match central finite
-differences over a short horizon (float64)."""
+"""The ball-mill scenario on a small mill: the charge (balls, and super-ellipses) fills what was
+asked, the power is what the torque says, and forward-mode derivatives of the mean power match
+central finite differences over a short horizon (float64)."""
 
 import dataclasses
 import functools
@@ -15,28 +15,36 @@ from dem_jax.scenarios import ball_mill as bm
 SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
                     sizes=((0.04, 0.5), (0.03, 0.5)), kn=1e6, spin_up=0.25, measure=0.25, settle_steps=30_000)
 
+SHAPED = dataclasses.replace(SMALL, aspect=0.5, sharpness=4.0)  # blocky bodies of 2 : 1
 
-@functools.lru_cache(maxsize=1)
-def charge():
-    return bm.prepare(SMALL, jax.random.PRNGKey(0))
+
+@functools.lru_cache(maxsize=2)
+def charge(mill=SMALL):
+    return bm.prepare(mill, jax.random.PRNGKey(0))
 
 
 @pytest.mark.slow
-def test_charge_fills_the_mill_as_asked():
-    bed, info = charge()
-    assert info["n_balls"] == SMALL.n_balls
+@pytest.mark.parametrize("mill", [SMALL, SHAPED], ids=["balls", "super-ellipses"])
+def test_charge_fills_the_mill_as_asked(mill):
+    bed, info = charge(mill)
+    assert info["n_balls"] == mill.n_balls
+    assert bed.shape == ("disc" if mill is SMALL else "superellipse")
+    # the charge's area is what the count was sized for: the shape's area ratio is in it
+    area = float(np.sum(np.asarray(bed.mass))) / (mill.density)
+    assert area == pytest.approx(mill.n_balls * sum(f * np.pi * d * d / 4 for d, f in mill.sizes) * mill.area_ratio, rel=0.1)
     # the bed solid fraction was assumed (0.82); 49 balls among lifters pack looser: 0.34 measured
-    assert info["fill"] == pytest.approx(SMALL.fill, rel=0.2)
+    assert info["fill"] == pytest.approx(mill.fill, rel=0.2)
     r = np.hypot(*np.asarray(bed.pos).T) + np.asarray(bed.radius)
-    assert np.all(r < SMALL.radius * (1 + 0.01))
+    assert np.all(r < mill.radius * (1 + 0.01))
 
 
 @pytest.mark.slow
-def test_power_draw_is_torque_times_spin_and_positive():
-    bed, _ = charge()
-    out = bm.power_draw(SMALL, bed, 0.8)
+@pytest.mark.parametrize("mill", [SMALL, SHAPED], ids=["balls", "super-ellipses"])
+def test_power_draw_is_torque_times_spin_and_positive(mill):
+    bed, _ = charge(mill)
+    out = bm.power_draw(mill, bed, 0.8)
     rec = out["records"]
-    omega = SMALL.omega(0.8)
+    omega = mill.omega(0.8)
     k = len(rec["power"]) // 2  # after the ramp
     np.testing.assert_allclose(rec["power"][k:], -rec["torque"][k:] * omega, rtol=1e-9)
     assert out["power"] > 0 and out["torque"] * omega < 0  # the charge resists the turning mill
@@ -65,3 +73,7 @@ def test_bad_mill_is_refused():
         bm.BallMill(fill=0.95)
     with pytest.raises(ValueError, match="sizes"):
         bm.BallMill(sizes=((0.1, 0.5), (0.05, 0.4)))
+    with pytest.raises(ValueError, match="aspect"):
+        bm.BallMill(aspect=0.05)
+    with pytest.raises(ValueError, match="sharpness"):
+        bm.BallMill.scaled(sharpness=25.0)

@@ -45,3 +45,17 @@ def test_bad_tumbler_is_refused():
         tb.Tumbler(diameter=0.02)
     with pytest.raises(ValueError, match="fill"):
         tb.Tumbler(fill=0.95)
+    with pytest.raises(ValueError, match="sharpness"):
+        tb.Tumbler.scaled(sharpness=1.5)
+    with pytest.raises(ValueError, match="aspect"):
+        tb.Tumbler.scaled(aspect=1.2)
+
+
+def test_blocky_particles_fill_the_bed_area_of_the_discs():
+    """A super-ellipse bed has the discs' solid area: the count follows the shape's area, and
+    the lightest body's contact sets the step."""
+    discs, cubes = tb.Tumbler.scaled(), tb.Tumbler.scaled(aspect=1.0, sharpness=8.0)
+    ratio = cubes.area_ratio
+    assert 1.15 < ratio < 4 / np.pi  # a rounded square: between the disc and the square of its major axis
+    assert cubes.n_discs == pytest.approx(discs.n_discs / ratio, abs=1)
+    assert cubes.dt == pytest.approx(discs.dt * np.sqrt(ratio), rel=1e-9)  # contact time ~ sqrt(mass)

@@ -77,6 +77,11 @@ def area_and_polar_moment(a, b, n):
     return area, (a**3 * b + a * b**3) * unit_x2
 
 
+def area_ratio(aspect, sharpness) -> float:
+    """The area of a super-ellipse over that of the disc of its major axis (1 for a disc)."""
+    return float(area_and_polar_moment(1.0, aspect, sharpness)[0]) / math.pi
+
+
 def bounding_radius(a, b, n):
     """Largest distance [m] of the boundary from the centre (a >= b): by Hoelder's inequality
     a (1 + (b/a)^p)^(1/p) with p = 2n / (n - 2) (a for n = 2). numpy or jax, no gradient."""

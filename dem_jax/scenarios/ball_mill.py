@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import generate
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
+from ..particles import superellipse
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
 from ..walls import shapes
@@ -65,8 +66,11 @@ class BallMill:
     measure: float = 2.0  # revolutions measured
     record_every: int = 10
     settle_steps: int = 40_000
+    aspect: float = 1.0  # super-ellipse charge (seed eq. 1): the sizes are major axes
+    sharpness: float = 2.0
 
     def __post_init__(self):
+        superellipse.check_ranges(self.d_min / 2, self.aspect, self.sharpness)
         bad = [k for k in ("diameter", "lifter_height", "lifter_width", "density", "critical_rpm", "kn")
                if not getattr(self, k) > 0]
         if not 0 < self.fill < 0.9:
@@ -82,6 +86,18 @@ class BallMill:
             raise ValueError(f"BallMill: invalid {', '.join(f'{k}={getattr(self, k, None)!r}' for k in bad)} "
                              "(sizes: (diameter, number fraction) rows with fractions summing to 1)")
 
+    @classmethod
+    def scaled(cls, scale: float = 20.0, **kw) -> "BallMill":
+        """The seed's mill shrunk by ``scale`` in diameter: lifters by 2 scale, ball sizes by
+        scale / 2, kn by scale (overlaps stay the same fraction of a ball), the critical speed
+        of the smaller mill (x sqrt(scale)); 1.5 revolutions measured. At 20: a 0.25 m mill
+        with 20, 10 and 7.5 mm balls, 23 lifters of 5 x 7.5 mm, about 270 balls."""
+        base = cls()
+        small = dict(diameter=base.diameter / scale, lifter_height=base.lifter_height / (2 * scale),
+                     lifter_width=base.lifter_width / (2 * scale), sizes=tuple((d / (scale / 2), f) for d, f in base.sizes),
+                     critical_rpm=base.critical_rpm * math.sqrt(scale), kn=base.kn / scale, measure=1.5)
+        return cls(**{**small, **kw})
+
     @property
     def radius(self) -> float:
         return 0.5 * self.diameter
@@ -93,15 +109,20 @@ class BallMill:
     @property
     def n_balls(self) -> int:
         """Balls for a bed of ``fill`` of the cross-section at ``bed_solid_fraction``."""
-        mean_area = sum(f * math.pi * d * d / 4 for d, f in self.sizes)
+        mean_area = sum(f * math.pi * d * d / 4 for d, f in self.sizes) * self.area_ratio
         return int(round(self.fill * math.pi * self.radius**2 * self.bed_solid_fraction / mean_area))
 
     @property
     def dt(self) -> float:
         """[s] ``steps_per_collision`` steps of the lightest pair's contact at eps = 1 (the
         shortest for any eps, so every restitution of a sensitivity study shares one dt)."""
-        m = self.density * math.pi * (self.d_min / 2) ** 2
+        m = self.density * math.pi * (self.d_min / 2) ** 2 * self.area_ratio
         return float(collision_time(self.kn, m / 2, 1.0)) / self.steps_per_collision
+
+    @property
+    def area_ratio(self) -> float:
+        """A body's area over that of the disc of its major axis (1 for balls)."""
+        return 1.0 if (self.aspect, self.sharpness) == (1.0, 2.0) else superellipse.area_ratio(self.aspect, self.sharpness)
 
     def omega(self, speed: float) -> float:
         """Mill spin [rad/s] at ``speed`` x critical; negative: clockwise."""
@@ -142,7 +163,8 @@ def prepare(mill: BallMill, key, progress: bool = False):
     inner = mill.radius - 1.05 * mill.lifter_height  # the fill region clears the lifters
     t = np.linspace(0, 2 * np.pi, 97)[:-1]
     poly = inner * np.stack([np.cos(t), np.sin(t)], axis=1)
-    groups = [generate.Subgroup(generate.constant(d), fraction=f, density=mill.density) for d, f in mill.sizes]
+    groups = [generate.Subgroup(generate.constant(d), fraction=f, density=mill.density, aspect=mill.aspect,
+                                sharpness=mill.sharpness) for d, f in mill.sizes]
     loose = generate.fill_polygon(key, poly, groups, count=mill.n_balls)
     params = mill_params(mill)
     lo, hi = _box(mill)
@@ -258,6 +280,8 @@ MILL_FILE = (
     Key("charge", "fill", _M + "fill", "number", "", "fraction of the mill's area the settled charge fills"),
     Key("charge", "sizes", _M + "sizes", "size-fractions", "cm", "[ball diameter, fraction by number] pairs"),
     Key("charge", "density", _M + "density", "density", "kg/m^3", "ball density"),
+    Key("charge", "aspect", _M + "aspect", "number", "", "super-ellipse aspect ratio A in [0.1, 1] (1 and sharpness 2: balls)"),
+    Key("charge", "sharpness", _M + "sharpness", "number", "", "super-ellipse sharpness n in [2, 20]"),
     Key("contact", "mu", _M + "mu", "number", "", "friction (balls and liner)"),
     Key("contact", "eps", _M + "eps", "number", "", "restitution (balls and liner)"),
     Key("contact", "kn", _M + "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),

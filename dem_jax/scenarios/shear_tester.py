@@ -171,8 +171,7 @@ class ShearTester(LoadStages):
         """[N] the weight of the sample (disc areas of the mean diameter^2, times the shape's area ratio)."""
         mean_area = self.mean_disc_area
         if not self.round:
-            a = float(superellipse.area_and_polar_moment(1.0, self.aspect, self.sharpness)[0])
-            mean_area *= a / np.pi
+            mean_area *= superellipse.area_ratio(self.aspect, self.sharpness)
         return self.n_particles * mean_area * self.depth * self.density * 9.81
 
     @property

@@ -19,6 +19,11 @@ mu and eps). Scalings (say them with every result):
   the same Froude number omega^2 R / g as the seed's, 6 sqrt(3) = 10.4 rpm.
 - Stiffness kn = 2e4 N/m per metre (overlaps ~2 % of d at the bottom of the bed); 20 steps
   per collision at eps = 1 (so every eps of a sensitivity study shares one dt).
+
+Shape: ``aspect`` and ``sharpness`` make the particles super-ellipses (seed eq. 1) whose major
+axis is the drawn size, in random orientations; the seed's section 10 attributes the gap between
+its circles and the measured salt cubes to shape. The drum's arcs meet a super-ellipse along the
+radial normal, whose overlap error is of order s^2 / R (dem_jax.particles.superellipse).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import numpy as np
 from .. import generate, measure
 from ..contact import ContactParams, collision_time, make_params, with_mu_eps
 from ..measure import fits
+from ..particles import superellipse
 from ..simulate import rollout, run
 from ..state import SimConfig, SimState, make_config
 from ..walls import shapes
@@ -60,8 +66,11 @@ class Tumbler:
     ramp_revolutions: float = 0.02
     records_per_revolution: int = 100
     settle_steps: int = 100_000
+    aspect: float = 1.0
+    sharpness: float = 2.0
 
     def __post_init__(self):
+        superellipse.check_ranges(self.d_mean / 2, self.aspect, self.sharpness)
         bad = [k for k in ("diameter", "rpm", "d_mean", "density", "kn", "revolutions") if not getattr(self, k) > 0]
         if not 0 < self.fill < 0.9:
             bad.append("fill")
@@ -87,9 +96,18 @@ class Tumbler:
         return self.rpm * 2 * math.pi / 60
 
     @property
+    def round(self) -> bool:
+        return self.aspect == 1.0 and self.sharpness == 2.0
+
+    @property
+    def area_ratio(self) -> float:
+        """A particle's area over that of the disc of its major axis (1 for discs)."""
+        return 1.0 if self.round else superellipse.area_ratio(self.aspect, self.sharpness)
+
+    @property
     def dt(self) -> float:
         d_min = self.d_mean * (1 - self.d_spread)
-        m = self.density * math.pi * (d_min / 2) ** 2
+        m = self.density * math.pi * (d_min / 2) ** 2 * self.area_ratio
         return float(collision_time(self.kn, m / 2, 1.0)) / self.steps_per_collision
 
     @property
@@ -107,7 +125,7 @@ class Tumbler:
         R, h = self.radius, self.fill * self.diameter
         theta = 2 * math.acos(1 - h / R)
         area = 0.5 * R * R * (theta - math.sin(theta))
-        mean_area = math.pi / 4 * self.d_mean**2 * (1 + self.d_spread**2 / 3)
+        mean_area = math.pi / 4 * self.d_mean**2 * (1 + self.d_spread**2 / 3) * self.area_ratio
         return int(round(area * self.bed_solid_fraction / mean_area))
 
 
@@ -142,7 +160,8 @@ def prepare(tumbler: Tumbler, key, progress: bool = False):
     poly = poly[np.argsort(np.arctan2(poly[:, 1], poly[:, 0]))]
     sizes = generate.uniform(tumbler.d_mean * (1 - tumbler.d_spread), tumbler.d_mean * (1 + tumbler.d_spread)) \
         if tumbler.d_spread > 0 else generate.constant(tumbler.d_mean)
-    loose = generate.fill_polygon(key, poly, [generate.Subgroup(sizes, density=tumbler.density)], count=tumbler.n_discs)
+    group = generate.Subgroup(sizes, density=tumbler.density, aspect=tumbler.aspect, sharpness=tumbler.sharpness)
+    loose = generate.fill_polygon(key, poly, [group], count=tumbler.n_discs)
     walls = _shell(tumbler)
     lo, hi = _box(tumbler)
     bed = generate.settle(loose, walls, tumbler_params(tumbler), lo, hi, dt=tumbler.dt, max_steps=tumbler.settle_steps,
@@ -234,6 +253,8 @@ TUMBLER_FILE = (
     Key("bed", "d_mean", "d_mean", "length", "mm", "mean disc diameter"),
     Key("bed", "d_spread", "d_spread", "number", "", "+- fraction of d_mean (uniform sizes)"),
     Key("bed", "density", "density", "density", "kg/m^3", "disc density"),
+    Key("bed", "aspect", "aspect", "number", "", "super-ellipse aspect ratio A in [0.1, 1] (1 and sharpness 2: discs)"),
+    Key("bed", "sharpness", "sharpness", "number", "", "super-ellipse sharpness n in [2, 20]"),
     Key("contact", "mu", "mu", "number", "", "friction (discs and wall)"),
     Key("contact", "eps", "eps", "number", "", "restitution (discs and wall)"),
     Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness (per metre of depth)"),
