@@ -28,7 +28,7 @@ from .state import (
 from .timestep import shortest_collision_time, stable_timestep
 from .validate import validate_all
 from .walls.bodies import Bodies, Cables, make_bodies, make_cables, no_bodies
-from .walls.planes import Planes, box_planes, join_planes, make_planes, no_planes
+from .walls.planes import Planes, box_planes, join_planes, make_planes, make_triangles, no_planes, read_mesh
 
 __all__ = [
     "compile_options", "contact", "ensemble", "forces", "generate", "io", "measure", "particles", "walls", "Bodies", "Cables", "make_bodies", "make_cables", "no_bodies", "join_walls",
@@ -36,5 +36,5 @@ __all__ = [
     "SimState", "SimulationError", "Walls", "box_walls", "collision_time", "damping_ratio",
     "init_state", "make_config", "make_discs", "make_superellipses", "make_params", "make_walls", "no_walls",
     "rebuild_state", "resize", "rollout", "run", "shortest_collision_time", "stable_timestep",
-    "validate_all", "Spheres", "make_spheres", "Planes", "box_planes", "join_planes", "make_planes", "no_planes",
+    "validate_all", "Spheres", "make_spheres", "Planes", "box_planes", "join_planes", "make_planes", "make_triangles", "no_planes", "read_mesh",
 ]

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from .contact import Kinematics, get_model
 from .forces import PairContacts
-from .particles.spheres import pair_geometry, wall_geometry
+from .particles.spheres import hand_over_history, pair_geometry, wall_geometry
 
 
 def _respond(model, values, g, v_rel, spin, w_rel, m_eff, history, dt):
@@ -88,4 +88,5 @@ def compute_forces(pos, vel, omega, particles, planes, contacts, params, config,
     wall_force = jax.ops.segment_sum(-w.fx, to_plane, s + 1)[:s]
     arm = w.geometry.c - planes.point[w.seg]
     wall_moment = jax.ops.segment_sum(jnp.cross(arm, -w.fx), to_plane, s + 1)[:s]
-    return force, torque, contacts.replace(wall_xi=w.response.history), wall_force, wall_moment, missed
+    xi = hand_over_history(contacts.wall_pid, contacts.wall_sid, w.geometry.carrier, w.response.history, s)
+    return force, torque, contacts.replace(wall_xi=xi), wall_force, wall_moment, missed

@@ -33,6 +33,7 @@ from .particles import Particles
 from .space import minimum_image_dx
 from .state import Contacts, SimConfig
 from .walls.planes import Planes
+from .walls.planes import closest_point as closest_on_planes
 from .walls.segments import closest_point
 
 
@@ -134,8 +135,9 @@ def build_wall_list(particles: Particles, walls, config: SimConfig):
         return jnp.full((mw,), n, jnp.int32), jnp.full((mw,), 0, jnp.int32), jnp.zeros((), jnp.int32)
     reach = particles.radius[:, None] + config.skin
     if isinstance(walls, Planes):
-        height = jnp.einsum("nsd,sd->ns", particles.pos[:, None, :] - walls.point[None], walls.normal)
-        near = height < reach  # a centre behind the plane counts too: it must push back
+        height = closest_on_planes(particles.pos[:, None, :], walls.point[None], walls.normal[None], walls.bounded[None],
+                               walls.edges[None])[2]
+        near = height < reach  # a centre behind a plane counts too: it must push back
     else:
         px, py = particles.pos[:, 0:1], particles.pos[:, 1:2]
         qx, qy, _ = closest_point(

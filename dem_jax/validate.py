@@ -121,7 +121,7 @@ def validate_walls(walls, params=None) -> None:
     if walls.n == 0:
         return
     if isinstance(walls, Planes):
-        for name in ("point", "normal", "vel"):
+        for name in ("point", "normal", "vel", "edges"):
             require_finite(f"Planes.{name}", getattr(walls, name))
         _check_wall_materials(walls, params)
         return
@@ -254,10 +254,14 @@ def validate_wall_overlap(particles, walls, max_overlap: float = 0.05) -> None:
         return
     worst, i, seg = max_initial_wall_overlap(particles, walls)
     if worst > max_overlap and isinstance(walls, Planes):
+        from .walls.planes import triangle_vertices
+
+        what = (f"triangle {seg} (vertices {np.round(triangle_vertices(walls)[seg], 12).tolist()})"
+                if bool(np.asarray(walls.bounded)[seg]) else
+                f"plane {seg} (through {np.asarray(walls.point)[seg].tolist()}, normal {np.asarray(walls.normal)[seg].tolist()})")
         raise ValueError(
-            f"Particles.pos: sphere {i} at {np.asarray(particles.pos)[i].tolist()} overlaps plane {seg} (through "
-            f"{np.asarray(walls.point)[seg].tolist()}, normal {np.asarray(walls.normal)[seg].tolist()}) by {worst:.3g} "
-            f"of its radius, more than max_overlap={max_overlap}; move the sphere or the plane, or raise max_overlap")
+            f"Particles.pos: sphere {i} at {np.asarray(particles.pos)[i].tolist()} overlaps {what} by {worst:.3g} "
+            f"of its radius, more than max_overlap={max_overlap}; move the sphere or the wall, or raise max_overlap")
     if worst > max_overlap:
         raise ValueError(
             f"Particles.pos: particle {i} at {np.asarray(particles.pos)[i].tolist()} overlaps wall segment {seg} "

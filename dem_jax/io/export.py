@@ -9,7 +9,8 @@ the active particles (their row in the run is the ``id``); in 2-D the third coor
   ``NAME_frames/walls_FFFFF.vtu`` (line cells: a straight segment is one, an arc 16, with
   the cell fields segment, material and body). Spheres (3-D): points with id, velocity, force,
   radius, mass, species, and, with planes, ``NAME_frames/planes_FFFFF.vtu``: each plane as the
-  polygon where it cuts the domain box (cell fields plane, material, body, and its normal).
+  polygon where it cuts the domain box, each triangle as itself (cell fields plane, material,
+  body, and its normal).
   XML, raw data base64-encoded.
 * **LAMMPS dump** (OVITO, MDAnalysis, ASE, LAMMPS ``rerun``): one text file, a block per frame
   with the columns ``id type x y z vx vy vz fx fy fz radius mass quatw quati quatj quatk shapex
@@ -133,8 +134,14 @@ def plane_polygon(point, normal, lo, hi) -> np.ndarray:
 
 
 def _planes_vtu(tr: dict, k: int) -> str:
+    """Frame k's planes, each cut by the domain box, and triangles (files written before
+    triangles were stored hold planes only)."""
     lo, hi = tr["config"]["domain_lo"], tr["config"]["domain_hi"]
-    polys = [plane_polygon(p, nrm, lo, hi) for p, nrm in zip(tr["planes/point"][k], tr["planes/normal"])]
+    points = tr["planes/point"][k]
+    bounded = tr.get("planes/bounded", np.zeros(len(points), bool))
+    edges = tr.get("planes/edges", np.zeros((len(points), 2, 3)))
+    polys = [np.concatenate([p[None], p + e]) if tri else plane_polygon(p, nrm, lo, hi)
+             for p, nrm, tri, e in zip(points, tr["planes/normal"], bounded, edges)]
     keep = [i for i, poly in enumerate(polys) if len(poly)]
     points = np.concatenate([polys[i] for i in keep]) if keep else np.zeros((0, 3))
     sizes = np.array([len(polys[i]) for i in keep], int)

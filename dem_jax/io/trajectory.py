@@ -19,7 +19,7 @@ Layout written by :class:`TrajectoryWriter`::
   observables/planes/        point (F, S, 3) [m]: a point of each plane (3-D)
   parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
                              walls/ a0, b0, bulge, body, material (the geometry at t = 0), or
-                             planes/ point0, normal, surface, body, material
+                             planes/ point0, normal, surface, body, material, bounded, edges
 
 Time-dependent data are chunked (one frame per chunk) and gzip-compressed. The file is
 written in HDF5's single-writer/multiple-reader mode (SWMR, in the file format of HDF5 1.10: every object
@@ -106,7 +106,7 @@ class TrajectoryWriter:
         if self._planes:
             self._walls = False
             pg = par.create_group("planes")
-            for name in ("point0", "normal", "surface", "body", "material"):
+            for name in ("point0", "normal", "surface", "body", "material", "bounded", "edges"):
                 ds = pg.create_dataset(name, data=np.asarray(getattr(walls, name)))
                 if name in UNITS:
                     ds.attrs["unit"] = UNITS[name]

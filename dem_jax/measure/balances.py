@@ -40,7 +40,7 @@ def wall_overlaps(state: SimState):
     """(Mw,) overlap [m] of every particle-wall pair slot (0 for empty, shadowed and open slots)."""
     p, c, w = state.particles, state.contacts, state.walls
     if w.n == 0:
-        return jnp.zeros(c.wall_xi.shape, p.pos.dtype)
+        return jnp.zeros(c.wall_pid.shape, p.pos.dtype)
     g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)[3]
     return jnp.where(g.touching, g.overlap, 0.0)
 
@@ -57,7 +57,8 @@ def elastic_energy(state: SimState, params, config: SimConfig):
     total = 0.5 * jnp.sum(energy(values, _slot_geometry(state, config), c.nbr_xi))
     if w.n:
         i, seg, _, g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)
-        total = total + jnp.sum(energy(model.wall_values(params, p.material[i], w.material[seg]), g, c.wall_xi))
+        xi = jnp.where(g.touching.reshape(g.touching.shape + (1,) * (c.wall_xi.ndim - 1)), c.wall_xi, 0.0)  # a shadowed slot's copy
+        total = total + jnp.sum(energy(model.wall_values(params, p.material[i], w.material[seg]), g, xi))
     return total
 
 

@@ -84,6 +84,9 @@ class SphereGeometry:
       wall: arm_j = 0). For the (N, K) slots arm_i is (N, 1): one arm per row. The surface velocity of i there is v_i + omega_i x (arm_i n).
     r_eff: [m] r_i r_j / (r_i + r_j) (a wall: r_i).
     c: (..., 3) [m] contact point.
+    carrier: (Mw,) int32, wall slots only: the triangle that carries a shadowed slot's contact
+      (the slot takes its tangential spring, so that the spring passes on with the contact), -1
+      for a slot that is not shadowed; None for particle slots.
     """
 
     n: jnp.ndarray
@@ -93,6 +96,7 @@ class SphereGeometry:
     arm_j: jnp.ndarray
     r_eff: jnp.ndarray
     c: jnp.ndarray
+    carrier: jnp.ndarray = None
 
 
 def safe_unit3(d, mask):
@@ -130,22 +134,87 @@ def pair_geometry(pos, particles: Spheres, j, mask, config) -> SphereGeometry:
 
 
 def wall_geometry(pos, particles: Spheres, planes, pid, sid, shadowed: bool = False):
-    """Geometry of the (Mw,) sphere-plane slots (pid, sid): (p, s, live, SphereGeometry) with
-    clamped particle and plane indices and ``live`` = a real slot (planes have no joints:
-    ``shadowed`` changes nothing). The normal points from the
-    sphere into the plane (minus the plane's normal); the contact point is the sphere's
-    centre projected onto the plane."""
+    """Geometry of the (Mw,) sphere-wall slots (pid, sid): (p, s, live, SphereGeometry) with
+    clamped particle and wall indices and ``live`` = a real slot whose contact is not shadowed.
+
+    A plane: the normal points from the sphere into the plane (minus the plane's normal), the
+    overlap is r minus the centre's signed height, the contact point the centre's projection.
+    A triangle: the closest point q of the triangle (:func:`dem_jax.walls.planes.closest_point`)
+    is the contact point, the normal points from the centre to q and the overlap is r - |x - q|.
+    A contact at a triangle's edge or vertex is shadowed when a triangle that shares a vertex
+    of that edge, or that vertex, is closer to the centre, or as close (within TIE_ULPS
+    round-offs) and reached on a lower feature (a face before an edge, an edge before a vertex)
+    or on the same feature with a lower index: so a sphere on a flat mesh feels one face, one
+    on a ridge one edge, and one in a valley both faces. (A mesh folded so sharply that a sphere
+    touches a face and, apart from it, an edge of a triangle that shares only a vertex with
+    that face would lose the edge contact.) The shadowed slots' geometry is a
+    placeholder unless ``shadowed``: then every real slot has its true overlap.
+    """
+    from ..walls.planes import closest_point
+
     n_p, n_s = particles.n, planes.n
-    live = (pid < n_p) & (sid < n_s)
+    real = (pid < n_p) & (sid < n_s)
     p, s = jnp.minimum(pid, n_p - 1), jnp.minimum(sid, n_s - 1)
     x = pos[p]
-    normal = planes.normal[s]
-    height = jnp.sum((x - planes.point[s]) * normal, axis=-1)  # signed distance of the centre
     r = particles.radius[p]
-    overlap = r - height
-    g = SphereGeometry(n=-normal, overlap=overlap, touching=live & (overlap > 0), arm_i=r, arm_j=jnp.zeros_like(r),
-                       r_eff=r, c=x - height[:, None] * normal)
+    q, feature, dist = closest_point(x, planes.point[s], planes.normal[s], planes.bounded[s], planes.edges[s])
+    carrier = jnp.where(real & planes.bounded[s], _carrier(x, r, s, q, feature, dist, planes), -1)
+    live = real & (carrier < 0)
+    n_tri, _ = safe_unit3(q - x, (real if shadowed else live) & planes.bounded[s])
+    n = jnp.where(planes.bounded[s][:, None], n_tri, -planes.normal[s])
+    overlap = r - dist
+    g = SphereGeometry(n=n, overlap=overlap, touching=live & (overlap > 0), arm_i=r, arm_j=jnp.zeros_like(r),
+                       r_eff=r, c=q, carrier=carrier)
     return p, s, live, g
+
+
+def hand_over_history(pid, sid, carrier, history, n_walls: int, passes: int = 2):
+    """The wall slots' springs (Mw, 3) with each shadowed slot given the spring of the slot of
+    its carrier (the same particle and the triangle that carries the contact), so that a
+    contact moving onto a neighbouring triangle keeps its spring. The slot list is in ascending
+    order of pid * (S + 1) + sid (dem_jax.neighbors.build_wall_list); ``passes`` follows chains
+    of carriers that far."""
+    width = n_walls + 1
+    key = pid * width + sid
+    target = pid * width + jnp.maximum(carrier, 0)
+    at = jnp.clip(jnp.searchsorted(key, target), 0, key.shape[0] - 1)
+    found = (carrier >= 0) & (key[at] == target)
+    for _ in range(passes):
+        history = jnp.where(found[:, None], history[at], history)
+    return history
+
+
+TIE_ULPS = 32  # distances to two triangles within this many round-offs of |x| + r are a tie
+
+
+def _rank(feature):
+    """0 for a face, 1 for an edge, 2 for a vertex."""
+    return jnp.where(feature == 0, 0, jnp.where(feature <= 3, 1, 2))
+
+
+def _carrier(x, r, s, q, feature, dist, planes):
+    """(Mw,) int32: the triangle that shares a vertex of ``feature`` of triangle ``s`` and
+    represents the contact at its closest point ``q`` (of those that beat it, see
+    :func:`wall_geometry`, the one whose own closest point is nearest q), or -1."""
+    from ..walls.planes import closest_point
+
+    fan = planes.fan[s]  # (Mw, 3, V)
+    pick = lambda k: jnp.take_along_axis(fan, k[:, None, None], axis=1)[:, 0]  # noqa: E731
+    edge = jnp.clip(feature - 1, 0, 2)  # edge k joins vertices k and k + 1
+    vertex = jnp.clip(feature - 4, 0, 2)
+    on_edge = jnp.concatenate([pick(edge), pick((edge + 1) % 3)], axis=1)
+    at_vertex = jnp.pad(pick(vertex), ((0, 0), (0, fan.shape[2])), constant_values=-1)
+    others = jnp.where((feature >= 4)[:, None], at_vertex, jnp.where((feature >= 1)[:, None], on_edge, -1))
+    o = jnp.maximum(others, 0)
+    q_o, f_o, d_o = closest_point(x[:, None], planes.point[o], planes.normal[o], planes.bounded[o], planes.edges[o])
+    scale = jnp.max(jnp.abs(x), axis=-1) + r
+    tol = (TIE_ULPS * jnp.finfo(x.dtype).eps * scale)[:, None]
+    d = dist[:, None]
+    rank, rank_o = _rank(feature)[:, None], _rank(f_o)
+    first = (rank_o < rank) | ((rank_o == rank) & (others < s[:, None]))
+    beats = (others >= 0) & ((d_o < d - tol) | ((d_o <= d + tol) & first))
+    best = jnp.argmin(jnp.where(beats, jnp.sum((q_o - q[:, None]) ** 2, axis=-1), jnp.inf), axis=1)
+    return jnp.where(jnp.any(beats, axis=1), jnp.take_along_axis(others, best[:, None], axis=1)[:, 0], -1)
 
 
 def max_initial_overlap(particles: Spheres) -> float:
@@ -160,10 +229,14 @@ def max_initial_overlap(particles: Spheres) -> float:
 
 
 def plane_heights(particles: Spheres, planes) -> np.ndarray:
-    """(N, S) [m] signed distance of each sphere's centre from each plane (host, numpy)."""
+    """(N, S) [m] the distance of each sphere's centre from each wall (host, numpy): signed for
+    a plane (negative behind it), to the closest point for a triangle."""
+    from ..walls.planes import closest_point
+
     pos = np.asarray(particles.pos, np.float64)
-    point, normal = np.asarray(planes.point, np.float64), np.asarray(planes.normal, np.float64)
-    return np.einsum("nsd,sd->ns", pos[:, None, :] - point[None], normal)
+    wall = {k: np.asarray(getattr(planes, k), np.float64) for k in ("point", "normal", "edges")}
+    return closest_point(pos[:, None, :], wall["point"][None], wall["normal"][None], np.asarray(planes.bounded)[None],
+                         wall["edges"][None], xp=np)[2]
 
 
 def max_initial_wall_overlap(particles: Spheres, planes) -> tuple[float, int, int]:
