@@ -145,10 +145,12 @@ def _edge_distance(p, poly):
     return np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)
 
 
-def _mean_area(group: Subgroup, key, samples: int = 4096) -> float:
-    """Mean solid area [m^2] of a subgroup's particles (by sampling)."""
+def _mean_area(group: Subgroup, key, samples: int = 4096, bounding: bool = False) -> float:
+    """Mean solid area [m^2] of a subgroup's particles, or of their bounding circles (by sampling)."""
     size = group.sizes.sample(key, samples)
     aspect, sharp, _ = group.draw_shapes(jax.random.fold_in(key, 1), samples)
+    if bounding:
+        return float(np.mean(np.pi * bounding_radius(size / 2, aspect * size / 2, sharp) ** 2))
     return float(np.mean(np.asarray(area_and_polar_moment(size / 2, aspect * size / 2, sharp)[0])))
 
 
@@ -310,6 +312,7 @@ def settle(
     progress: bool = False,
     bodies=None,
     periodic_x: bool = False,
+    max_overlap: float = 0.05,
 ) -> Particles:
     """Relax a loose fill under gravity inside ``walls`` until it is at rest.
 
@@ -322,6 +325,7 @@ def settle(
       dt: [s] default dem_jax.stable_timestep for these particles and params.
       bodies: the bodies that segments of ``walls`` belong to (held still: give them no motion).
       periodic_x: the domain is periodic in x (SimConfig.periodic_x).
+      max_overlap: the largest initial overlap accepted, a fraction of the radius (dem_jax.run).
     Raises:
       ValueError when the fill is still moving after ``max_steps`` (raise max_steps or tol, or
       add damping: lower eps).
@@ -342,7 +346,7 @@ def settle(
     state, done = particles, 0
     while done < max_steps:
         res = run(state, params, config, check_every, walls=walls, bodies=bodies if done == 0 else None, grow=True,
-                  progress=progress)
+                  progress=progress, max_overlap=max_overlap)
         state, config, done = res.state, res.config, done + check_every
         p = state.particles
         a = np.asarray(p.active)
@@ -353,3 +357,51 @@ def settle(
         f"settle: the fill still moves after max_steps={max_steps} (mean kinetic energy {np.mean(ke[a]):.3g} J "
         f"> tol * m g d = {threshold:.3g} J); raise max_steps or tol, or lower eps for more damping"
     )
+
+
+def _clip_above(poly: np.ndarray, y0: float) -> np.ndarray:
+    """The part of the convex-or-not polygon ``poly`` (P, 2) above the line y = y0 (Sutherland-
+    Hodgman against one half-plane); empty (0, 2) when none is."""
+    out = []
+    for k in range(len(poly)):
+        a, b = poly[k], poly[(k + 1) % len(poly)]
+        ina, inb = a[1] >= y0, b[1] >= y0
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (y0 - a[1]) / (b[1] - a[1])
+            out.append(a + t * (b - a))
+    return np.array(out).reshape(-1, 2)
+
+
+def pour(key, polygon, groups: Sequence[Subgroup], count: int, walls, params, domain_lo, domain_hi,
+         layer_fraction: float = 0.35, dtype=None, **settle_kw) -> Particles:
+    """``count`` particles poured into ``polygon`` in layers, for beds denser than one random
+    fill can place (blocky or elongated particles, whose bounding circles jam early): each layer
+    fills the part of the polygon above the bed so far (its bounding circles at
+    ``layer_fraction`` of that area, at most what is left) and the whole is settled under gravity
+    (which must point down, -y) inside ``walls`` before the next. ``settle_kw``: :func:`settle`'s
+    (dt, tol, max_steps, check_every, bodies, progress). Returns the settled particles.
+
+    Raises ValueError when the space above the bed cannot take another particle."""
+    poly = np.asarray(polygon, np.float64)
+    fractions = np.array([g.fraction for g in groups], np.float64)
+    keys = jax.random.split(key, len(groups) + 1)
+    mean_bound = sum(f * _mean_area(g, k, bounding=True) for f, g, k in zip(fractions, groups, keys))
+    bed, left, layer = None, count, 0
+    while left > 0:
+        top = -np.inf if bed is None else float(np.max(np.asarray(bed.pos[:, 1] + bed.radius)))
+        region = poly if bed is None else _clip_above(poly, top)
+        area = 0.0 if len(region) < 3 else 0.5 * abs(np.dot(region[:, 0], np.roll(region[:, 1], -1))
+                                                     - np.dot(region[:, 1], np.roll(region[:, 0], -1)))
+        n = min(left, int(layer_fraction * area / mean_bound))
+        if n < 1:
+            raise ValueError(f"pour: {count - left} of {count} particles poured and the space above the bed is full; "
+                             "a larger polygon or fewer particles")
+        new = fill_polygon(jax.random.fold_in(keys[-1], layer), region, groups, count=n, dtype=dtype)
+        both = new if bed is None else jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), bed, new)
+        # the bed settled so far rests on its contacts (overlaps of a few per cent of a radius)
+        bed = settle(both, walls, params, domain_lo, domain_hi, max_overlap=0.05 if bed is None else 0.5, **settle_kw)
+        left -= n
+        layer += 1
+    return bed

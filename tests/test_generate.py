@@ -89,3 +89,34 @@ def test_settle_relaxes_a_loose_fill_under_gravity():
     cfg = dj.make_config(bed, dj.stable_timestep(bed, params), lo, hi, walls=walls)
     later = dj.run(bed, params, cfg, 2000, walls=walls, max_overlap=0.2).state.particles  # own weight: ~6 %
     assert float(np.max(np.linalg.norm(np.asarray(later.pos - bed.pos), axis=1))) < 0.02 * 0.8e-3
+
+
+def test_clip_above_keeps_the_part_of_a_polygon_over_a_line():
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    part = gen._clip_above(square, 0.5)
+    area = 0.5 * abs(np.dot(part[:, 0], np.roll(part[:, 1], -1)) - np.dot(part[:, 1], np.roll(part[:, 0], -1)))
+    assert area == pytest.approx(3.0) and part[:, 1].min() == pytest.approx(0.5)
+    assert gen._clip_above(square, 3.0).shape == (0, 2)
+
+
+@pytest.mark.slow
+def test_pour_places_a_bed_one_fill_cannot():
+    """Blocky 2 : 1 particles at a bed density whose bounding circles jam one random fill:
+    poured in layers, every particle is there, inside the box, at rest and without deep overlaps."""
+    W, H = 0.02, 0.02
+    box = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    groups = [gen.Subgroup(gen.uniform(1.6e-3, 2.4e-3), aspect=0.5, sharpness=4.0)]
+    count = 110  # solid fraction 0.5 of the box; the bounding circles would need 0.9
+    with pytest.raises(ValueError, match="polygon is full"):
+        gen.fill_polygon(KEY, box, groups, count=count)
+    walls = dj.box_walls((0.0, 0.0), (W, H))
+    params = dj.make_params(kn=1e4, mu=0.5, eps=0.3)
+    lo, hi = (-1e-3, -1e-3), (W + 1e-3, H + 1e-3)
+    bed = gen.pour(KEY, box, groups, count, walls, params, lo, hi)
+    assert bed.n == count and bed.shape == "superellipse"
+    pos = np.asarray(bed.pos)
+    assert np.all((pos > 0) & (pos < W))
+    assert float(np.max(np.abs(bed.vel))) == 0.0
+    assert dj.particles.superellipse.max_initial_overlap(bed) < 0.2  # overlaps of a settled bed, not of a jam
+    with pytest.raises(ValueError, match="space above the bed is full"):
+        gen.pour(KEY, box, groups, 3 * count, walls, params, lo, hi)

@@ -154,7 +154,8 @@ def _box(mill: BallMill):
 
 
 def prepare(mill: BallMill, key, progress: bool = False):
-    """Fill the mill with its charge and let it settle at rest (not differentiated).
+    """Fill the mill with its charge and let it settle at rest (not differentiated); a charge
+    of super-ellipses is poured in layers (dem_jax.generate.pour).
 
     Returns (particles at rest, a dict with the fill reached: ``fill`` = bed area / mill area,
     the bed area estimated as the balls' area / ``bed_solid_fraction`` measured in the bed).
@@ -165,11 +166,14 @@ def prepare(mill: BallMill, key, progress: bool = False):
     poly = inner * np.stack([np.cos(t), np.sin(t)], axis=1)
     groups = [generate.Subgroup(generate.constant(d), fraction=f, density=mill.density, aspect=mill.aspect,
                                 sharpness=mill.sharpness) for d, f in mill.sizes]
-    loose = generate.fill_polygon(key, poly, groups, count=mill.n_balls)
     params = mill_params(mill)
     lo, hi = _box(mill)
-    bed = generate.settle(loose, walls, params, lo, hi, dt=mill.dt, max_steps=mill.settle_steps, check_every=5_000,
-                          progress=progress, bodies=make_bodies([[0.0, 0.0]]))
+    settle = dict(dt=mill.dt, max_steps=mill.settle_steps, check_every=5_000, progress=progress, bodies=make_bodies([[0.0, 0.0]]))
+    if mill.area_ratio == 1.0:
+        loose = generate.fill_polygon(key, poly, groups, count=mill.n_balls)
+        bed = generate.settle(loose, walls, params, lo, hi, **settle)
+    else:  # the bounding circles of non-round bodies jam a single fill: pour in layers
+        bed = generate.pour(key, poly, groups, mill.n_balls, walls, params, lo, hi, **settle)
     return bed, {"n_balls": int(bed.n), "fill": bed_fill(mill, bed)}
 
 
