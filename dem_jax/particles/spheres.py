@@ -13,6 +13,7 @@ import numpy as np
 
 from ..space import minimum_image_dx, near_pairs
 from ..struct import pytree_dataclass, static
+from ..walls.planes import closest_point
 
 
 @pytree_dataclass
@@ -150,8 +151,6 @@ def wall_geometry(pos, particles: Spheres, planes, pid, sid, shadowed: bool = Fa
     that face would lose the edge contact.) The shadowed slots' geometry is a
     placeholder unless ``shadowed``: then every real slot has its true overlap.
     """
-    from ..walls.planes import closest_point
-
     n_p, n_s = particles.n, planes.n
     real = (pid < n_p) & (sid < n_s)
     p, s = jnp.minimum(pid, n_p - 1), jnp.minimum(sid, n_s - 1)
@@ -196,8 +195,6 @@ def _carrier(x, r, s, q, feature, dist, planes):
     """(Mw,) int32: the triangle that shares a vertex of ``feature`` of triangle ``s`` and
     represents the contact at its closest point ``q`` (of those that beat it, see
     :func:`wall_geometry`, the one whose own closest point is nearest q), or -1."""
-    from ..walls.planes import closest_point
-
     fan = planes.fan[s]  # (Mw, 3, V)
     pick = lambda k: jnp.take_along_axis(fan, k[:, None, None], axis=1)[:, 0]  # noqa: E731
     edge = jnp.clip(feature - 1, 0, 2)  # edge k joins vertices k and k + 1
@@ -231,8 +228,6 @@ def max_initial_overlap(particles: Spheres) -> float:
 def plane_heights(particles: Spheres, planes) -> np.ndarray:
     """(N, S) [m] the distance of each sphere's centre from each wall (host, numpy): signed for
     a plane (negative behind it), to the closest point for a triangle."""
-    from ..walls.planes import closest_point
-
     pos = np.asarray(particles.pos, np.float64)
     wall = {k: np.asarray(getattr(planes, k), np.float64) for k in ("point", "normal", "edges")}
     return closest_point(pos[:, None, :], wall["point"][None], wall["normal"][None], np.asarray(planes.bounded)[None],
