@@ -7,12 +7,14 @@ With ``--shape superellipse`` each disc of the packing becomes a super-ellipse (
 n = 4, random orientation) inscribed in it, so the bed starts without overlaps and settles
 under gravity while it is timed; ``--shape disc superellipse`` runs both, side by side.
 With ``--dim 3`` the bed is one of spheres (benchmarks/packing.py, settled_packing_3d) in a
-box of planes, linear law at kn = 1e4 N/m.
+box of planes, linear law at kn = 1e4 N/m; ``--walls planes mesh`` runs it also in the same box
+made of 10 triangles, side by side.
 
     python benchmarks/throughput.py                 # N = 1000, 4000, 16000, 64000
     python benchmarks/throughput.py --n 16000 --rebuild-every 10 100 --json
     python benchmarks/throughput.py --n 4000 16000 --shape disc superellipse --dtype float32 --rebuild-every 10
     python benchmarks/throughput.py --dim 3 --n 4000 32000 --dtype float32
+    python benchmarks/throughput.py --dim 3 --n 4000 --dtype float32 --walls planes mesh
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from dem_jax.compile_options import jit_forward  # noqa: E402
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from packing import KN, KN_3D, settled_packing, settled_packing_3d  # noqa: E402
 
-SHAPE_COST = {"disc": 1, "superellipse": 40, "sphere": 4}  # the work per timed call is divided by this
+SHAPE_COST = {"disc": 1, "superellipse": 40, "sphere": 4, "sphere-mesh": 4}  # the work per timed call is divided by this
 
 
 def make_particles(packing, shape, dtype):
@@ -60,12 +62,13 @@ def setup(n, dtype, rebuild_every, shape="disc"):
     return state, params, cfg
 
 
-def setup_3d(n, dtype, rebuild_every):
-    """The settled bed of n spheres in its box of planes (open top), fixed rebuilds."""
+def setup_3d(n, dtype, rebuild_every, mesh=False):
+    """The settled bed of n spheres in its box of planes (or of triangles; open top), fixed rebuilds."""
     packing, side, height = settled_packing_3d(n)
     parts = dj.make_spheres(packing["pos"], packing["radius"], dtype=dtype)
     params = dj.make_params(kn=KN_3D, mu=0.5, eps=0.5, gravity=(0.0, 0.0, -9.81), dtype=dtype)
-    planes = dj.box_planes((0.0, 0.0, 0.0), (side, side, height + 1e-3), open_top=True, dtype=dtype)
+    box = dj.walls.planes.box_triangles if mesh else dj.box_planes
+    planes = box((0.0, 0.0, 0.0), (side, side, height + 1e-3), open_top=True, dtype=dtype)
     cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (-1e-3,) * 3, (side + 1e-3, side + 1e-3, height + 2e-3),
                          rebuild="fixed", rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=12, walls=planes)
     state, cfg = dj.simulate.start_state(parts, params, cfg, planes, grow=True)
@@ -73,7 +76,10 @@ def setup_3d(n, dtype, rebuild_every):
 
 
 def bench(n, dtype, rebuild_every, steps, shape="disc"):
-    state, params, cfg = setup_3d(n, dtype, rebuild_every) if shape == "sphere" else setup(n, dtype, rebuild_every, shape)
+    if shape.startswith("sphere"):
+        state, params, cfg = setup_3d(n, dtype, rebuild_every, mesh=shape == "sphere-mesh")
+    else:
+        state, params, cfg = setup(n, dtype, rebuild_every, shape)
     steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
     fn = jit_forward(lambda s, p: dj.rollout(s, p, cfg, steps)[0])  # compiled as dj.run compiles
     t0 = time.perf_counter()
@@ -115,10 +121,12 @@ def main(argv=None):
     ap.add_argument("--particle-steps", type=float, default=2e7, help="work per timed call")
     ap.add_argument("--shape", nargs="+", default=["disc"], choices=sorted(SHAPE_COST))
     ap.add_argument("--dim", type=int, default=2, choices=(2, 3), help="3: spheres (overrides --shape)")
+    ap.add_argument("--walls", nargs="+", default=["planes"], choices=["planes", "mesh"],
+                    help="--dim 3: the box as planes, as triangles, or both")
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
     args = ap.parse_args(argv)
     if args.dim == 3:
-        args.shape = ["sphere"]
+        args.shape = ["sphere" if w == "planes" else "sphere-mesh" for w in args.walls]
     rows = []
     print(f"{'N':>7} {'shape':>12} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5} {'cost':>5}")
     for n in args.n:
