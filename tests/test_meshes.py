@@ -204,6 +204,10 @@ def test_an_stl_file_reads_back_as_the_mesh(tmp_path):
     np.testing.assert_allclose(dj.walls.planes.triangle_vertices(read), verts, atol=1e-9)
     assert np.all((np.asarray(read.fan) >= 0).sum(axis=2) >= 3)  # merged vertices: each corner is shared again
     np.testing.assert_allclose(np.asarray(read.normal), np.asarray(box.normal), atol=1e-12)
+    lines = tmp_path / "lines.vtu"
+    meshio.write_points_cells(lines, verts[0], [("line", np.array([[0, 1], [1, 2]]))])
+    with pytest.raises(ValueError, match="no triangles .*line"):
+        dj.read_mesh(lines)
 
 
 def test_gradient_of_a_slide_down_a_mesh_matches_central_differences():
