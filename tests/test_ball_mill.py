@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dem_jax.contact import with_mu_eps
+from dem_jax.particles.superellipse import boundary_points
 from dem_jax.scenarios import ball_mill as bm
 
 SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
@@ -34,7 +35,11 @@ def test_charge_fills_the_mill_as_asked(mill):
     assert area == pytest.approx(mill.n_balls * sum(f * np.pi * d * d / 4 for d, f in mill.sizes) * mill.area_ratio, rel=0.1)
     # the bed solid fraction was assumed (0.82); 49 balls among lifters pack looser: 0.34 measured
     assert info["fill"] == pytest.approx(mill.fill, rel=0.2)
-    r = np.hypot(*np.asarray(bed.pos).T) + np.asarray(bed.radius)
+    if mill is SMALL:
+        r = np.hypot(*np.asarray(bed.pos).T) + np.asarray(bed.radius)
+    else:  # the farthest point of each body's outline from the mill's axis
+        sa, n, th, pos = (np.asarray(v, float) for v in (bed.semi_axes, bed.sharpness, bed.angle, bed.pos))
+        r = np.array([np.hypot(*boundary_points(a, b, k, t, c, m=128).T).max() for (a, b), k, t, c in zip(sa, n, th, pos)])
     assert np.all(r < mill.radius * (1 + 0.01))
 
 

@@ -470,12 +470,14 @@ def max_initial_overlap(particles: Particles) -> float:
 def max_initial_wall_overlap(particles: Particles, walls) -> tuple[float, int, int]:
     """(largest particle-wall overlap / semi-minor axis, its particle, its segment) over the
     active particles and every segment at its given position (host; candidates by bounding
-    circles, then the narrow phase); (0, -1, -1) without overlaps."""
+    circles, then the narrow phase); (0, -1, -1) without overlaps. The contacts counted are
+    those the force path feels: one handed to the joined segment at a joint is measured there
+    (its own vertex-direction overlap against an arc is no penetration depth)."""
     i, seg = wall_candidates(particles, walls)
     if i.size == 0:
         return 0.0, -1, -1
-    g = jax.jit(wall_geometry, static_argnames="shadowed")(particles.pos, particles, walls, i, seg, shadowed=True)[3]
-    frac = np.asarray(g.overlap) / np.asarray(particles.semi_axes)[i, 1]
+    _, _, live, g = jax.jit(wall_geometry)(particles.pos, particles, walls, i, seg)
+    frac = np.where(np.asarray(live), np.asarray(g.overlap), 0.0) / np.asarray(particles.semi_axes)[i, 1]
     k = int(np.argmax(frac))
     return (float(frac[k]), int(i[k]), int(seg[k])) if frac[k] > 0 else (0.0, -1, -1)
 
