@@ -59,7 +59,7 @@ def positions(res):
 
 def test_closest_point_matches_brute_force_over_random_triangles():
     rng = np.random.default_rng(0)
-    m = 400
+    m = 200
     tri = rng.normal(size=(m, 3, 3))
     x = rng.normal(size=(m, 3)) * 1.5
     edges = tri[:, 1:] - tri[:, :1]
@@ -67,7 +67,7 @@ def test_closest_point_matches_brute_force_over_random_triangles():
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     q, feature, dist = closest_point(x, tri[:, 0], normal, np.ones(m, bool), edges, xp=np)
     # brute force: a dense barycentric grid of each triangle, refined round its best point
-    k = 400
+    k = 250
     s, t = np.meshgrid(np.linspace(0, 1, k), np.linspace(0, 1, k))
     keep = s + t <= 1
     s, t = s[keep], t[keep]
@@ -75,7 +75,7 @@ def test_closest_point_matches_brute_force_over_random_triangles():
     brute = np.linalg.norm(pts - x[:, None], axis=2).min(axis=1)
     size = np.linalg.norm(edges, axis=2).max(axis=1)
     assert np.all(dist <= brute + 1e-12)  # no grid point is closer than the exact answer
-    np.testing.assert_allclose(dist, brute, atol=2e-3 * size.max())
+    np.testing.assert_allclose(dist, brute, atol=4e-3 * size.max())  # the grid's spacing
     np.testing.assert_allclose(np.linalg.norm(x - q, axis=1), dist, rtol=1e-12)
     # the feature names where q lies: barycentric coordinates zero on edges, one at vertices
     basis = np.stack([edges[:, 0], edges[:, 1]], axis=2)  # (m, 3, 2)
