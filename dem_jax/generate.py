@@ -221,7 +221,8 @@ def fill_polygon(
     placed = np.zeros((len(d), 2))
     for i, di in enumerate(d):
         r = di / 2
-        for _ in range(max(1, max_tries // 20)):
+        fits = bool(np.all(hi - lo >= di))  # a polygon narrower than the particle takes none
+        for _ in range(max(1, max_tries // 20) if fits else 0):
             cand = rng.uniform(lo + r, hi - r, (20, 2))
             ok = _inside_polygon(cand, poly) & (_edge_distance(cand, poly) >= r)
             for c in cand[ok]:
@@ -395,10 +396,14 @@ def pour(key, polygon, groups: Sequence[Subgroup], count: int, walls, params, do
         area = 0.0 if len(region) < 3 else 0.5 * abs(np.dot(region[:, 0], np.roll(region[:, 1], -1))
                                                      - np.dot(region[:, 1], np.roll(region[:, 0], -1)))
         n = min(left, int(layer_fraction * area / mean_bound))
+        full = f"pour: {count - left} of {count} particles poured and the space above the bed is full; " \
+               "a larger polygon or fewer particles"
         if n < 1:
-            raise ValueError(f"pour: {count - left} of {count} particles poured and the space above the bed is full; "
-                             "a larger polygon or fewer particles")
-        new = fill_polygon(jax.random.fold_in(keys[-1], layer), region, groups, count=n, dtype=dtype)
+            raise ValueError(full)
+        try:
+            new = fill_polygon(jax.random.fold_in(keys[-1], layer), region, groups, count=n, dtype=dtype)
+        except ValueError as e:  # the sliver above a nearly full polygon
+            raise ValueError(full) from e
         both = new if bed is None else jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), bed, new)
         # the bed settled so far rests on its contacts (overlaps of a few per cent of a radius)
         bed = settle(both, walls, params, domain_lo, domain_hi, max_overlap=0.05 if bed is None else 0.5, **settle_kw)
