@@ -136,6 +136,7 @@ def test_a_sphere_rolling_over_a_flat_mesh_feels_the_plane(layout):
     np.testing.assert_allclose(w_m, w_p, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_sphere_dropped_on_a_ridge_meets_one_edge():
     """A roof of two triangles (a convex edge along y): a sphere dropped onto the ridge line
     rebounds as from a horizontal plane at the ridge's height (one edge contact, not two)."""
@@ -150,6 +151,7 @@ def test_a_sphere_dropped_on_a_ridge_meets_one_edge():
     assert np.asarray(b.state.particles.pos)[0, 2] > h + R  # it bounced off and is in the air
 
 
+@pytest.mark.slow
 def test_a_sphere_in_a_valley_touches_both_faces():
     """A V of two triangles (a concave edge): the sphere rests on both faces as on the two
     planes they lie in."""
@@ -170,6 +172,7 @@ def test_a_sphere_in_a_valley_touches_both_faces():
     assert a.records[-1] == 2  # it came to rest on both faces
 
 
+@pytest.mark.slow
 def test_a_box_of_triangles_holds_a_bed_as_its_planes_do():
     """A bed settling in a corner of a closed box of 12 triangles, pushed into the corner by a
     tilted gravity, ends where the same bed ends in the box's six planes; its floor load is
@@ -210,6 +213,7 @@ def test_an_stl_file_reads_back_as_the_mesh(tmp_path):
         dj.read_mesh(lines)
 
 
+@pytest.mark.slow
 def test_gradient_of_a_slide_down_a_mesh_matches_central_differences():
     """d(final position)/d(mu, eps) of a sphere bouncing and sliding down a tilted mesh of 32
     triangles (crossing edges and vertices), reverse mode against central differences."""
@@ -269,6 +273,7 @@ def test_topology_of_a_fan_and_joined_meshes():
     np.testing.assert_array_equal(f, np.where(fan >= 0, fan + 1, -1))  # indices shifted past the plane
 
 
+@pytest.mark.slow
 def test_a_run_in_a_mesh_box_writes_and_exports_its_triangles(tmp_path):
     from dem_jax import cli
     from dem_jax.io.trajectory import TrajectoryWriter, read_trajectory
