@@ -78,7 +78,9 @@ def area_and_polar_moment(a, b, n):
 
 
 def area_ratio(aspect, sharpness) -> float:
-    """The area of a super-ellipse over that of the disc of its major axis (1 for a disc)."""
+    """The area of a super-ellipse over that of the disc of its major axis (exactly 1 for a disc)."""
+    if (aspect, sharpness) == (1.0, 2.0):
+        return 1.0
     return float(area_and_polar_moment(1.0, aspect, sharpness)[0]) / math.pi
 
 

@@ -122,7 +122,7 @@ class BallMill:
     @property
     def area_ratio(self) -> float:
         """A body's area over that of the disc of its major axis (1 for balls)."""
-        return 1.0 if (self.aspect, self.sharpness) == (1.0, 2.0) else superellipse.area_ratio(self.aspect, self.sharpness)
+        return superellipse.area_ratio(self.aspect, self.sharpness)
 
     def omega(self, speed: float) -> float:
         """Mill spin [rad/s] at ``speed`` x critical; negative: clockwise."""

@@ -96,13 +96,9 @@ class Tumbler:
         return self.rpm * 2 * math.pi / 60
 
     @property
-    def round(self) -> bool:
-        return self.aspect == 1.0 and self.sharpness == 2.0
-
-    @property
     def area_ratio(self) -> float:
         """A particle's area over that of the disc of its major axis (1 for discs)."""
-        return 1.0 if self.round else superellipse.area_ratio(self.aspect, self.sharpness)
+        return superellipse.area_ratio(self.aspect, self.sharpness)
 
     @property
     def dt(self) -> float:
