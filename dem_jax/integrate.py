@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from .errors import ErrorCode
 from .forces import compute_forces
 from .particles import Particles
-from .space import minimum_image_dx
+from .space import squared_displacement
 from .state import SimConfig, SimState
 from .walls import bodies as bodies_mod
 
@@ -42,10 +42,12 @@ def force_velocities(p, acc, alpha, vel_half, omega_half, config: SimConfig):
 
 
 def wrap_positions(pos, config: SimConfig):
-    if not config.periodic_x:
-        return pos
-    x0 = config.domain_lo[0]
-    return pos.at[:, 0].set(x0 + jnp.mod(pos[:, 0] - x0, config.period_x))
+    """Positions (N, D) [m] brought back into the domain along each periodic axis."""
+    for axis, periodic in enumerate(config.periodic):
+        if periodic:
+            x0 = config.domain_lo[axis]
+            pos = pos.at[:, axis].set(x0 + jnp.mod(pos[:, axis] - x0, config.period(axis)))
+    return pos
 
 
 def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
@@ -100,9 +102,7 @@ def move_bodies(state, dt):
 def step_flags(pos, vel, omega, act, contacts, walls, b, config: SimConfig, missed):
     """The step's error flags (int32) and the largest displacement since the last build [m]
     of any particle or moving wall (the skin check)."""
-    disp2 = minimum_image_dx(pos[:, 0] - contacts.ref_pos[:, 0], config) ** 2
-    for axis in range(1, pos.shape[1]):
-        disp2 = disp2 + (pos[:, axis] - contacts.ref_pos[:, axis]) ** 2
+    disp2 = squared_displacement(pos, contacts.ref_pos, config)
     max_disp = jnp.sqrt(jnp.max(jnp.where(act, disp2, 0.0)))
     max_disp = jnp.maximum(max_disp, bodies_mod.wall_displacement_bound(walls, b, contacts.body_ref, contacts.body_angle))
     finite = jnp.all(jnp.isfinite(pos) & jnp.isfinite(vel)) & jnp.all(jnp.isfinite(omega))

@@ -2,7 +2,7 @@
 
 Build (jittable, fixed shapes):
   1. cell id of each active particle on a grid of ``cell_size`` (>= 2 r_max + skin), in 2-D or
-     3-D (the domain's dimension); inactive rows go to a sentinel cell past the grid;
+     3-D (the domain's dimension), wrapping along periodic axes; inactive rows go to a sentinel cell past the grid;
   2. one sort by cell id (ties by index); each cell's particles are a contiguous run
      [start, start + count) of the sorted order;
   3. a loop over lanes 0 .. (densest cell's count) - 1 reads, for every particle, the lane-th
@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import Diagnostics, ErrorCode
 from .particles import Particles
-from .space import minimum_image_dx
+from .space import fold
 from .state import Contacts, SimConfig
 from .walls.planes import Planes
 from .walls.planes import closest_point as closest_on_planes
@@ -49,11 +49,9 @@ def cell_coords(pos, config: SimConfig):
     """Integer cell coordinates (one (N,) int32 array per dimension) of positions (N, D)."""
     shape = config.grid_shape
     lo = jnp.asarray(config.domain_lo, pos.dtype)
-    c = jnp.floor((pos - lo) / config.cell_size).astype(jnp.int32)
-    coords = [jnp.clip(c[:, d], 0, shape[d] - 1) for d in range(len(shape))]
-    if config.periodic_x:
-        coords[0] = jnp.mod(c[:, 0], shape[0])
-    return tuple(coords)
+    c = jnp.floor((pos - lo) / jnp.asarray(config.cell_widths, pos.dtype)).astype(jnp.int32)
+    return tuple(jnp.mod(c[:, d], n) if periodic else jnp.clip(c[:, d], 0, n - 1)
+                 for d, (n, periodic) in enumerate(zip(shape, config.periodic)))
 
 
 def cell_runs(pos, active, config: SimConfig):
@@ -80,8 +78,8 @@ def cell_runs(pos, active, config: SimConfig):
     near = [c[:, None] + off[:, d] for d, c in enumerate(coords)]  # (N, 3^D) each
     ok = jnp.ones(near[0].shape, bool)
     for d, c in enumerate(near):
-        if d == 0 and config.periodic_x:
-            near[0] = jnp.mod(c, shape[0])
+        if config.periodic[d]:
+            near[d] = jnp.mod(c, shape[d])
         else:
             ok = ok & (c >= 0) & (c < shape[d])
     cell = jnp.where(ok, sum(int(st) * c for st, c in zip(strides, near)), 0)
@@ -106,10 +104,7 @@ def build_neighbors(particles: Particles, config: SimConfig):
         for b in range(begin.shape[1]):
             at = begin[:, b] + lane_no
             j = order[jnp.minimum(at, n - 1)]
-            dx = minimum_image_dx(cols[0][j] - cols[0], config)
-            d2 = dx * dx
-            for x in cols[1:]:
-                d2 = d2 + (x[j] - x) ** 2
+            d2 = sum(fold(x[j] - x, axis, config) ** 2 for axis, x in enumerate(cols))
             reach = reach0 + r[j]
             keep = (at < end[:, b]) & (j != rows) & active & (d2 < reach * reach)
             # the next free slot; a select over the K slots is cheaper than a scatter on XLA:CPU
@@ -205,15 +200,18 @@ def rebuild(particles: Particles, walls, contacts: Contacts, config: SimConfig, 
     return new, diag
 
 
-def brute_force_pairs(pos, radius, active, skin, period_x=None):
-    """All pairs i != j with |x_j - x_i| < r_i + r_j + skin, O(N^2); for tests. numpy in/out."""
+def brute_force_pairs(pos, radius, active, skin, periods=()):
+    """All pairs i != j with |x_j - x_i| < r_i + r_j + skin, O(N^2), any dimension; for tests.
+
+    ``periods``: one entry per axis, the period [m] along it or None (missing entries: None),
+    e.g. ``(L, None)`` for a domain periodic in x. numpy in, (N, N) bool out."""
     pos, radius, active = np.asarray(pos), np.asarray(radius), np.asarray(active)
-    dx = pos[None, :, 0] - pos[:, None, 0]
-    if period_x:
-        dx = dx - period_x * np.round(dx / period_x)
-    dy = pos[None, :, 1] - pos[:, None, 1]
+    d = pos[None, :, :] - pos[:, None, :]
+    for axis, period in enumerate(periods):
+        if period:
+            d[..., axis] -= period * np.round(d[..., axis] / period)
     reach = radius[:, None] + radius[None, :] + skin
-    close = (dx**2 + dy**2 < reach**2) & active[:, None] & active[None, :]
+    close = (np.sum(d * d, axis=-1) < reach**2) & active[:, None] & active[None, :]
     np.fill_diagonal(close, False)
     return close
 

@@ -32,7 +32,7 @@ from .errors import CAPACITY_BITS, Diagnostics, adapted_config, merged_flags, ra
 from .integrate import update_bodies
 from .neighbors import rebuild
 from .particles import Particles
-from .space import minimum_image_dx
+from .space import squared_displacement
 from .state import SimConfig, SimState, Walls, empty_contacts
 from .validate import validate_all
 from .walls.bodies import Bodies, no_bodies, place, wall_displacement_bound
@@ -54,7 +54,7 @@ def verlet_step(state: SimState, params, config: SimConfig) -> SimState:
 def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bodies: Optional[Bodies] = None) -> SimState:
     """Build the contact slots and the initial forces (springs start at zero). Jitted (one
     program per config and shapes; called under a trace it is traced with it). 2-D: Particles
-    and Walls (segments); 3-D: Spheres and Planes (and bodies that translate planes)."""
+    and Walls (segments); 3-D: Spheres and Planes (and bodies that move them)."""
     bodies = no_bodies(particles.pos.dtype, particles.pos.shape[1]) if bodies is None else bodies
     t0 = jnp.zeros((), particles.pos.dtype)
     walls, bodies = place(walls, bodies, t0)
@@ -94,10 +94,7 @@ def needs_rebuild(state: SimState, config: SimConfig):
     The margin is two steps of travel at the current fastest speed.
     """
     p, ref = state.particles, state.contacts.ref_pos
-    dx = minimum_image_dx(p.pos[:, 0] - ref[:, 0], config)
-    d2 = dx * dx
-    for axis in range(1, p.pos.shape[1]):
-        d2 = d2 + (p.pos[:, axis] - ref[:, axis]) ** 2
+    d2 = squared_displacement(p.pos, ref, config)
     disp2 = jnp.max(jnp.where(p.active, d2, 0.0))
     speed2 = jnp.max(jnp.where(p.active, jnp.sum(p.vel**2, axis=1), 0.0))
     particles_far = jnp.sqrt(disp2) + 2.0 * config.dt * jnp.sqrt(speed2) > 0.5 * config.skin

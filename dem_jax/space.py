@@ -9,15 +9,28 @@ import jax.numpy as jnp
 import numpy as np
 
 
-def minimum_image_dx(dx, config):
-    """x-displacements [m] folded into [-L/2, L/2) in a periodic domain; unchanged otherwise.
+def fold(d, axis: int, config):
+    """Displacements [m] along ``axis`` folded into [-L/2, L/2) where the domain is periodic
+    along it (L its period); unchanged otherwise.
 
-    ``config`` is a :class:`dem_jax.state.SimConfig` (``periodic_x``, ``period_x``).
+    ``config`` is a :class:`dem_jax.state.SimConfig` (``periodic``, ``period``).
     """
-    if not config.periodic_x:
-        return dx
-    period = config.period_x
-    return dx - period * jnp.round(dx / period)
+    if not config.periodic[axis]:
+        return d
+    period = config.period(axis)
+    return d - period * jnp.round(d / period)
+
+
+def minimum_image(d, config):
+    """Displacement vectors (..., D) [m] with every periodic axis folded to the minimum image."""
+    if not any(config.periodic):
+        return d
+    return jnp.stack([fold(d[..., a], a, config) for a in range(d.shape[-1])], axis=-1)
+
+
+def squared_displacement(pos, ref, config):
+    """|pos - ref|^2 (N,) [m^2], each periodic axis folded to the minimum image."""
+    return sum(fold(pos[:, a] - ref[:, a], a, config) ** 2 for a in range(pos.shape[1]))
 
 
 def safe_unit(dx, dy, mask):

@@ -205,7 +205,10 @@ class SimConfig:
     rebuild_every: steps between neighbour rebuilds with rebuild="fixed".
     max_neighbors: K, neighbour slots per particle.
     max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
-    periodic_x: the domain is periodic in x (period domain_hi[0] - domain_lo[0]).
+    periodic_x, periodic_y, periodic_z: the domain is periodic along that axis (period
+      domain_hi - domain_lo there; periodic_z only in 3-D, periodic_y not with outflow_y). A
+      periodic axis needs at least 3 cells across; its cells are widened so that a whole
+      number of them spans the period.
     outflow_y: [m] or None. An open bottom: an active particle whose centre drops below this
       height leaves the run (it turns inactive, at rest, parked two cells below the domain, so
       its contacts end at once); the mass turned inactive is what left (the hopper's discharge). Without it a falling
@@ -227,6 +230,8 @@ class SimConfig:
     max_neighbors: int = 8
     max_wall_contacts: int = 256
     periodic_x: bool = False
+    periodic_y: bool = False
+    periodic_z: bool = False
     outflow_y: Optional[float] = None
     contact_model: str = "linear"
     force_velocities: str = "predicted"
@@ -237,26 +242,47 @@ class SimConfig:
         return len(self.domain_lo)
 
     @property
+    def periodic(self) -> tuple:
+        """One bool per axis (x first): is the domain periodic along it."""
+        return (self.periodic_x, self.periodic_y, self.periodic_z)[: self.dim]
+
+    def period(self, axis: int) -> float:
+        """[m] the domain's length along ``axis`` (its period where it is periodic)."""
+        return self.domain_hi[axis] - self.domain_lo[axis]
+
+    @property
     def grid_shape(self) -> tuple:
-        """Cells along each axis (x first)."""
-        lo, hi = self.domain_lo, self.domain_hi
-        nx = max(1, int(math.floor((hi[0] - lo[0]) / self.cell_size)))
-        rest = tuple(max(1, int(math.ceil((b - a) / self.cell_size))) for a, b in zip(lo[1:], hi[1:]))
-        if self.periodic_x and nx < 3:
-            raise ValueError(
-                "periodic_x needs at least 3 cells across: domain width "
-                f"{hi[0] - lo[0]} m < 3 * cell_size = {3 * self.cell_size} m"
-            )
-        return (nx,) + rest
+        """Cells along each axis (x first): a periodic axis holds a whole number of cells of at
+        least ``cell_size`` (at least 3 of them); another axis is covered by cells of ``cell_size``,
+        the edge cells holding whatever lies beyond."""
+        shape = []
+        for axis, periodic in enumerate(self.periodic):
+            length = self.period(axis)
+            if not periodic:  # the grid's edge cells take what lies beyond (x: floor, the rest: ceil)
+                rounding = math.floor if axis == 0 else math.ceil
+                shape.append(max(1, int(rounding(length / self.cell_size))))
+                continue
+            cells = int(math.floor(length / self.cell_size * (1 + 1e-12)))
+            if cells < 3:
+                name = "xyz"[axis]
+                raise ValueError(
+                    f"periodic_{name} needs at least 3 cells across: domain length along {name} "
+                    f"{length} m < 3 * cell_size = {3 * self.cell_size} m"
+                )
+            shape.append(cells)
+        return tuple(shape)
+
+    @property
+    def cell_widths(self) -> tuple:
+        """[m] the cells' width along each axis: the period / cells on a periodic axis, else
+        ``cell_size``."""
+        return tuple(self.period(a) / n if p else self.cell_size
+                     for a, (p, n) in enumerate(zip(self.periodic, self.grid_shape)))
 
     @property
     def step_unit(self) -> int:
         """Run lengths must be multiples of this (the fixed rebuild block, or 1)."""
         return self.rebuild_every if self.rebuild == "fixed" else 1
-
-    @property
-    def period_x(self) -> float:
-        return self.domain_hi[0] - self.domain_lo[0]
 
     def replace(self, **kw) -> "SimConfig":
         return dataclasses.replace(self, **kw)
@@ -274,7 +300,8 @@ def make_config(
     """A SimConfig with the grid sized for ``particles``.
 
     skin defaults to 0.2 * the smallest active diameter; cell_size to 2 * max radius + skin
-    (in a periodic domain it is widened so that a whole number of cells spans the period).
+    (a periodic axis widens its cells so that a whole number spans the period:
+    :attr:`SimConfig.cell_widths`).
     With ``walls`` given, max_wall_contacts defaults to twice the particle-wall pairs of the
     initial state plus 64 (room for the bed to spread; overflow is flagged, never dropped).
     The same for 3-D: Spheres, Planes and a 3-D domain.
@@ -284,9 +311,6 @@ def make_config(
     if walls is not None and walls.n and "max_wall_contacts" not in kwargs:
         kwargs["max_wall_contacts"] = 2 * count_wall_pairs(particles, walls, skin) + 64
     cell = float(2 * r.max() + skin)
-    if kwargs.get("periodic_x"):
-        width = float(domain_hi[0] - domain_lo[0])
-        cell = width / max(1, math.floor(width / cell))
     return SimConfig(
         dt=float(dt),
         domain_lo=tuple(float(v) for v in domain_lo),

@@ -26,7 +26,7 @@ def slots_to_set(idx, n):
     return {(i, int(j)) for i in range(idx.shape[0]) for j in idx[i] if j < n}
 
 
-@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("periodic", ["", "x", "xy"])
 @pytest.mark.parametrize("phi", [0.3, 0.55, 0.85])
 def test_cell_list_equals_brute_force(phi, periodic):
     pos, r, active, side = random_polydisperse(int(phi * 100), 600, phi)
@@ -36,14 +36,11 @@ def test_cell_list_equals_brute_force(phi, periodic):
     pos[:20, 0] = np.floor(pos[:20, 0] / cell) * cell
     pos[20:30, 1] = np.floor(pos[20:30, 1] / cell) * cell
     pos[30, 0] = 0.0
+    pos[31, 1] = 0.0
     parts = dj.make_discs(pos, r, active=active)
-    period = None
-    if periodic:
-        cfg = dj.make_config(parts, 1e-6, (0.0, 0.0), (side, side), skin=skin, periodic_x=True)
-        period = side
-    else:
-        cfg = dj.make_config(parts, 1e-6, (0.0, 0.0), (side, side), skin=skin)
-    truth = brute_force_pairs(pos, r, active, skin, period_x=period)
+    axes = {f"periodic_{a}": True for a in periodic}
+    cfg = dj.make_config(parts, 1e-6, (0.0, 0.0), (side, side), skin=skin, **axes)
+    truth = brute_force_pairs(pos, r, active, skin, periods=[side if a in periodic else None for a in "xy"])
     need = int(truth.sum(1).max())
     cfg = cfg.replace(max_neighbors=need + 2)
     idx, max_k = jax.jit(build_neighbors, static_argnums=1)(parts, cfg)

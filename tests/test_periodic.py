@@ -1,8 +1,10 @@
-"""Periodic x: a disc crossing the seam keeps its contact and its tangential history, and
-moves exactly as the same disc far from the seam (translation invariance)."""
+"""Periodic domains: a disc crossing the x seam keeps its contact and its tangential history, and
+moves exactly as the same disc far from the seam (translation invariance); pairs colliding
+across the y and z seams collide as they would inside."""
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import dem_jax as dj
 
@@ -40,3 +42,48 @@ def test_disc_crossing_the_seam_keeps_contact_and_spring():
     np.testing.assert_allclose(near["omega"], far["omega"], rtol=1e-9)
     shift = (x - far["pos"][:, 0] - 0.5 * L) % L
     np.testing.assert_allclose(np.minimum(shift, L - shift), 0.0, atol=1e-9)
+
+
+def seam_collision(dim, axis, shift):
+    """Two particles with friction colliding obliquely across ``axis``'s seam of a domain periodic
+    along every axis (no walls, no gravity), the pair moved by ``shift`` along it:
+    (positions, velocities, spins, total momentum) per record."""
+    side = 0.02
+    centre = np.full(dim, 0.5 * side)
+    centre[axis] = shift
+    offset = np.zeros(dim)
+    offset[axis] = 1.1 * R
+    offset[(axis + 1) % dim] = 0.4 * R  # oblique: the tangential spring and the spins take part
+    pos = np.mod(np.stack([centre - offset, centre + offset]), side)
+    vel = np.zeros((2, dim))
+    vel[0, axis], vel[1, axis] = 0.3, -0.1
+    axes = {f"periodic_{a}": True for a in "xyz"[:dim]}
+    if dim == 3:
+        parts = dj.make_spheres(pos, R, vel=vel)
+        params = dj.make_params("linear", kn=1e4, mu=0.5, eps=0.5, gravity=(0.0, 0.0, 0.0))
+    else:
+        parts = dj.make_discs(pos, R, vel=vel)
+        params = dj.make_params(kn=1e4, mu=0.5, eps=0.5, gravity=(0.0, 0.0))
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), (0.0,) * dim, (side,) * dim, **axes)
+
+    def obs(s, p):
+        q = s.particles
+        return {"pos": q.pos, "vel": q.vel, "omega": q.omega, "momentum": jnp.sum(q.mass[:, None] * q.vel, axis=0)}
+
+    return dj.run(parts, params, cfg, 400, observe=obs, record_every=10).records
+
+
+@pytest.mark.parametrize("dim,axis", [(2, 1), (3, 1), (3, 2)])
+def test_collision_across_a_seam_equals_one_inside(dim, axis):
+    """Periodic y (and z in 3-D): a pair meeting across the seam collides exactly as the same
+    pair half a period away, and the momentum stays put."""
+    side = 0.02
+    across, inside = seam_collision(dim, axis, 0.0), seam_collision(dim, axis, 0.5 * side)
+    assert np.linalg.norm(across["vel"][-1, 0] - across["vel"][0, 0]) > 0.1  # they collided
+    np.testing.assert_allclose(across["vel"], inside["vel"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(across["omega"], inside["omega"], rtol=1e-9, atol=1e-9)
+    gap = across["pos"] - inside["pos"]
+    gap[..., axis] += 0.5 * side
+    np.testing.assert_allclose(np.mod(gap + 0.5 * side, side) - 0.5 * side, 0.0, atol=1e-12)
+    np.testing.assert_allclose(across["momentum"] - across["momentum"][0], 0.0, atol=1e-15)
+    assert np.all((across["pos"] >= 0) & (across["pos"] < side))  # wrapped back into the box

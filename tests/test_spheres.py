@@ -13,7 +13,7 @@ import dem_jax as dj
 from dem_jax import measure
 from dem_jax.contact.hertz import effective_moduli, hertz_collision_time
 from dem_jax.contact.linear import damping_ratio
-from dem_jax.neighbors import build_neighbors
+from dem_jax.neighbors import brute_force_pairs, build_neighbors
 
 R = 0.005  # [m] sphere radius
 RHO = 2500.0
@@ -278,19 +278,17 @@ def test_dissipated_energy_balances_the_loss():
     np.testing.assert_allclose(e[0] - e, dissipated, atol=0.01 * e[0])
 
 
-@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("periodic", ["", "x", "yz", "xyz"])
 def test_neighbor_list_matches_brute_force_in_3d(periodic):
     rng = np.random.default_rng(5)
     n, side = 300, 0.06
     r = rng.uniform(0.6e-3, 1.5e-3, n)
     pos = rng.uniform(0, side, (n, 3))
+    pos[:3] = [[0.0, 0.0, 0.0], [side, side, side], [0.5 * side, 0.0, side]]  # on the seams
     sp = dj.make_spheres(pos, r)
-    cfg = dj.make_config(sp, 1e-6, (0, 0, 0), (side, side, side), skin=0.3e-3, periodic_x=periodic, max_neighbors=32)
-    d = pos[None, :, :] - pos[:, None, :]
-    if periodic:
-        d[..., 0] -= side * np.round(d[..., 0] / side)
-    close = np.linalg.norm(d, axis=2) < r[:, None] + r[None, :] + cfg.skin
-    np.fill_diagonal(close, False)
+    axes = {f"periodic_{a}": True for a in periodic}
+    cfg = dj.make_config(sp, 1e-6, (0, 0, 0), (side, side, side), skin=0.3e-3, max_neighbors=32, **axes)
+    close = brute_force_pairs(pos, r, np.ones(n, bool), cfg.skin, periods=[side if a in periodic else None for a in "xyz"])
     idx, need = jax.jit(build_neighbors, static_argnums=1)(sp, cfg)
     idx = np.asarray(idx)
     found = {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
@@ -298,6 +296,7 @@ def test_neighbor_list_matches_brute_force_in_3d(periodic):
     assert int(need) == close.sum(1).max()
 
 
+@pytest.mark.slow  # compile-heavy; the 2-D twin stays in the default suite
 def test_spring_history_survives_rebuilds():
     """A sheared pile run with a rebuild every step and with the adaptive rebuild gives the same
     motion: the tangential springs of persisting contacts are carried over."""
@@ -328,8 +327,9 @@ def test_door_checks_name_what_to_change():
         dj.run(sp, dj.make_params("linear"), cfg, 10)
     with pytest.raises(ValueError, match="overlaps plane 0"):
         dj.run(sp, lin, cfg, 10, walls=dj.make_planes([[0, 0, 0.048]], [[0, 0, 1]]))
-    with pytest.raises(ValueError, match="no 3-D form"):
-        dj.run(sp, dj.make_params("linear-rolling", gravity=(0, 0, -9.81)), cfg.replace(contact_model="linear-rolling"), 10)
+    discs = dj.make_discs([[0.05, 0.05]], R)
+    with pytest.raises(ValueError, match="contact model 'hertz' has no 2-D form"):  # the other way round
+        dj.run(discs, dj.make_params("hertz"), dj.make_config(discs, 1e-6, (0, 0), (0.1, 0.1), contact_model="hertz"), 10)
     with pytest.raises(ValueError, match="2-D one for discs"):
         dj.run(dj.make_discs([[0.05, 0.05]], R), lin, cfg, 10)
     with pytest.raises(ValueError, match="Poisson|poisson"):
@@ -360,7 +360,8 @@ def short_3d_run(model):
     return dj.init_state(sp, planes, params, cfg), params, cfg
 
 
-@pytest.mark.parametrize("model", ["linear", pytest.param("hertz", marks=HERTZ_SLOW)])
+@pytest.mark.slow  # compile-heavy (reverse mode through 3-D steps); the 2-D gradient checks stay in the default suite
+@pytest.mark.parametrize("model", ["linear", "hertz"])
 def test_gradient_of_a_3d_run_matches_central_differences(model):
     """d(final kinetic energy + mean height)/d(mu, eps, stiffness) by reverse mode through 400
     steps (several impacts, sliding and sticking) against central differences, float64."""
@@ -390,6 +391,7 @@ def test_gradient_of_a_3d_run_matches_central_differences(model):
     assert seen[:, 0].max() > 0 and seen[:, 1].max() > 0  # the run has pair and wall contacts
 
 
+@pytest.mark.slow  # compile-heavy; the 2-D ensembles stay in the default suite
 def test_an_ensemble_of_3d_runs_equals_its_members_run_alone():
     """Three pours of spheres stacked into one vmapped run: each member's end state is the one
     its own run reaches."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..space import minimum_image_dx, near_pairs, safe_unit
+from ..space import fold, near_pairs, safe_unit
 from ..struct import pytree_dataclass, static
 from ..walls.segments import closest_point, wall_pair_points
 
@@ -137,11 +137,11 @@ def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
     Args:
       pos: (N, 2) [m] positions to use (a step's predicted positions).
       particles: the shape arrays (radius). j: (N, K) int32 clamped partner index.
-      mask: (N, K) bool, a real slot. config: SimConfig (periodic x).
+      mask: (N, K) bool, a real slot. config: SimConfig (its periodic axes).
     """
     x, y = pos[:, 0], pos[:, 1]
-    dx = minimum_image_dx(x[j] - x[:, None], config)
-    dy = y[j] - y[:, None]
+    dx = fold(x[j] - x[:, None], 0, config)
+    dy = fold(y[j] - y[:, None], 1, config)
     nx, ny, d = safe_unit(dx, dy, mask)
     r = particles.radius
     ri, rj = r[:, None], r[j]

@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from ..space import minimum_image_dx, near_pairs, safe_unit
+from ..space import fold, near_pairs, safe_unit
 from ..walls.segments import INTERIOR, closest_on_walls, joint_shadowed
 from .discs import PairGeometry, Particles, wall_candidates
 
@@ -355,8 +355,8 @@ def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
     """
     n, k = j.shape
     x, y = pos[:, 0], pos[:, 1]
-    dx = minimum_image_dx(x[j] - x[:, None], config)
-    dy = y[j] - y[:, None]
+    dx = fold(x[j] - x[:, None], 0, config)
+    dy = fold(y[j] - y[:, None], 1, config)
     rows = jnp.broadcast_to(jnp.arange(n)[:, None], j.shape)
     mirror, paired = _mirror_slots(j, mask)
     primary = mask & ((rows < j) | ~paired)
