@@ -9,7 +9,8 @@ Kinematics of a contact seen from sphere i, with n the unit normal from i to its
 the contact point at arm_i along n from i's centre (arm_j back along n from j's):
   v_rel = v_j - v_i - (arm_i omega_i + arm_j omega_j) x n   (partner's surface relative to i's)
   v_n = -(v_rel . n) (> 0 closing),  v_t = v_rel - (v_rel . n) n.
-The force on i is -F_n n + F_t and its torque arm_i n x F_t.
+The force on i is -F_n n + F_t and its torque arm_i n x F_t (plus the model's torque, a
+rolling resistance, where it has one).
 """
 
 from __future__ import annotations
@@ -54,14 +55,17 @@ def wall_pairs(pos, vel, omega, particles, planes, pid, sid, history, params, co
     model = get_model(config.contact_model)
     p, s, live, g = wall_geometry(pos, particles, planes, pid, sid)
     values = model.wall_values(params, particles.material[p], planes.material[s])
-    f, r = _respond(model, values, g, planes.vel[s] - vel[p], g.arm_i[:, None] * omega[p], -omega[p],
+    wall_vel = planes.vel[s] + jnp.cross(planes.spin[s], g.c - planes.center[s])  # a turning body's field
+    f, r = _respond(model, values, g, wall_vel - vel[p], g.arm_i[:, None] * omega[p], planes.spin[s] - omega[p],
                     particles.mass[p], history, dt)
     return PairContacts(geometry=g, fx=f, fy=None, response=r, p=p, seg=s, live=live)
 
 
 def _torque(c: PairContacts):
-    """arm_i n x F_t on the row sphere of each slot (..., 3) [N m]."""
-    return jnp.cross(c.geometry.arm_i[..., None] * c.geometry.n, c.response.ft)
+    """arm_i n x F_t on the row sphere of each slot (..., 3) [N m], plus the model's own torque
+    (a rolling resistance) where it has one."""
+    t = jnp.cross(c.geometry.arm_i[..., None] * c.geometry.n, c.response.ft)
+    return t if c.response.torque is None else t + c.response.torque
 
 
 def compute_forces(pos, vel, omega, particles, planes, contacts, params, config, dt):
@@ -87,6 +91,11 @@ def compute_forces(pos, vel, omega, particles, planes, contacts, params, config,
     to_plane = jnp.where(w.live, w.seg, s)
     wall_force = jax.ops.segment_sum(-w.fx, to_plane, s + 1)[:s]
     arm = w.geometry.c - planes.point[w.seg]
-    wall_moment = jax.ops.segment_sum(jnp.cross(arm, -w.fx), to_plane, s + 1)[:s]
-    xi = hand_over_history(contacts.wall_pid, contacts.wall_sid, w.geometry.carrier, w.response.history, s)
+    moment = jnp.cross(arm, -w.fx)
+    if w.response.torque is not None:  # the reaction of a rolling resistance
+        moment = moment - w.response.torque
+    wall_moment = jax.ops.segment_sum(moment, to_plane, s + 1)[:s]
+    xi = w.response.history
+    if planes.kind == "mesh":
+        xi = hand_over_history(contacts.wall_pid, contacts.wall_sid, w.geometry.carrier, xi, s)
     return force, torque, contacts.replace(wall_xi=xi), wall_force, wall_moment, missed

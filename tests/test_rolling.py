@@ -2,7 +2,9 @@
 rolling on a floor decelerates at (2/3) mu_r g, one on an incline rests while tan(theta) <=
 mu_r and otherwise rolls down at (2/3) g (sin(theta) - mu_r cos(theta)); the rolling torques
 between two discs are equal and opposite; mu_r = 0 is the linear model; the derivative with
-respect to mu_r matches central differences."""
+respect to mu_r matches central differences. In 3-D the same for spheres ((5/7) in place of
+(2/3)), the twist about the normal left alone, and a spin braked on a frictionless floor at
+the rate and with the dissipation the limit gives."""
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +37,8 @@ def floor_run(mu_r, theta_deg=0.0, v0=0.0, n=1500, model="linear-rolling", recor
 
 
 def _obs(state, params):
-    return {"vx": state.particles.vel[0, 0], "omega": state.particles.omega[0], "x": state.particles.pos[0, 0]}
+    return {"vx": state.particles.vel[0, 0], "omega": state.particles.omega[0],
+            "travel": state.particles.pos[0, 0] - 0.5 * L}
 
 
 def _slope(t, v, window):
@@ -62,17 +65,18 @@ def test_mu_r_zero_is_the_linear_model():
     assert r1.state.contacts.wall_xi.shape[1:] == (2,)  # (tangential spring, rolling moment)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("theta, rolls", [(10.0, False), (25.0, True)])
-def test_incline_holds_while_tan_theta_below_mu_r(theta, rolls):
+def test_incline_holds_while_tan_theta_below_mu_r(theta, rolls, dim):
     mu_r = 0.3
-    t, v, _, res = floor_run(mu_r, theta_deg=theta, n=2000)
+    run, share = (floor_run, 2 / 3) if dim == 2 else (sphere_floor_run, 5 / 7)  # 1 / (1 + I / (m r^2))
+    t, v, _, res = run(mu_r, theta_deg=theta, n=2000)
     if rolls:
         th = np.deg2rad(theta)
-        expected = 2 / 3 * G * (np.sin(th) - mu_r * np.cos(th))
+        expected = share * G * (np.sin(th) - mu_r * np.cos(th))
         assert _slope(t, v, (0.02, t[-1])) == pytest.approx(expected, rel=0.03)
     else:  # held by the rolling spring: it rocks a little and comes to rest
-        travel = abs(float(res.records["x"][-1]) - 0.5 * L)
-        assert travel < 0.05 * R
+        assert abs(float(res.records["travel"][-1])) < 0.05 * R
         assert np.max(np.abs(v[t > 0.75 * t[-1]])) < 1e-4
 
 
@@ -108,3 +112,90 @@ def test_derivative_with_respect_to_mu_r_matches_central_differences():
     fd = (float(jax.jit(x_after)(0.05 + h)) - float(jax.jit(x_after)(0.05 - h))) / (2 * h)
     assert g == pytest.approx(fd, rel=1e-4)
     assert g < 0  # more rolling friction, less distance
+
+
+ROLL = np.array([0.6, 0.8, 0.0])  # the direction a sphere rolls in, oblique to the axes
+KN_3D = KN * 4 / 3 * R  # [N/m] a sphere of the discs' radius and density collides as long as they do
+
+
+def sphere_floor_run(mu_r, theta_deg=0.0, v0=0.0, twist=0.0, n=1500):
+    """A sphere on a floor plane of a domain periodic in x and y (gravity tilted by theta
+    along ROLL: an incline), started rolling at v0 along ROLL without slip and spinning at
+    ``twist`` about the normal. Returns (times [s], velocity along ROLL [m/s], omega (T, 3),
+    the run's result)."""
+    th = np.deg2rad(theta_deg)
+    g = G * np.sin(th) * ROLL + np.array([0.0, 0.0, -G * np.cos(th)])
+    probe = dj.make_spheres([[0.5 * L, 0.5 * L, R]], R)
+    z0 = R - float(probe.mass[0]) * G * np.cos(th) / KN_3D  # resting overlap
+    omega = v0 / R * np.cross([0.0, 0.0, 1.0], ROLL) + [0.0, 0.0, twist]  # v = omega x (R e_z)
+    sp = dj.make_spheres([[0.5 * L, 0.5 * L, z0]], R, vel=[v0 * ROLL], omega=[omega])
+    params = dj.make_params("linear-rolling", kn=KN_3D, mu=0.8, eps=0.5, mu_r=mu_r, gravity=tuple(g))
+    floor = dj.make_planes([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params), (0.0, 0.0, -0.005), (L, L, 0.01), walls=floor,
+                         periodic_x=True, periodic_y=True, contact_model="linear-rolling")
+
+    def obs(state, params):
+        q = state.particles
+        roll = jnp.asarray(ROLL, q.vel.dtype)
+        return {"v": jnp.dot(q.vel[0], roll), "omega": q.omega[0], "travel": jnp.dot(q.pos[0] - sp.pos[0], roll)}
+
+    res = dj.run(sp, params, cfg, n, walls=floor, observe=obs, record_every=10)
+    return res.times, res.records["v"], res.records["omega"], res
+
+
+def test_rolling_sphere_decelerates_at_five_sevenths_mu_r_g_and_keeps_its_twist():
+    """3-D: the rolling moment resists the rolling part of the spin only (its twist about the
+    normal is left alone), so a sphere rolling at the limit decelerates at (5/7) mu_r g."""
+    t, v, w, res = sphere_floor_run(0.05, v0=0.05, twist=20.0)
+    a = _slope(t, v, (0.01, 0.08))
+    assert a == pytest.approx(-5 / 7 * 0.05 * G, rel=0.03)
+    rolling = np.cross(w, [0.0, 0.0, R]) @ ROLL  # the centre speed rolling without slip needs
+    np.testing.assert_allclose(rolling[t < 0.08], v[t < 0.08], rtol=0.02)  # still rolling, not sliding
+    np.testing.assert_allclose(w[:, 2], 20.0, rtol=1e-9)  # no torsion
+    assert res.state.contacts.wall_xi.shape[1:] == (6,)  # (tangential spring, rolling moment)
+
+
+@pytest.mark.slow  # the 2-D twin stays in the default suite
+def test_rolling_torques_between_spheres_are_equal_and_opposite():
+    """3-D: a frictionless head-on collision of two spheres spinning against each other about
+    an oblique axis across the line of centres: the sum of their spins is kept, their
+    difference falls."""
+    axis = np.array([0.0, 0.6, 0.8])
+    sp = dj.make_spheres([[0.0, 0.0, 0.0], [2.1 * R, 0.0, 0.0]], R, vel=[[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]],
+                         omega=[100.0 * axis, -100.0 * axis])
+    params = dj.make_params("linear-rolling", kn=KN_3D, mu=0.0, eps=0.5, mu_r=0.5, gravity=(0.0, 0.0, 0.0))
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 40), (-0.05,) * 3, (0.05,) * 3,
+                         contact_model="linear-rolling")
+    w = np.asarray(dj.run(sp, params, cfg, 3000).state.particles.omega)
+    np.testing.assert_allclose(w[0] + w[1], 0.0, atol=1e-9 * 100)
+    assert w[0] @ axis < 99.0
+
+
+def test_spin_on_a_frictionless_floor_stops_at_the_rolling_limit_in_3d():
+    """A sphere resting on a frictionless floor, spun about a horizontal axis: the rolling moment
+    at its limit mu_r R m g brakes the spin at the constant rate (5/2) mu_r g / R, and the spin
+    energy lost equals the model's dissipation (M . w_roll) integrated over the run."""
+    mu_r, w0 = 0.05, 60.0
+    spin = w0 * np.array([0.8, -0.6, 0.0])
+    probe = dj.make_spheres([[0.5 * L, 0.5 * L, R]], R)
+    z0 = R - float(probe.mass[0]) * G / KN_3D
+    sp = dj.make_spheres([[0.5 * L, 0.5 * L, z0]], R, omega=[spin])
+    params = dj.make_params("linear-rolling", kn=KN_3D, mu=0.0, eps=0.5, mu_r=mu_r, gravity=(0.0, 0.0, -G))
+    floor = dj.make_planes([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params), (0.0, 0.0, -0.005), (L, L, 0.01), walls=floor,
+                         contact_model="linear-rolling")
+
+    def obs(state, params):
+        q = state.particles
+        spin_energy = 0.5 * q.inertia[0] * jnp.sum(q.omega[0] ** 2)
+        return jnp.stack([jnp.linalg.norm(q.omega[0]), spin_energy, dj.measure.contact_dissipation(state, params, cfg)])
+
+    res = dj.run(sp, params, cfg, 1500, walls=floor, observe=obs, record_every=1)
+    t, w, e, loss = res.times, res.records[:, 0], res.records[:, 1], res.records[:, 2]
+    rate = 2.5 * mu_r * G / R
+    braking = (t > 0.01) & (w > 0.2 * w0)
+    assert braking.sum() > 100
+    assert _slope(t, w, (0.01, t[braking][-1])) == pytest.approx(-rate, rel=0.01)
+    np.testing.assert_allclose(res.records[-1, 0], max(w0 - rate * t[-1], 0.0), atol=0.02 * w0)
+    dissipated = np.cumsum(0.5 * (loss[1:] + loss[:-1]) * cfg.dt)
+    np.testing.assert_allclose(e[0] - e[1:], dissipated, atol=0.01 * e[0])

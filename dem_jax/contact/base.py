@@ -33,7 +33,7 @@ class Kinematics:
     vn: [m/s] approach speed along the normal (> 0 closing).
     vt: [m/s] tangential slip speed of the partner's surface relative to i's, along
       t = (-n_y, n_x), spin included (3-D: the slip vector in the tangent plane, (..., 3)).
-    w_rel: [rad/s] spin of the partner minus spin of i (a wall: minus spin of i; 3-D: (..., 3)).
+    w_rel: [rad/s] spin of the partner minus spin of i (a wall: its body's spin; 3-D: (..., 3)).
     m_eff: [kg] reduced mass m_i m_j / (m_i + m_j) (a wall: m_i).
     """
 

@@ -13,6 +13,16 @@ the torque M_r acting on i (and -M_r on j). While the limit holds M_r it dissipa
 and mu_r_wall (particle-wall, (M, W)) are per-material-pair tables like mu and eps.
 
 The slot history is (xi, M_r): the tangential spring [m] and the rolling moment [N m].
+
+In 3-D (spheres) M_r is a vector in the tangent plane, the rolling part of the relative spin
+(its twist about n left out, as LIGGGHTS' ``epsd2`` does):
+
+  w_roll = w_rel - (w_rel . n) n,   M_r(t + dt) = P_n M_r(t) + k_r w_roll dt,   |M_r| <= mu_r R |F_n|,
+
+with P_n the projection onto the current tangent plane (as the tangential spring is turned,
+:func:`~dem_jax.contact.linear.coulomb_spring_3d`); the slot history is (xi (3), M_r (3)). A
+sphere rolling on a floor at the limit decelerates at (5/7) mu_r g; on an incline it rests
+while tan(theta) <= mu_r.
 """
 
 from __future__ import annotations
@@ -74,6 +84,7 @@ class LinearRolling(ContactModel):
     name = "linear-rolling"
     params_type = RollingParams
     history_shape = (2,)
+    history_shape_3d = (6,)
     make_params = staticmethod(make_rolling_params)
 
     def validate(self, params) -> None:
@@ -110,6 +121,30 @@ class LinearRolling(ContactModel):
         spring = LINEAR.elastic_energy(values, geometry, history[..., 0])
         safe = jnp.where(k_r > 0, k_r, 1.0)
         return spring + jnp.where(geometry.touching & (k_r > 0), 0.5 * history[..., 1] ** 2 / safe, 0.0)
+
+    def response_3d(self, values, geometry, kin, history, dt) -> ContactResponse:
+        lin = LINEAR.response_3d(values, geometry, kin, history[..., :3], dt)
+        touching, n, r = geometry.touching, geometry.n, geometry.r_eff
+        on = touching[..., None]
+        k_r = (values["kt"] * r * r)[..., None]
+        w_roll = kin.w_rel - jnp.sum(kin.w_rel * n, axis=-1, keepdims=True) * n  # w_rel = omega_j - omega_i
+        old = history[..., 3:]
+        trial = jnp.where(on, old - jnp.sum(old * n, axis=-1, keepdims=True) * n + k_r * w_roll * dt, 0.0)
+        limit = values["mu_r"] * r * jnp.abs(lin.fn)
+        size = jnp.sqrt(jnp.sum(trial * trial, axis=-1))
+        rolling = touching & (size > limit)
+        moment = trial * jnp.where(rolling, limit / jnp.where(rolling, size, 1.0), 1.0)[..., None]
+        loss = lin.dissipation + jnp.where(rolling, jnp.sum(moment * w_roll, axis=-1), 0.0)
+        return ContactResponse(fn=lin.fn, ft=lin.ft, history=jnp.concatenate([lin.history, moment], axis=-1),
+                               dissipation=loss, torque=moment)
+
+    def elastic_energy_3d(self, values, geometry, history):
+        r = geometry.r_eff
+        k_r = values["kt"] * r * r
+        spring = LINEAR.elastic_energy_3d(values, geometry, history[..., :3])
+        safe = jnp.where(k_r > 0, k_r, 1.0)
+        stored = 0.5 * jnp.sum(history[..., 3:] ** 2, axis=-1) / safe
+        return spring + jnp.where(geometry.touching & (k_r > 0), stored, 0.0)
 
     def shortest_collision_time(self, params, m_eff: float, r_eff=None, speed=None) -> float:
         return LINEAR.shortest_collision_time(params.linear, m_eff)
