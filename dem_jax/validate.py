@@ -53,9 +53,7 @@ def validate_particles(particles, config, params=None, max_overlap: float = 0.05
         if p.shape[1] != lo.size:
             raise ValueError(f"Particles.pos has {p.shape[1]} coordinates but the domain SimConfig.domain_lo has {lo.size}; "
                              "give a 3-D domain for spheres and a 2-D one for discs")
-        beyond = (p < lo) | (p > hi)
-        if config.periodic_x:
-            beyond[:, 0] = False
+        beyond = ((p < lo) | (p > hi)) & ~np.asarray(config.periodic)
         outside = np.any(beyond, axis=1)
         if outside.any():
             i = int(np.flatnonzero(act)[np.argmax(outside)])
@@ -166,6 +164,11 @@ def validate_config(config) -> None:
     if lo.shape not in ((2,), (3,)) or hi.shape != lo.shape or np.any(hi <= lo):
         raise ValueError(f"SimConfig.domain_lo < domain_hi must hold on every axis (2 or 3 of them); got "
                          f"{config.domain_lo}, {config.domain_hi}")
+    if config.periodic_z and lo.size == 2:
+        raise ValueError("SimConfig.periodic_z needs a 3-D domain; a 2-D one is periodic in x or y only")
+    if config.outflow_y is not None and config.periodic_y:
+        raise ValueError("SimConfig.outflow_y opens the bottom of a domain that periodic_y closes on itself; "
+                         "choose one of them")
     if config.outflow_y is not None and lo.size == 3:
         raise ValueError("SimConfig.outflow_y is not available in 3-D; leave it None")
     if config.outflow_y is not None and not lo[1] < config.outflow_y < hi[1]:
@@ -220,6 +223,14 @@ def validate_bodies(bodies, walls) -> None:
     if body.size and (body.min() < -1 or body.max() >= bodies.n):
         raise ValueError(f"{type(walls).__name__}.body must be -1 (fixed) or in [0, {bodies.n}) (the number of Bodies); "
                          f"got {body.min()}..{body.max()}")
+    if isinstance(walls, Planes) and body.size and _concrete(bodies.omega):
+        turning = np.append(np.asarray(bodies.omega) != 0, False)[np.where(body >= 0, body, bodies.n)]
+        flat = turning & ~np.asarray(walls.bounded)
+        if flat.any():
+            i = int(np.argmax(flat))
+            raise ValueError(f"Planes: plane {i} is infinite and on body {int(body[i])}, which turns (omega "
+                             f"{float(np.asarray(bodies.omega)[body[i]]):g} rad/s): only triangles turn; build that wall "
+                             "of triangles (dj.make_triangles, walls.planes.box_triangles) or give the body omega = 0")
     validate_cables(bodies, walls)
 
 

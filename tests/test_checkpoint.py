@@ -1,5 +1,6 @@
 """Checkpoint and resume: a run stopped, saved, loaded and continued equals the run that
-never stopped, bit for bit (for each contact model: their parameters and histories differ)."""
+never stopped, bit for bit (for each contact model: their parameters and histories differ; in
+2-D, and in 3-D with planes, triangles, a periodic axis and a moving lid)."""
 
 import jax
 import jax.numpy as jnp
@@ -24,18 +25,21 @@ def scene(model="linear"):
     return parts, walls, bodies, params, cfg
 
 
-@pytest.mark.parametrize("model", ["linear", "linear-rolling"])
-def test_resume_from_checkpoint_is_bit_identical(tmp_path, model):
-    parts, walls, bodies, params, cfg = scene(model)
-    whole = dj.run(parts, params, cfg, 4000, walls=walls, bodies=bodies, chunk_steps=1000)
-    half = dj.run(parts, params, cfg, 2000, walls=walls, bodies=bodies, chunk_steps=1000)
+@pytest.mark.parametrize("dim, model", [(2, "linear"), (2, "linear-rolling"), (3, "linear-rolling"),
+                                        pytest.param(3, "hertz", marks=pytest.mark.slow)])
+def test_resume_from_checkpoint_is_bit_identical(tmp_path, dim, model):
+    parts, walls, bodies, params, cfg = scene(model) if dim == 2 else scene_3d(model)
+    n = 4000 if dim == 2 else 2000
+    whole = dj.run(parts, params, cfg, n, walls=walls, bodies=bodies, chunk_steps=n // 4)
+    half = dj.run(parts, params, cfg, n // 2, walls=walls, bodies=bodies, chunk_steps=n // 4)
     path = tmp_path / "run.h5"
     save_checkpoint(path, half.state, half.config, params)
     state, config, p = load_checkpoint(path)
     assert config == half.config
-    rest = dj.run(state, p, config, 2000, chunk_steps=1000)
+    rest = dj.run(state, p, config, n // 2, chunk_steps=n // 4)
     a, b = whole.state, rest.state
-    assert int(b.step) == 4000 and float(jnp.max(jnp.abs(a.contacts.nbr_xi))) > 0  # springs carry history
+    springs = a.contacts.nbr_xi if dim == 2 else a.contacts.wall_xi  # the bed's, the floor's
+    assert int(b.step) == n and float(jnp.max(jnp.abs(springs))) > 0  # springs carry history
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
@@ -69,3 +73,20 @@ def test_checkpoint_write_is_atomic_and_bad_files_are_refused(tmp_path, monkeypa
         f.attrs["format"] = "something else"
     with pytest.raises(ValueError, match="not a dem-jax checkpoint"):
         load_checkpoint(tmp_path / "other.h5")
+
+
+def scene_3d(model):
+    """Spheres with friction in a box of planes whose floor is a mesh of triangles, periodic in
+    y, under a moving, force-controlled lid."""
+    parts = dj.generate.lattice_spheres(jax.random.PRNGKey(6), 40, (0.0, 0.0, 0.0), 0.01, 0.8e-3, 1.2e-3)
+    floor = dj.walls.planes.box_triangles((0.0, 0.0, 0.0), (0.01, 0.01, 0.02), open_top=True)
+    lid = dj.make_planes([[0.0, 0.0, 0.012]], [[0.0, 0.0, -1.0]], body=0)
+    walls = dj.join_planes(floor, lid)
+    bodies = dj.make_bodies([[0.005, 0.005, 0.012]], axis=[[0.0, 0.0, -1.0]], mass=[0.01], load_values=[[0.05]],
+                            servo_c=[1.0], vel=[[0.01, 0.0, 0.0]])
+    extra = {"mu_r": 0.1} if model == "linear-rolling" else {}
+    stiff = {"youngs": 1e6} if model == "hertz" else {"kn": 1e2}
+    params = dj.make_params(model, mu=0.5, eps=0.4, gravity=(0.0, 0.0, -9.81), **stiff, **extra)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params, 25, impact_speed=1.0), (-1e-3, 0.0, -1e-3),
+                         (0.011, 0.01, 0.021), walls=walls, contact_model=model, periodic_y=True, max_neighbors=16)
+    return parts, walls, bodies, params, cfg

@@ -142,3 +142,32 @@ def test_3d_trajectory_reads_back_and_exports(trajectory_3d, tmp_path, capsys):
         np.testing.assert_allclose(ts.positions, tr["position"][k][act] - lo, rtol=1e-6, atol=1e-9)
     assert cli.main(["plot", str(path)]) == 2
     assert "export it" in capsys.readouterr().err
+
+
+def test_turning_triangles_are_written_and_exported_per_frame(tmp_path):
+    """A turntable of two triangles (a body turning at 5 rad/s about z): the trajectory holds
+    each frame's turned edges and normals, and the VTK export draws each frame's triangles
+    where they are."""
+    h, spin = 0.02, 5.0
+    table = dj.make_triangles([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]], [[0, 1, 2], [0, 2, 3]], body=0)
+    bodies = dj.make_bodies([[0.0, 0.0, 0.0]], omega=[spin])
+    parts = dj.make_spheres([[0.005, 0.0, 1.2e-3]], 1e-3)
+    params = dj.make_params(kn=1e2, mu=0.5, eps=0.5, gravity=(0, 0, -9.81))
+    cfg = dj.make_config(parts, 2e-5, (-h, -h, -0.005), (h, h, 0.01), walls=table)
+    path = tmp_path / "table.h5"
+    with TrajectoryWriter(path, parts, cfg, walls=table, bodies=bodies) as w:
+        res = dj.run(parts, params, cfg, 1500, walls=table, bodies=bodies, callback=w.append, chunk_steps=500)
+    tr = read_trajectory(path)
+    assert tr["planes/edges"].shape == (4, 2, 2, 3) and tr["planes/normal"].shape == (4, 2, 3)  # the start and 3 chunks
+    np.testing.assert_array_equal(tr["planes/edges"][-1], np.asarray(res.state.walls.edges))
+    turn = spin * tr["time"][-1]
+    c, s = np.cos(turn), np.sin(turn)
+    turned = np.asarray(table.edges0) @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(tr["planes/edges"][-1], turned, atol=1e-12)
+    pvd = tmp_path / "table.pvd"
+    assert cli.main(["export", str(path), "--format", "vtk", "--out", str(pvd)]) == 0
+    last = [d.get("file") for d in ET.parse(pvd).getroot().find("Collection")][-1]
+    pl = meshio.read(tmp_path / last)
+    corners = np.concatenate([tr["planes/point"][-1][:, None], tr["planes/point"][-1][:, None] + tr["planes/edges"][-1]],
+                             axis=1)
+    np.testing.assert_allclose(pl.points[pl.cells[0].data], corners, atol=1e-12)

@@ -112,6 +112,7 @@ def one_body(free=(1, 1, 0), inertia=0.0, free_vel=(0.0, 0.0, 0.0), k=1e3, c=0.0
             writer.close()
 
 
+@pytest.mark.slow  # compile-heavy; the long suite runs it
 def test_free_body_falls_and_spins_as_a_rigid_body():
     """Gravity alone (the cable far too long to pull): the centre of mass follows
     x0 + v0 t + g t^2 / 2, the angle w0 t, and the bar turns rigidly about the centre

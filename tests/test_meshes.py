@@ -119,7 +119,7 @@ def test_mesh_topology_of_a_closed_box():
 # --- one contact per shared feature ------------------------------------------------------------
 
 
-@pytest.mark.parametrize("layout", ["grid", "fan"])
+@pytest.mark.parametrize("layout", ["grid", pytest.param("fan", marks=pytest.mark.slow)])
 def test_a_sphere_rolling_over_a_flat_mesh_feels_the_plane(layout):
     """A sphere sliding, spinning and rolling across the edges and vertices of a flat mesh
     (vertices of 4 and 8 triangles) moves as on the infinite plane, to round-off."""

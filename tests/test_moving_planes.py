@@ -1,6 +1,6 @@
 """Planes moved by bodies in 3-D: a prescribed plane striking a sphere, a force-controlled lid
-and a free piston at rest on a pile, derivatives through the lid's motion, the 3-D wall-friction shear cell's
-force balances, and the door checks of 3-D bodies."""
+and a free piston at rest on a pile, derivatives through the lid's motion, a ball rolling on a
+turntable of triangles, and the door checks of 3-D bodies."""
 
 import itertools
 
@@ -100,6 +100,7 @@ def test_free_piston_comes_to_rest_on_a_pile_with_its_weight_carried():
     assert float(res.state.walls.point[5, 2]) == pytest.approx(z_lid + float(rec["q"][-1, 2]), abs=1e-6)
 
 
+@pytest.mark.slow  # compile-heavy (forward and reverse mode); the long suite runs it
 def test_gradient_through_a_moving_lid_matches_central_differences():
     """d(lid travel)/d(kn, mu, load) over the 600 steps in which a lid falls onto a pile and
     presses it, by forward and reverse mode against central differences (float64): the
@@ -132,13 +133,111 @@ def test_gradient_through_a_moving_lid_matches_central_differences():
 
 
 def test_3d_bodies_are_checked_at_the_door():
-    with pytest.raises(ValueError, match="translate only; drop \\['omega'\\]"):
-        dj.make_bodies([[0, 0, 0]], omega=[1.0])
-    with pytest.raises(ValueError, match="translate only; drop \\['free angle'\\]"):
+    with pytest.raises(ValueError, match="turn at a prescribed omega about turn_axis; drop \\['orbit_radius'\\]"):
+        dj.make_bodies([[0, 0, 0]], orbit_radius=[1.0])
+    with pytest.raises(ValueError, match="drop \\['free angle'\\]"):
         dj.make_bodies([[0, 0, 0]], free=[[0, 0, 1, 1]], mass=[1.0], inertia=[1.0])
+    with pytest.raises(ValueError, match="turn_axis must be unit vectors"):
+        dj.make_bodies([[0, 0, 0]], omega=[1.0], turn_axis=[[0.0, 0.0, 2.0]])
     sp, planes, params, lo, hi, z_lid = pile()
     cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), lo, hi, walls=planes, max_neighbors=16)
     with pytest.raises(ValueError, match="Planes.body must be -1"):
         dj.run(sp, params, cfg, 10, walls=planes)  # the lid's body is missing
     with pytest.raises(ValueError, match="Bodies are 2-D"):
         dj.run(sp, params, cfg, 10, walls=planes, bodies=dj.make_bodies([[0.0, 0.0]]))
+
+
+def turntable_run(spin=20.0, v0=0.05, n=12000):
+    """A sphere rolling without slip on a square turntable of two triangles (half-width 6 cm,
+    turning at ``spin`` about z through the origin), started at (1 cm, 0) moving at v0 along
+    y. Returns (times, positions (T, 3), velocities (T, 3), the table's torque and power, the
+    contact force on the sphere, the result)."""
+    h = 0.06
+    table = dj.make_triangles([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]], [[0, 1, 2], [0, 2, 3]], body=0)
+    bodies = dj.make_bodies([[0.0, 0.0, 0.0]], omega=[spin])
+    kn = kn_for(0.5, MASS)
+    x0 = np.array([0.01, 0.0, R - MASS * G / kn])  # at rest on it, in the lab frame, at the start
+    v = np.array([0.0, v0, 0.0])
+    table_vel = spin * np.array([-x0[1], x0[0], 0.0])  # spin e_z x x0
+    omega = np.cross([0.0, 0.0, 1.0], v - table_vel) / R  # the contact point moves with the table
+    sp = dj.make_spheres([x0], R, vel=[v], omega=[omega], density=RHO)
+    params = dj.make_params("linear", kn=kn, mu=0.8, eps=0.5, gravity=(0.0, 0.0, -G))
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), (-h, -h, -0.01), (h, h, 0.03), walls=table)
+
+    def obs(state, params):
+        b = state.bodies
+        return {"pos": state.particles.pos[0], "vel": state.particles.vel[0], "torque": b.torque[0],
+                "power": b.power[0], "force": state.force[0]}
+
+    res = dj.run(sp, params, cfg, n, walls=table, bodies=bodies, observe=obs, record_every=10)
+    return res.times, res.records, res
+
+
+def test_a_ball_on_a_turntable_circles_at_two_sevenths_of_its_spin():
+    """A solid sphere rolling without slip on a turntable turning at Omega moves on a circle at
+    the constant speed it started with, its velocity turning at 2 Omega / 7 (the table's
+    surface velocity at the moving contact point, on triangles that turn under it). The
+    table's torque about its axis is the moment of the sphere's push (r x F).z and its power
+    -torque Omega."""
+    spin, v0 = 20.0, 0.05
+    t, rec, res = turntable_run(spin, v0)
+    assert int(res.state.diag.flags) == 0
+    vel = rec["vel"]
+    speed = np.linalg.norm(vel[:, :2], axis=1)
+    np.testing.assert_allclose(speed, v0, rtol=0.01)
+    heading = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
+    assert heading[-1] - heading[0] > 2.0  # about a third of a turn
+    assert np.polyfit(t, heading, 1)[0] == pytest.approx(2 * spin / 7, rel=0.01)
+    centre = rec["pos"][:, :2] + np.stack([-vel[:, 1], vel[:, 0]], axis=1) / (2 * spin / 7)  # v = k e_z x (x - c)
+    np.testing.assert_allclose(centre - centre[0], 0.0, atol=2e-4)  # one fixed circle
+    contact = rec["pos"] - np.array([0.0, 0.0, R])
+    push = -rec["force"]  # the sphere's force on the table
+    moment = contact[:, 0] * push[:, 1] - contact[:, 1] * push[:, 0]
+    np.testing.assert_allclose(rec["torque"], moment, atol=1e-3 * np.max(np.abs(moment)))
+    np.testing.assert_allclose(rec["power"], -rec["torque"] * spin, rtol=1e-9, atol=1e-15)
+
+
+def test_only_triangles_turn():
+    sp = dj.make_spheres([[0.0, 0.0, 0.01]], R)
+    floor = dj.make_planes([[0.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]], body=0)
+    params = dj.make_params("linear", kn=1e3, gravity=(0.0, 0.0, -G))
+    cfg = dj.make_config(sp, 1e-5, (-0.05, -0.05, -0.01), (0.05, 0.05, 0.05), walls=floor)
+    with pytest.raises(ValueError, match="plane 0 is infinite and on body 0, which turns"):
+        dj.run(sp, params, cfg, 10, walls=floor, bodies=dj.make_bodies([[0.0, 0.0, 0.0]], omega=[1.0]))
+
+
+@pytest.mark.slow
+def test_a_turning_drum_of_triangles_delivers_the_energy_its_charge_gains_and_dissipates():
+    """150 spheres in a closed drum of 96 triangles (dj.walls.planes.drum_triangles) spun up
+    about its axis: at every record the work the drum has done (its power integrated) equals
+    the charge's energy gain plus what its contacts dissipated."""
+    from dem_jax import measure
+    from dem_jax.walls.planes import drum_triangles
+
+    radius, length, r = 0.015, 0.008, 1e-3
+    drum = drum_triangles((0.0, 0.0, 0.0), radius, length, sides=24, body=0)
+    grid = np.arange(-0.0115, 0.0116, 2.3 * r)
+    pos = np.array([(x, y, z) for x in grid for y in (-0.0023, 0.0, 0.0023) for z in grid
+                    if np.hypot(x, z) < radius - 2 * r and z < 0.004])[:150]
+    sp = dj.make_spheres(pos, r)
+    bodies = dj.make_bodies([[0.0, 0.0, 0.0]], omega=[4.0], ramp_time=[0.2], turn_axis=[[0.0, 1.0, 0.0]])
+    params = dj.make_params("linear", kn=100.0, mu=0.5, eps=0.5, gravity=(0.0, 0.0, -G))
+    box = 1.05 * radius
+    cfg = dj.make_config(sp, dj.stable_timestep(sp, params, 25), (-box, -0.6 * length, -box), (box, 0.6 * length, box),
+                         walls=drum, max_neighbors=16)
+
+    def obs(state, params):
+        e = measure.kinetic_energy(state) + measure.potential_energy(state, params) + \
+            measure.elastic_energy(state, params, cfg)
+        return jnp.stack([e, measure.contact_dissipation(state, params, cfg), state.bodies.power[0]])
+
+    s0 = dj.init_state(sp, drum, params, cfg, bodies=bodies)
+    res = dj.run(s0, params, cfg, 24000, observe=obs, record_every=1, grow=True)  # the charge spreads over the mantle
+    assert int(res.state.diag.flags) == 0
+    first = np.asarray(obs(s0, params))
+    e, loss, power = np.concatenate([first[None], res.records]).T
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * cfg.dt)])
+    dissipated = np.concatenate([[0.0], np.cumsum(0.5 * (loss[1:] + loss[:-1]) * cfg.dt)])
+    assert work[-1] > 0.5 * abs(e[-1] - e[0])  # the drum lifts and stirs the charge
+    np.testing.assert_allclose(work, e - e[0] + dissipated, atol=0.02 * (work[-1] + dissipated[-1]))
+    assert abs(float(res.state.bodies.angle[0])) > 1.0  # it turned

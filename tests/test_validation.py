@@ -83,6 +83,12 @@ def test_bad_config_and_walls():
         run(parts=dj.make_discs([[0.002, 0.002], [0.005, 0.002]], 1e-3, material=[0, 3]))
     with pytest.raises(ValueError, match=r"n_steps=25 must be a multiple"):
         dj.run(parts, params, cfg.replace(rebuild="fixed", rebuild_every=10), 25)
+    with pytest.raises(ValueError, match=r"periodic_z needs a 3-D domain"):
+        run(cfg=cfg.replace(periodic_z=True))
+    with pytest.raises(ValueError, match=r"outflow_y opens the bottom of a domain that periodic_y closes"):
+        run(cfg=cfg.replace(periodic_y=True, outflow_y=0.001))
+    with pytest.raises(ValueError, match=r"periodic_y needs at least 3 cells across: domain length along y"):
+        run(cfg=cfg.replace(periodic_y=True, cell_size=0.004))
 
 
 def test_too_fast_at_the_door():

@@ -1,9 +1,10 @@
 """Checkpoint and resume: the whole simulation state in one HDF5 file (h5py).
 
-A checkpoint holds every leaf of the :class:`~dem_jax.state.SimState` pytree (particles,
-contact slots with their tangential springs, walls, bodies with their free degrees of
-freedom, the last forces, the step counter, the diagnostics) at full precision, the static
-:class:`~dem_jax.state.SimConfig` as JSON, and optionally the contact parameters. Resuming from it
+A checkpoint holds every leaf of the :class:`~dem_jax.state.SimState` pytree (particles:
+discs, super-ellipses or spheres; contact slots with their tangential springs; walls: segments,
+or planes and triangles; bodies with their free degrees of freedom; the last forces, the step
+counter, the diagnostics) at full precision, the static :class:`~dem_jax.state.SimConfig` as
+JSON, and optionally the contact parameters. Resuming from it
 gives the same run, bit for bit, as never stopping (tests/test_checkpoint.py).
 
 Layout: one group per dataclass (attribute ``class`` names it), one dataset per array leaf,
@@ -23,12 +24,15 @@ import numpy as np
 from ..contact import get_model, model_names
 from ..errors import Diagnostics
 from ..particles import Particles
+from ..particles.spheres import Spheres
 from ..state import Contacts, SimConfig, SimState, Walls
 from ..walls.bodies import Bodies, Cables, no_cables
+from ..walls.planes import Planes
 from .files import atomic_path
 
-FORMAT, VERSION = "dem-jax checkpoint", 3  # 2: particles carry their shape; 3: bodies free DOFs and cables
-CLASSES = {c.__name__: c for c in (SimState, Particles, Contacts, Walls, Bodies, Cables, Diagnostics)}
+FORMAT, VERSION = "dem-jax checkpoint", 4  # 2: particles carry their shape; 3: bodies free DOFs and cables;
+# 4: 3-D states (spheres, planes and triangles) and the bodies' turn axis
+CLASSES = {c.__name__: c for c in (SimState, Particles, Spheres, Contacts, Walls, Planes, Bodies, Cables, Diagnostics)}
 
 
 def _classes() -> dict:
@@ -66,6 +70,8 @@ def _read(group):
         m = jnp.asarray(group["mass"][()])
         z = jnp.zeros((m.shape[0], 3), m.dtype)
         kw = dict(free=z, inertia=jnp.zeros_like(m), q=z, q_dot=z, q_acc=z, cables=no_cables(m.dtype))
+    if cls is Bodies and "turn_axis" not in group:  # a version-3 file: bodies turn about z
+        kw["turn_axis"] = jnp.tile(jnp.asarray([0.0, 0.0, 1.0], group["mass"].dtype), (group["mass"].shape[0], 1))
     for f in dataclasses.fields(cls):
         if f.metadata.get("static"):
             if f.name in group.attrs:
@@ -77,6 +83,8 @@ def _read(group):
             raise ValueError(f"checkpoint: {group.name}/{f.name} is missing (a file from another version of dem-jax?)")
         item = group[f.name]
         kw[f.name] = _read(item) if "class" in item.attrs else jnp.asarray(item[()])
+    if cls is Planes and "kind" not in group.attrs:
+        kw["kind"] = "mesh" if bool(np.any(np.asarray(kw["bounded"]))) else "planes"
     return cls(**kw)
 
 

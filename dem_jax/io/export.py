@@ -140,13 +140,16 @@ def _planes_vtu(tr: dict, k: int) -> str:
     points = tr["planes/point"][k]
     bounded = tr.get("planes/bounded", np.zeros(len(points), bool))
     edges = tr.get("planes/edges", np.zeros((len(points), 2, 3)))
+    normal = tr["planes/normal"]
+    if normal.ndim == 3:  # per frame: the walls turn
+        normal, edges = normal[k], edges[k]
     polys = [np.concatenate([p[None], p + e]) if tri else plane_polygon(p, nrm, lo, hi)
-             for p, nrm, tri, e in zip(points, tr["planes/normal"], bounded, edges)]
+             for p, nrm, tri, e in zip(points, normal, bounded, edges)]
     keep = [i for i, poly in enumerate(polys) if len(poly)]
     points = np.concatenate([polys[i] for i in keep]) if keep else np.zeros((0, 3))
     sizes = np.array([len(polys[i]) for i in keep], int)
     cells = [("plane", np.array(keep, int), 1, "Int32"), ("material", tr["planes/material"][keep], 1, "Int32"),
-             ("body", tr["planes/body"][keep], 1, "Int32"), ("normal", tr["planes/normal"][keep], 3, "Float64")]
+             ("body", tr["planes/body"][keep], 1, "Int32"), ("normal", normal[keep], 3, "Float64")]
     return _vtu(points, np.arange(len(points)), np.cumsum(sizes), VTK_POLYGON, cell_data=cells)
 
 
@@ -187,9 +190,9 @@ def to_lammps_dump(trajectory_path, out) -> Path:
     ids = np.flatnonzero(act) + 1
     lo = np.asarray(tr["config"]["domain_lo"], float)
     hi = np.asarray(tr["config"]["domain_hi"], float)
-    x_bound = "pp" if tr["config"].get("periodic_x") else "ff"
+    bounds = ["pp" if tr["config"].get(f"periodic_{a}") else "ff" for a in "xyz"]
     if tr["shape"] == "sphere":
-        return _spheres_dump(tr, out, act, ids, lo, hi, x_bound)
+        return _spheres_dump(tr, out, act, ids, lo, hi, " ".join(bounds))
     semi = tr["semi_axes"][act]
     z_half = float(semi.min()) if len(semi) else 1.0
     zeros = np.zeros(len(ids))
@@ -197,7 +200,7 @@ def to_lammps_dump(trajectory_path, out) -> Path:
         for k in range(_frames(tr)):
             angle = tr["orientation"][k][act] if "orientation" in tr else zeros
             f.write(f"ITEM: TIMESTEP\n{int(tr['step'][k])}\nITEM: NUMBER OF ATOMS\n{len(ids)}\n"
-                    f"ITEM: BOX BOUNDS {x_bound} ff pp\n{lo[0]:.17g} {hi[0]:.17g}\n{lo[1]:.17g} {hi[1]:.17g}\n"
+                    f"ITEM: BOX BOUNDS {bounds[0]} {bounds[1]} pp\n{lo[0]:.17g} {hi[0]:.17g}\n{lo[1]:.17g} {hi[1]:.17g}\n"
                     f"{-z_half:.17g} {z_half:.17g}\n"
                     "ITEM: ATOMS id type x y z vx vy vz fx fy fz radius mass quatw quati quatj quatk shapex shapey shapez\n")
             v = tr["velocity"][k][act] if "velocity" in tr else np.zeros((len(ids), 2))
@@ -210,12 +213,12 @@ def to_lammps_dump(trajectory_path, out) -> Path:
     return out
 
 
-def _spheres_dump(tr, out, act, ids, lo, hi, x_bound) -> Path:
+def _spheres_dump(tr, out, act, ids, lo, hi, bounds) -> Path:
     zeros3 = np.zeros((len(ids), 3))
     with atomic_path(out) as tmp, open(tmp, "w") as f:
         for k in range(_frames(tr)):
             f.write(f"ITEM: TIMESTEP\n{int(tr['step'][k])}\nITEM: NUMBER OF ATOMS\n{len(ids)}\n"
-                    f"ITEM: BOX BOUNDS {x_bound} ff ff\n" + "".join(f"{a:.17g} {b:.17g}\n" for a, b in zip(lo, hi))
+                    f"ITEM: BOX BOUNDS {bounds}\n" + "".join(f"{a:.17g} {b:.17g}\n" for a, b in zip(lo, hi))
                     + "ITEM: ATOMS id type x y z vx vy vz fx fy fz radius mass\n")
             cols = np.column_stack([ids, tr["species"][act] + 1, tr["position"][k][act],
                                     tr["velocity"][k][act] if "velocity" in tr else zeros3,

@@ -16,7 +16,8 @@ Layout written by :class:`TrajectoryWriter`::
                              ref (F, B, D) [m], angle (F, B) [rad]; each with step, time;
                              with cables, tension (F, C) [N]
   observables/walls/         a, b (F, S, 2) [m]: the segments' end points (moving objects)
-  observables/planes/        point (F, S, 3) [m]: a point of each plane (3-D)
+  observables/planes/        point (F, S, 3) [m]: a point of each plane (3-D); with turning
+                             bodies also normal (F, S, 3) and edges (F, S, 2, 3) [m]
   parameters/                attributes: config (JSON of the SimConfig), dem-jax version;
                              walls/ a0, b0, bulge, body, material (the geometry at t = 0), or
                              planes/ point0, normal, surface, body, material, bounded, edges
@@ -85,7 +86,7 @@ class TrajectoryWriter:
         g = f.create_group("particles/all")
         box = g.create_group("box")
         box.attrs["dimension"] = d
-        box.attrs["boundary"] = np.array(["periodic" if config.periodic_x else "none"] + ["none"] * (d - 1), dtype="S8")
+        box.attrs["boundary"] = np.array(["periodic" if p else "none" for p in config.periodic], dtype="S8")
         box.create_dataset("edges", data=np.subtract(config.domain_hi, config.domain_lo))
         box.attrs["origin"] = np.asarray(config.domain_lo, np.float64)
         n = particles.n
@@ -111,7 +112,12 @@ class TrajectoryWriter:
                 if name in UNITS:
                     ds.attrs["unit"] = UNITS[name]
             op = f.create_group("observables/planes")
-            self._series["planes/point"] = self._element(op, "point", (walls.n, 3), np.asarray(walls.point).dtype)
+            dtype = np.asarray(walls.point).dtype
+            self._series["planes/point"] = self._element(op, "point", (walls.n, 3), dtype)
+            self._turning = self._bodies and bool(np.any(np.asarray(bodies.omega) != 0))
+            if self._turning:  # the normals and edges turn with the bodies
+                self._series["planes/normal"] = self._element(op, "normal", (walls.n, 3), dtype)
+                self._series["planes/edges"] = self._element(op, "edges", (walls.n, 2, 3), dtype)
         if self._walls:
             wg = par.create_group("walls")
             for name in ("a0", "b0", "bulge", "body", "material"):
@@ -143,6 +149,7 @@ class TrajectoryWriter:
         self.dt = float(json.loads(f["parameters"].attrs["config"])["dt"])
         self._walls, self._bodies = "observables/walls" in f, "observables/bodies" in f
         self._planes = "observables/planes" in f
+        self._turning = "observables/planes/normal" in f
         steps = next(iter(self._series.values()))["step"][()]
         self.frames = int(np.searchsorted(steps, upto_step, side="right"))
         for g in self._series.values():
@@ -177,6 +184,8 @@ class TrajectoryWriter:
             values["orientation"] = state.particles.angle
         if self._planes:
             values["planes/point"] = state.walls.point
+            if self._turning:
+                values.update({"planes/normal": state.walls.normal, "planes/edges": state.walls.edges})
         if self._walls:
             values.update({"walls/a": state.walls.a, "walls/b": state.walls.b})
         if self._bodies:
@@ -258,7 +267,7 @@ def read_trajectory(path) -> dict:
         for group in ("walls", "planes"):
             if f"parameters/{group}" in f:
                 for name, d in f[f"parameters/{group}"].items():
-                    out[f"{group}/{name}"] = d[()]
+                    out.setdefault(f"{group}/{name}", d[()])  # a series per frame (turning planes) wins
         out["config"] = json.loads(f["parameters"].attrs["config"])
     return out
 

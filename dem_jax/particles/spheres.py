@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..space import minimum_image_dx, near_pairs
+from ..space import minimum_image, near_pairs
 from ..struct import pytree_dataclass, static
 from ..walls.planes import closest_point
 
@@ -111,18 +111,15 @@ def safe_unit3(d, mask):
 
 
 def displacement(pos_i, pos_j, config):
-    """pos_j - pos_i (..., 3) [m], x folded to the minimum image in a periodic domain."""
-    d = pos_j - pos_i
-    if not config.periodic_x:
-        return d
-    return d.at[..., 0].set(minimum_image_dx(d[..., 0], config))
+    """pos_j - pos_i (..., 3) [m], folded to the minimum image along the periodic axes."""
+    return minimum_image(pos_j - pos_i, config)
 
 
 def pair_geometry(pos, particles: Spheres, j, mask, config) -> SphereGeometry:
     """Geometry of the (N, K) neighbour slots: sphere i (the row) against partner ``j``.
 
     pos: (N, 3) [m] positions to use; j: (N, K) int32 clamped partner index; mask: (N, K)
-    bool, a real slot; config: SimConfig (periodic x).
+    bool, a real slot; config: SimConfig (its periodic axes).
     """
     d = displacement(pos[:, None, :], pos[j], config)
     n, dist = safe_unit3(d, mask)
@@ -156,6 +153,13 @@ def wall_geometry(pos, particles: Spheres, planes, pid, sid, shadowed: bool = Fa
     p, s = jnp.minimum(pid, n_p - 1), jnp.minimum(sid, n_s - 1)
     x = pos[p]
     r = particles.radius[p]
+    if planes.kind == "planes":  # no triangle: the signed height, no shadowing
+        normal = planes.normal[s]
+        height = jnp.sum((x - planes.point[s]) * normal, axis=-1)
+        overlap = r - height
+        g = SphereGeometry(n=-normal, overlap=overlap, touching=real & (overlap > 0), arm_i=r, arm_j=jnp.zeros_like(r),
+                           r_eff=r, c=x - height[:, None] * normal, carrier=jnp.full(s.shape, -1, jnp.int32))
+        return p, s, real, g
     q, feature, dist = closest_point(x, planes.point[s], planes.normal[s], planes.bounded[s], planes.edges[s])
     carrier = jnp.where(real & planes.bounded[s], _carrier(x, r, s, q, feature, dist, planes), -1)
     live = real & (carrier < 0)

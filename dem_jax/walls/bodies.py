@@ -34,9 +34,11 @@ a piecewise-linear schedule (a winch paying out or hauling in).
 Segments carry local end points (in the body frame) and a body index; segment -1 bodies are
 fixed. ``place`` writes the world geometry and the rigid velocity field into ``Walls``.
 
-In 3-D (``ref0`` (B, 3)) bodies move planes (:class:`~dem_jax.walls.planes.Planes`) and translate
-only: a prescribed velocity, vibration, a force-controlled axis and free translations, no
-spin, orbit, free angle or cables (refused by :func:`make_bodies`).
+In 3-D (``ref0`` (B, 3)) bodies move planes and triangles (:class:`~dem_jax.walls.planes.Planes`):
+a prescribed velocity, vibration, a force-controlled axis and free translations, and a
+prescribed turn (``omega``, ``ramp_time``) about the body's ``turn_axis`` through its reference
+point, which turns its triangles (an infinite plane may not turn); no orbit, free angle or
+cables (refused by :func:`make_bodies`).
 """
 
 from __future__ import annotations
@@ -137,6 +139,7 @@ class Bodies:
     s, s_dot, s_acc: (B,) [m, m/s, m/s^2] state of the force-controlled DOF.
     free: (B, D + 1) 1 where a translation (x, y[, z]) or the angle is a free degree of
       freedom, else 0.
+    turn_axis: (B, 3) unit vector the angle turns about (3-D; in 2-D always z).
     inertia: (B,) [kg m^2] moment of inertia about the reference point (free angle).
     q, q_dot, q_acc: (B, D + 1) [m ..., rad and per s, per s^2] displacement of the free DOFs.
     cables: the :class:`Cables` pulling on the bodies.
@@ -144,8 +147,9 @@ class Bodies:
       reference-point velocity and angular velocity at the current step (spin = omega once
       any ramp is over).
     force: (B, D) [N] total contact force the particles exert on the body (last step).
-    torque: (B,) [N m] its moment about the reference point (0 in 3-D, where bodies do not
-      turn). power: (B,) [W] delivered by the body to the particles, -(force . v_ref + torque spin).
+    torque: (B,) [N m] its moment about the reference point (3-D: the moment's component
+      along turn_axis). power: (B,) [W] delivered by the body to the particles,
+      -(force . v_ref + torque spin).
     """
 
     ref0: jnp.ndarray
@@ -168,6 +172,7 @@ class Bodies:
     s_dot: jnp.ndarray
     s_acc: jnp.ndarray
     free: jnp.ndarray
+    turn_axis: jnp.ndarray
     inertia: jnp.ndarray
     q: jnp.ndarray
     q_dot: jnp.ndarray
@@ -193,11 +198,13 @@ class Bodies:
 def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=None, axis=None, mass=None,
                 load_times=None, load_values=None, servo_k=None, servo_c=None, servo_target=None, ramp_time=None,
                 orbit_radius=None, orbit_omega=None, free=None, inertia=None, free_vel=None, cables=None,
-                dtype=None) -> Bodies:
+                turn_axis=None, dtype=None) -> Bodies:
     """Build Bodies; every argument is (B, ...) and defaults to zero (a fixed body).
 
-    ref0 (B, D) sets the dimension: D = 2 (bodies of wall segments) or 3 (bodies of planes,
-    translations only). free: (B, D + 1) booleans, the free degrees of freedom (x, y[, z],
+    ref0 (B, D) sets the dimension: D = 2 (bodies of wall segments) or 3 (bodies of planes and
+    triangles: translations, and a prescribed turn at ``omega`` about ``turn_axis`` (B, 3),
+    default z, through ref; triangles turn, infinite planes may not).
+    free: (B, D + 1) booleans, the free degrees of freedom (x, y[, z],
     angle); a free body needs ``mass`` > 0 (and ``inertia`` > 0 with a free angle), its ``ref0``
     is its centre of mass, and no prescribed motion may act on a free coordinate. free_vel:
     (B, D + 1) [m/s ..., rad/s] the free DOFs' velocities at t = 0. cables: :class:`Cables`
@@ -233,12 +240,19 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
     _check_free(fr, mass_np, inertia_np, norm, vel, omega, vib_amp, orbit_radius, b)
     fv = np.zeros((b, d + 1)) if free_vel is None else np.broadcast_to(np.asarray(free_vel, np.float64), (b, d + 1)) * fr
     cables = no_cables(dtype) if cables is None else cables
+    turn = np.tile([0.0, 0.0, 1.0], (b, 1)) if turn_axis is None else np.broadcast_to(
+        np.asarray(turn_axis, np.float64), (b, 3))
+    if not np.allclose(np.linalg.norm(turn, axis=1), 1.0):
+        raise ValueError(f"Bodies.turn_axis must be unit vectors; got norms {np.linalg.norm(turn, axis=1).tolist()}")
+    if d == 2 and turn_axis is not None and not np.allclose(turn, [0.0, 0.0, 1.0]):
+        raise ValueError("Bodies.turn_axis: 2-D bodies turn about z; leave it out")
     if d == 3:
-        turning = {"omega": omega, "orbit_radius": orbit_radius, "orbit_omega": orbit_omega,
-                   "free angle": None if free is None else fr[:, 3], "free_vel angle": None if free_vel is None else fv[:, 3]}
-        turning = [k for k, v in turning.items() if v is not None and np.any(np.asarray(v) != 0)]
-        if turning or cables.n:
-            raise ValueError(f"make_bodies: 3-D bodies translate only; drop {turning + (['cables'] if cables.n else [])}")
+        unsupported = {"orbit_radius": orbit_radius, "orbit_omega": orbit_omega,
+                       "free angle": None if free is None else fr[:, 3], "free_vel angle": None if free_vel is None else fv[:, 3]}
+        unsupported = [k for k, v in unsupported.items() if v is not None and np.any(np.asarray(v) != 0)]
+        if unsupported or cables.n:
+            raise ValueError("make_bodies: 3-D bodies translate and turn at a prescribed omega about turn_axis; "
+                             f"drop {unsupported + (['cables'] if cables.n else [])}")
     if cables.n and (int(np.min(cables.body)) < 0 or int(np.max(cables.body)) >= b):
         raise ValueError(f"Cables.body must be in [0, {b}) (the number of Bodies); got {np.asarray(cables.body).tolist()}")
     return Bodies(
@@ -248,7 +262,7 @@ def make_bodies(ref0, angle0=None, vel=None, omega=None, vib_amp=None, vib_freq=
         load_times=jnp.asarray(lt, dtype), load_values=jnp.asarray(lv, dtype),
         servo_k=arr(servo_k, z1), servo_c=arr(servo_c, z1), servo_target=arr(servo_target, z1),
         s=jnp.zeros((b,), dtype), s_dot=jnp.zeros((b,), dtype), s_acc=jnp.zeros((b,), dtype),
-        free=jnp.asarray(fr, dtype), inertia=jnp.asarray(inertia_np, dtype), q=jnp.zeros((b, d + 1), dtype),
+        free=jnp.asarray(fr, dtype), turn_axis=jnp.asarray(turn, dtype), inertia=jnp.asarray(inertia_np, dtype), q=jnp.zeros((b, d + 1), dtype),
         q_dot=jnp.asarray(fv, dtype), q_acc=jnp.zeros((b, d + 1), dtype), cables=cables,
         ref=jnp.asarray(ref0, dtype), angle=arr(angle0, z1), v_ref=arr(vel, z2), spin=arr(omega, z1),
         force=jnp.zeros((b, d), dtype), torque=jnp.zeros((b,), dtype), power=jnp.zeros((b,), dtype),
@@ -353,6 +367,13 @@ def applied_load(bodies: Bodies, t):
     return jnp.take_along_axis(bodies.load_values, jnp.clip(idx, 0, None)[:, None], axis=1)[:, 0]
 
 
+def turn_about(axis, angle, v):
+    """v (..., 3) turned by ``angle`` [rad] (...) about the unit vectors ``axis`` (..., 3)
+    (Rodrigues' formula)."""
+    c, s = jnp.cos(angle)[..., None], jnp.sin(angle)[..., None]
+    return v * c + jnp.cross(axis, v) * s + axis * jnp.sum(axis * v, axis=-1, keepdims=True) * (1.0 - c)
+
+
 def rotate(angle, v):
     c, s = jnp.cos(angle), jnp.sin(angle)
     return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
@@ -374,11 +395,18 @@ def place(walls, bodies: Bodies, t, velocities=None):
     if walls.n == 0:
         return walls, bodies
     moving = walls.body >= 0
-    if isinstance(walls, Planes):  # translation only
+    if isinstance(walls, Planes):
         bi = jnp.maximum(walls.body, 0)
-        shift = jnp.where(moving[:, None], (ref - bodies.ref0)[bi], 0.0)
-        vel = jnp.where(moving[:, None], v_ref[bi], 0.0)
-        return walls.replace(point=walls.point0 + shift, vel=walls.surface + vel), bodies
+        k, turn, on = bodies.turn_axis[bi], (angle - bodies.angle0)[bi], moving[:, None]
+        point = ref[bi] + turn_about(k, turn, walls.point0 - bodies.ref0[bi])
+        return walls.replace(
+            point=jnp.where(on, point, walls.point0),
+            normal=jnp.where(on, turn_about(k, turn, walls.normal0), walls.normal0),
+            edges=jnp.where(on[..., None], turn_about(k[:, None], turn[:, None], walls.edges0), walls.edges0),
+            vel=jnp.where(on, v_ref[bi] + turn_about(k, turn, walls.surface), walls.surface),
+            spin=jnp.where(on, w[bi][:, None] * k, 0.0),
+            center=jnp.where(on, ref[bi], walls.point0),
+        ), bodies
     bi = jnp.maximum(walls.body, 0)
     turn = (angle - bodies.angle0)[bi]
     ref_s, ref0_s = ref[bi], bodies.ref0[bi]
@@ -400,8 +428,14 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
         return jnp.zeros((), bodies.ref.dtype)
     moving = walls.body >= 0
     bi = jnp.maximum(walls.body, 0)
-    if isinstance(walls, Planes):  # translation only
-        return jnp.max(jnp.where(moving, jnp.linalg.norm(bodies.ref - ref_build, axis=1)[bi], 0.0))
+    if isinstance(walls, Planes):
+        shift = jnp.linalg.norm(bodies.ref - ref_build, axis=1)[bi]
+        if walls.kind == "planes":  # infinite planes only translate
+            return jnp.max(jnp.where(moving, shift, 0.0))
+        ref = bodies.ref[bi]  # a triangle turns within the reach of its farthest vertex
+        corners = walls.point[:, None] + jnp.concatenate([jnp.zeros_like(walls.edges[:, :1]), walls.edges], axis=1)
+        reach = jnp.max(jnp.linalg.norm(corners - ref[:, None], axis=-1), axis=1)
+        return jnp.max(jnp.where(moving, shift + jnp.abs(bodies.angle - angle_build)[bi] * reach, 0.0))
     ref = bodies.ref[bi]
     reach = jnp.maximum(jnp.linalg.norm(walls.a - ref, axis=1), jnp.linalg.norm(walls.b - ref, axis=1))
     arc = walls.bulge != 0  # an arc reaches at most |centre - ref| + R
@@ -416,10 +450,13 @@ def wall_displacement_bound(walls, bodies: Bodies, ref_build, angle_build):
 def body_loads(walls, bodies: Bodies, wall_force, wall_moment):
     """(force (B, D), torque (B,)): sums over each body's segments (or planes) of the
     particles' force and its moment about the body's reference point (the segments' velocity
-    centre; 0 for planes, whose bodies do not turn)."""
+    centre; 3-D: the moment's component along the body's turn axis)."""
     seg_body = jnp.where(walls.body >= 0, walls.body, bodies.n)
     force = jax.ops.segment_sum(wall_force, seg_body, bodies.n + 1)[: bodies.n]
-    if isinstance(walls, Planes):
-        return force, jnp.zeros((bodies.n,), force.dtype)
+    if isinstance(walls, Planes):  # the moment about ref, along the turn axis
+        bi = jnp.maximum(walls.body, 0)
+        about_ref = wall_moment + jnp.cross(walls.point - bodies.ref[bi], wall_force)
+        moment = jax.ops.segment_sum(about_ref, seg_body, bodies.n + 1)[: bodies.n]
+        return force, jnp.sum(moment * bodies.turn_axis, axis=1)
     torque = jax.ops.segment_sum(wall_moment, seg_body, bodies.n + 1)[: bodies.n]
     return force, torque

@@ -10,9 +10,9 @@ meshio reads); the mesh's topology (``fan``: the triangles at each vertex) lets 
 geometry keep one contact where a sphere meets a shared edge or vertex (dem_jax.particles.spheres.wall_geometry).
 
 Any wall may carry a surface velocity (a belt, a floor sliding along itself) that the contact
-law sees, and may belong to a body (:mod:`dem_jax.walls.bodies`) that translates it: its point
-then follows the body's reference point and the contact law sees the body's velocity plus the
-surface velocity.
+law sees, and may belong to a body (:mod:`dem_jax.walls.bodies`) that moves it: planes translate
+with their body, triangles also turn with it about its axis (a drum, a turntable); the contact
+law sees the body's rigid velocity at the contact point plus the surface velocity.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..struct import pytree_dataclass
+from ..struct import pytree_dataclass, static
 
 
 @pytree_dataclass
@@ -33,13 +33,19 @@ class Planes:
     surface: (S, 3) [m/s] surface velocity of each plane along itself.
     material: (S,) int32 wall-material index into the contact model's wall tables.
     body: (S,) int32, the body that moves the plane, or -1 (fixed).
-    point: (S, 3) [m] the point at the current step (point0 + the body's displacement).
-    vel: (S, 3) [m/s] the velocity of the plane's material the contact law sees: the body's
-      translation velocity plus ``surface``.
+    point: (S, 3) [m] the point at the current step (point0 moved with the body).
+    vel: (S, 3) [m/s] the velocity of the wall's material at ``center`` (the body's reference
+      point) the contact law sees: the body's translation velocity plus ``surface`` (turned
+      with the body); at a contact point c the material moves at vel + spin x (c - center).
     bounded: (S,) bool, a triangle (True) or an infinite plane.
     edges: (S, 2, 3) [m] a triangle's second and third vertices relative to ``point`` (zero
-      for a plane); its normal is edges[0] x edges[1], normalised.
+      for a plane); its normal is edges[0] x edges[1], normalised (current: turned with the body).
     fan: (S, 3, V) int32 the other triangles at each vertex, -1 padded (V >= 1).
+    normal0, edges0: (S, 3), (S, 2, 3) the normal and edges at t = 0.
+    spin: (S, 3) [rad/s] the angular velocity of the wall's body (zero for fixed walls).
+    center: (S, 3) [m] the point the wall turns about (its body's reference point).
+    kind: static, "planes" (no triangle: the contact path skips the mesh's closest features,
+      shadowing and spring hand-over) or "mesh" (some or all walls are triangles).
     """
 
     point0: jnp.ndarray
@@ -52,6 +58,11 @@ class Planes:
     bounded: jnp.ndarray
     edges: jnp.ndarray
     fan: jnp.ndarray
+    normal0: jnp.ndarray
+    edges0: jnp.ndarray
+    spin: jnp.ndarray
+    center: jnp.ndarray
+    kind: str = static(default="planes")
 
     @property
     def n(self) -> int:
@@ -91,6 +102,11 @@ def _planes(point, normal, surface, material, body, bounded, edges, fan, dtype) 
         bounded=jnp.asarray(bounded, bool),
         edges=jnp.asarray(edges, dtype),
         fan=jnp.asarray(fan, jnp.int32),
+        normal0=jnp.asarray(normal, dtype),
+        edges0=jnp.asarray(edges, dtype),
+        spin=jnp.zeros((s, 3), dtype),
+        center=jnp.asarray(point, dtype),
+        kind="mesh" if np.any(bounded) else "planes",
     )
 
 
@@ -182,10 +198,11 @@ def join_planes(*groups: Planes) -> Planes:
     """The planes and triangles of several :class:`Planes` in one (in the order given; the
     meshes' topology indices are shifted to match)."""
     width = max(g.fan.shape[2] for g in groups)
+    kind = "mesh" if any(g.kind == "mesh" for g in groups) else "planes"
     shifted, start = [], 0
     for g in groups:
         fan = jnp.pad(g.fan, ((0, 0), (0, 0), (0, width - g.fan.shape[2])), constant_values=-1)
-        shifted.append(g.replace(fan=jnp.where(fan >= 0, fan + start, -1)))
+        shifted.append(g.replace(fan=jnp.where(fan >= 0, fan + start, -1), kind=kind))
         start += g.n
     return jax.tree_util.tree_map(lambda *a: jnp.concatenate(a, axis=0), *shifted)
 
@@ -272,6 +289,35 @@ def box_triangles(lo, hi, material=0, open_top: bool = False, body=-1, dtype=Non
                 a, b, c = corners[t]
                 faces.append(t if np.cross(b - a, c - a) @ inward > 0 else t[::-1])
     return make_triangles(corners, np.array(faces), material=material, body=body, dtype=dtype)
+
+
+def drum_triangles(centre, radius: float, length: float, sides: int = 48, material=0, body=-1,
+                   dtype=None) -> Planes:
+    """A closed drum: a cylinder of ``radius`` [m] about the y axis through ``centre`` (3,) [m],
+    ``length`` [m] long (centre in the middle), as a mesh of ``sides`` flat panels (two
+    triangles each) inscribed in the circle and two end caps (fans of ``sides`` triangles about
+    the axis), normals pointing inwards. Turn it with a body about y (``turn_axis`` (0, 1, 0))
+    for a rotating drum; its panels stand for the cylinder to within radius (1 - cos(pi / sides))."""
+    if sides < 3 or not radius > 0 or not length > 0:
+        raise ValueError(f"drum_triangles: need sides >= 3, radius > 0 and length > 0; got {sides}, {radius}, {length}")
+    c = np.asarray(centre, np.float64)
+    phi = 2 * np.pi * np.arange(sides) / sides
+    ring = np.stack([radius * np.cos(phi), np.zeros(sides), radius * np.sin(phi)], axis=1)
+    half = np.array([0.0, 0.5 * length, 0.0])
+    vertices = np.concatenate([c + ring - half, c + ring + half, [c - half, c + half]])
+    k, nxt = np.arange(sides), (np.arange(sides) + 1) % sides
+    front, back = 2 * sides, 2 * sides + 1
+    faces = np.concatenate([
+        np.stack([k, nxt, nxt + sides], axis=1), np.stack([k, nxt + sides, k + sides], axis=1),  # the mantle
+        np.stack([np.full(sides, front), nxt, k], axis=1), np.stack([np.full(sides, back), k + sides, nxt + sides], axis=1),
+    ])
+    a, b, cc = (vertices[faces[:, j]] for j in range(3))
+    centroid = (a + b + cc) / 3
+    inward = c - centroid
+    inward[: 2 * sides, 1] = 0.0  # the mantle faces the axis
+    flip = np.sum(np.cross(b - a, cc - a) * inward, axis=1) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    return make_triangles(vertices, faces, material=material, body=body, dtype=dtype)
 
 
 def triangle_vertices(planes: Planes) -> np.ndarray:
