@@ -232,7 +232,7 @@ SHEAR_TESTER = Experiment(
 )
 SHEAR_CELL_3D = Experiment(
     name="shear-tester", summary="the 3-D wall-friction cell of spheres: nu per load state", dim=3,
-    default_reference=SYNTHETIC_REFERENCE_3D, parameters=("mu", "mu_wall", "eps", "eps_wall", "kn"),
+    default_reference=SYNTHETIC_REFERENCE_3D, parameters=("mu", "mu_wall", "eps", "eps_wall", "kn", "mu_r"),
     setup=lambda quick=False: shear_cell_3d.quick_cell() if quick else shear_cell_3d.ShearCell3D(),
     read_config=shear_cell_3d.read_cell, config_text=shear_cell_3d.cell_text,
     units=lambda cell: "forces in N on spheres; nu dimensionless", **_SHEAR,

@@ -4,8 +4,9 @@
                                [--start mu=0.4[,mu_wall=0.5]] ... [--members M] [--refine-members R] [--iterations N]
                                [--config FILE.toml] [--mu-r R] [--shape A,N] [--dim 2|3]
       EXPERIMENT: shear-tester (the main job), vibrated-bed
-  dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K]
+  dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K] [--dim 3]
       NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
+      (--dim 3: shear-tester, the cell of spheres)
   dem-jax show-config NAME [--quick] [--dim 3 (shear-tester)]     NAME: a scenario or vibrated-bed
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
@@ -92,7 +93,7 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--dim", type=int, choices=[2, 3], default=2,
                      help="shear-tester: 2, the 2-D tester of discs (default); 3, the 3-D cell of spheres "
                           "(dem_jax.scenarios.shear_cell_3d; `dem-jax show-config shear-tester --dim 3` prints its "
-                          "settings file; no --shape or --mu-r)")
+                          "settings file; no --shape)")
     cal.add_argument("--no-polish", action="store_true",
                      help="report the lowest-loss iterate, not the Gauss-Newton polish of it (calibration.fit.polish)")
     cal.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -111,6 +112,8 @@ def parser() -> argparse.ArgumentParser:
     rn.add_argument("--resume", action="store_true", help="continue the interrupted run in --out (same settings)")
     rn.add_argument("--frames", type=_positive_int, default=50, help="segments per member, each ending with a "
                     "checkpoint and a trajectory frame (default 50)")
+    rn.add_argument("--dim", type=int, choices=[2, 3], default=2,
+                    help="3: the scenario in 3-D (shear-tester: the cell of spheres, dem_jax.scenarios.shear_cell_3d)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=SCENARIOS + [e for e in EXPERIMENTS if e not in SCENARIOS])
@@ -173,12 +176,16 @@ def _run(args) -> int:
 
     use_compilation_cache()
     from .errors import SimulationError
-    from .scenarios.catalog import SCENARIOS
+    from .scenarios.catalog import SCENARIOS, SCENARIOS_3D
     from .scenarios.files import read_settings, settings_text
     from .scenarios.runner import RunFolderError, run_scenario
 
-    spec = SCENARIOS[args.scenario]
-    out = args.out or f"results/run-{spec.name}"
+    if args.dim == 3 and args.scenario not in SCENARIOS_3D:
+        print(f"dem-jax run: error: {args.scenario} has no 3-D version; --dim 3 runs {sorted(SCENARIOS_3D)}",
+              file=sys.stderr)
+        return 2
+    spec = (SCENARIOS_3D if args.dim == 3 else SCENARIOS)[args.scenario]
+    out = args.out or f"results/run-{spec.name}" + ("-3d" if args.dim == 3 else "")
     try:
         settings = spec.quick() if args.quick else spec.settings()
         if args.config is not None:
@@ -278,9 +285,8 @@ def _calibrate(args) -> int:
         if given and not shear:
             raise ValueError(f"{', '.join(given)}: options of shear-tester (its particle shape and rolling "
                              f"friction); {spec.name} has no such setting")
-        if given and spec.dim == 3:
-            raise ValueError(f"{', '.join(given)}: the 3-D cell has spheres without rolling resistance; "
-                             "drop them or use --dim 2")
+        if args.shape is not None and spec.dim == 3:
+            raise ValueError("--shape: the 3-D cell has spheres; drop it or use --dim 2")
         fit = tuple(n.strip() for n in args.fit.split(",") if n.strip()) if args.fit else None
         make = job.JobSettings.quick if args.quick else job.JobSettings.full
         settings = make(fit, args.start, dim=args.dim, experiment=spec.name)
@@ -292,12 +298,12 @@ def _calibrate(args) -> int:
         changes = {"seed": args.seed, "polish": not args.no_polish}
         if args.config is not None:
             setup = spec.read_config(args.config, base=setup)
-            ignored = st.run_section(args.config) if shear and spec.dim == 2 else []
+            ignored = st.run_section(args.config) if shear else []
             if ignored:
                 print(f"dem-jax calibrate: note: {args.config}: [run] ({', '.join(ignored)}) is for "
                       "`dem-jax run`; the calibration fits the friction and takes its loads from the reference",
                       file=sys.stderr)
-        if shear and spec.dim == 2:
+        if shear:
             if args.mu_r is not None:
                 if not args.mu_r >= 0:
                     raise ValueError(f"--mu-r {args.mu_r}: the rolling friction must be >= 0")

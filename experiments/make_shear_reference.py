@@ -44,8 +44,8 @@ def main():
     args.mu = args.mu if args.mu is not None else 0.4 if three else 0.7
     args.members = args.members or (24 if three else 96)
     args.out = args.out or str(SYNTHETIC_REFERENCE_3D if three else SYNTHETIC_REFERENCE)
-    if three and (args.shape is not None or args.mu_r is not None):
-        ap.error("--shape and --mu-r are for the 2-D tester (the 3-D cell has spheres without rolling resistance)")
+    if three and args.shape is not None:
+        ap.error("--shape is for the 2-D tester (the 3-D cell has spheres)")
     use_cpu_cores()  # members side by side, one per core
     if three:
         tester = shear_cell_3d.read_cell(args.config) if args.config else shear_cell_3d.ShearCell3D()

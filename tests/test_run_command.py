@@ -24,14 +24,18 @@ def _command(name, out, *extra):
     return ["run", name, "--quick", "--frames", "4", "--out", str(out), "--no-progress", *extra]
 
 
+def _outcome(out):
+    (member,) = json.loads((out / "outcomes.json").read_text())["members"]
+    return member
+
+
 def _run(name, out, subprocess_run: bool = False):
     """dem-jax run NAME --quick in this process (float64, the suite's) or as the command (float32)."""
     if subprocess_run:
         subprocess.run([sys.executable, "-m", "dem_jax.cli", *_command(name, out)], check=True, capture_output=True)
     else:
         assert cli.main(_command(name, out)) == 0
-    summary = json.loads((out / "outcomes.json").read_text())
-    (member,) = summary["members"]
+    member = _outcome(out)
     for figure in {"ball-mill": ["power.png"], "tumbler": ["mixing.png"], "hopper": ["lines.png"],
                    "shear-tester": ["shear_trace.png"], "cutter": ["counts.png"], "shaken-box": ["segregation.png"],
                    "conveyor": ["segregation.png"], "centrifugal-mill": ["profile.png"],
@@ -68,6 +72,19 @@ def test_shear_tester_friction(tmp_path):
     m = _run("shear-tester", tmp_path / "tester")
     assert m["loads"] == [400.0, 300.0, 200.0, 100.0]
     assert all(0.1 < nu < 0.8 for nu in m["nu"])
+
+
+def test_shear_tester_in_3d(tmp_path):
+    """`run shear-tester --dim 3 --quick`: the cell of spheres at its [run] friction; nu per load
+    below mu (the plate's Coulomb bound) and a 3-D trajectory."""
+    out = tmp_path / "cell"
+    assert cli.main(_command("shear-tester", out, "--dim", "3")) == 0
+    m = _outcome(out)
+    assert m["loads"] == [4.0, 3.0, 2.0, 1.0] and m["n_particles"] == 150
+    assert all(0.05 < nu < 0.4 * 1.1 for nu in m["nu"])
+    assert (out / "shear_trace.png").stat().st_size > 10_000
+    traj = read_trajectory(out / "member_0" / "trajectory.h5")
+    assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
 
 
 def test_shaken_box_starts_with_the_large_discs_below(tmp_path):

@@ -83,6 +83,27 @@ def test_every_scenarios_printed_settings_read_back(tmp_path, capsys, name, quic
     assert read_settings(path, spec.settings, spec.schema) == (spec.quick() if quick else spec.settings())
 
 
+@pytest.mark.parametrize("quick", [False, True])
+def test_the_3d_cells_printed_settings_read_back_for_run_and_calibrate(tmp_path, capsys, quick):
+    """`show-config shear-tester --dim 3` prints one file that `run --dim 3` and `calibrate
+    --dim 3` both read: the run's settings (with mu_r) and the cell with its loads."""
+    import dataclasses
+
+    from dem_jax.scenarios.catalog import SCENARIOS_3D
+    from dem_jax.scenarios.files import read_settings
+    from dem_jax.scenarios.shear_cell_3d import read_cell
+
+    spec = SCENARIOS_3D["shear-tester"]
+    assert cli.main(["show-config", "shear-tester", "--dim", "3"] + (["--quick"] if quick else [])) == 0
+    path = tmp_path / "cell.toml"
+    path.write_text(capsys.readouterr().out)
+    expected = spec.quick() if quick else spec.settings()
+    assert read_settings(path, spec.settings, spec.schema) == expected
+    assert read_cell(path) == expected.tester
+    path.write_text(path.read_text().replace("# mu_r = ...", "mu_r = 0.1"))
+    assert read_cell(path) == dataclasses.replace(expected.tester, mu_r=0.1)
+
+
 @pytest.mark.parametrize("name, text, needle", [
     ("shear-tester", '[run]\nloads = "400 N"\n', "run.loads = '400 N': must be a list of values"),
     ("shear-tester", '[run]\nloads = ["400 kN"]\n', "load 400000 N is outside"),

@@ -29,6 +29,7 @@ def sheared():
     return state, config, final, {k: np.asarray(v) for k, v in rec.items()}
 
 
+@pytest.mark.slow  # the cell's preparation compiles several programs; the long suite runs it
 def test_sheared_sample_balances_its_forces(sheared):
     """Over the settled window the planes hold the sample: the forces it exerts on them sum to
     its weight (x, y: zero; z: -W), so the plate's x-force is the shear force; at every record
@@ -57,15 +58,15 @@ def test_sheared_sample_balances_its_forces(sheared):
 def test_cell_settings_and_door_checks(tmp_path):
     with pytest.raises(ValueError, match="load 400 N is outside"):
         dataclasses.replace(TINY, loads=(400.0,))
-    with pytest.raises(ValueError, match="no rolling resistance"):
-        dataclasses.replace(TINY, mu_r=0.1)
+    with pytest.raises(ValueError, match="invalid mu_r"):
+        dataclasses.replace(TINY, mu_r=-0.1)
     with pytest.raises(ValueError, match="invalid width"):
         dataclasses.replace(TINY, width=1e-3)
     from dem_jax.scenarios.shear_cell_3d import cell_text
 
     path = tmp_path / "cell.toml"
     path.write_text(cell_text(TINY))
-    assert read_cell(path) == dataclasses.replace(TINY, loads=ShearCell3D().loads)  # loads are the reference's
+    assert read_cell(path) == TINY
 
 
 @pytest.mark.slow
@@ -83,3 +84,27 @@ def test_nu_rises_with_mu():
     nus = np.array(nus)
     assert np.all(np.diff(nus, axis=0) > 0.02), nus
     assert np.all(nus < np.array([[0.1], [0.3], [0.6]]) * 1.1), nus
+
+
+@pytest.mark.slow
+def test_rolling_resistance_raises_nu_and_zero_is_the_linear_model():
+    """The cell with rolling friction (linear-rolling in 3-D): one sample prepared at mu_r = 0
+    and sheared at mu = 0.3 gives the linear model's nu at mu_r = 0 (to round-off) and a higher
+    nu at every load at mu_r = 0.2."""
+    cell = ShearCell3D(n_particles=150, width=7e-3, loads=(2.0, 1.0), stage_shear=0.3e-3, preshear=0.5e-3, mu_r=0.0)
+    state, config = st.prepare(cell, jax.random.key(1))
+    linear = dataclasses.replace(cell, mu_r=None)
+    lin_state = state.replace(contacts=state.contacts.replace(nbr_xi=state.contacts.nbr_xi[..., :3],
+                                                               wall_xi=state.contacts.wall_xi[..., :3]))
+    _, rec = jax.jit(lambda s, p: st.shear_run(linear, s, p, config.replace(contact_model="linear")))(
+        lin_state, st.tester_params(linear, mu=0.3))
+    nu_linear = np.asarray(st.effective_friction(linear, rec["shear"], rec["normal"]))
+    run = jax.jit(lambda s, p: st.shear_run(cell, s, p, config))
+    nus = []
+    for mu_r in (0.0, 0.2):
+        final, rec = run(state, st.tester_params(cell, mu=0.3, mu_r=mu_r))
+        assert int(final.diag.flags) == 0
+        nus.append(np.asarray(st.effective_friction(cell, rec["shear"], rec["normal"])))
+    nus = np.array(nus)
+    np.testing.assert_allclose(nus[0], nu_linear, rtol=1e-9)
+    assert np.all(nus[1] > nus[0] + 0.02), nus

@@ -12,7 +12,8 @@ Outcomes (outcomes.json, per member):
 - tumbler: the centroid fit's ``gamma`` [1/rev] and ``period`` [rev], the final ``mixing`` index.
 - hopper: ``steady_rate`` [kg/s per m], the mass ``crossed`` and ``lost_above`` each line [kg/m],
   ``discharged`` [kg/m], ``wall_share`` of the bed's weight the walls carry, ``bulk_density``.
-- shear-tester: ``nu`` per load state, beside the ``loads`` [N].
+- shear-tester: ``nu`` per load state, beside the ``loads`` [N] (also in 3-D, ``--dim 3``:
+  the cell of spheres).
 - cutter: the sample's ``score`` (100 x its mass-weighted mean size over the stream's),
   ``sampled`` and ``unresolved`` particle counts.
 - shaken-box: the ``separation_rate`` [1/s] of the signed separation (its start and end values),
@@ -42,6 +43,7 @@ from . import conveyor as cv
 from . import cutter as ct
 from . import dragline as dg
 from . import hopper as hp
+from . import shear_cell_3d as sc
 from . import shear_tester as st
 from . import tumbler as tb
 from . import vibration_segregation as vs
@@ -224,13 +226,34 @@ class ShearTesterRun(_Base):
         return {"loads": list(s.tester.loads), "nu": nu.tolist(), "n_particles": int(start.particles.n)}
 
     def figures(self, s: st.TesterRun, members: list, folder: Path) -> list:
+        return [self._trace(s, members, folder), self._snapshot(members[0], folder)]
+
+    def _trace(self, s: st.TesterRun, members: list, folder: Path) -> Path:
         rec = members[0]["records"]
         x = 1e3 * s.tester.shear_speed * rec["time"]
         stage = 1e3 * s.tester.shear_speed * s.tester.steps_per_stage * s.tester.dt
         edges = stage * np.arange(1, len(s.tester.loads))
         fig = plot.plot_shear_trace(x, rec["shear"], rec["normal"], edges, title=f"shear tester at mu = {s.mu:g}")
         plot.save(fig, folder / "shear_trace.png")
-        return [folder / "shear_trace.png", self._snapshot(members[0], folder)]
+        return folder / "shear_trace.png"
+
+
+class ShearCell3DRun(ShearTesterRun):
+    """The 3-D cell of spheres (:mod:`dem_jax.scenarios.shear_cell_3d`), the same outcomes;
+    ``dem-jax run shear-tester --dim 3``. Its trajectory is exported for a 3-D view."""
+
+    summary = "effective friction of a sheared sample of spheres under loads (the 3-D cell)"
+    schema = sc.CELL_RUN_FILE
+
+    @staticmethod
+    def settings():
+        return st.TesterRun(tester=sc.ShearCell3D(), mu=0.4)
+
+    def quick(self):
+        return st.TesterRun(tester=sc.quick_cell(), mu=0.4)
+
+    def figures(self, s: st.TesterRun, members: list, folder: Path) -> list:
+        return [self._trace(s, members, folder)]
 
 
 # ---- sampling cutter -----------------------------------------------------------------------
@@ -433,3 +456,6 @@ class DraglineRun(_Base):
 SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun(), ShearTesterRun(), CutterRun(),
                                           ShakenBoxRun(), ConveyorRun(), CentrifugalMillRun(), DraglineRun())}
 """Every scenario ``dem-jax run`` runs, by its command-line name."""
+
+SCENARIOS_3D = {spec.name: spec for spec in (ShearCell3DRun(),)}
+"""The scenarios ``dem-jax run NAME --dim 3`` runs."""

@@ -40,7 +40,17 @@ from ..state import SimConfig, SimState, make_config
 from ..walls.bodies import make_bodies
 from ..walls.planes import join_planes, make_planes
 from .files import Key, read_settings, settings_text
-from .shear_tester import LOAD_OVER_WEIGHT, MAX_LOAD_OVERLAP, SHEAR_TESTER_FILE, LoadStages, start_shear, tester_params
+from .shear_tester import (
+    LOAD_OVER_WEIGHT,
+    MAX_LOAD_OVERLAP,
+    SHEAR_TESTER_FILE,
+    TESTER_RUN_FILE,
+    LoadStages,
+    TesterRun,
+    contact_model,
+    start_shear,
+    tester_params,
+)
 
 PLATE, CHAMBER = 1, 0  # wall materials, as in 2-D
 
@@ -56,7 +66,8 @@ class ShearCell3D(LoadStages):
     steps_per_collision; rebuild_every [steps] (fixed schedule); record_every [steps];
     prep_mu: friction during preparation; prep_time [s]; preshear [m] chamber travel under
     loads[0] at prep_mu before the measurement (0: none); lid_mass [kg]; skin: neighbour skin
-    as a fraction of d_min. mu_r: None (the 3-D engine has no rolling resistance).
+    as a fraction of d_min. mu_r: rolling friction of spheres and walls alike (contact model
+    linear-rolling, its 3-D form), or None (default): the linear model.
     """
 
     width: float = 0.010
@@ -91,14 +102,12 @@ class ShearCell3D(LoadStages):
             "kn": self.kn > 0, "eps": 0 < self.eps <= 1, "steps_per_collision": self.steps_per_collision >= 10,
             "rebuild_every": self.rebuild_every >= 1, "record_every": self.record_every >= 1,
             "prep_mu": self.prep_mu >= 0, "prep_time": self.prep_time > 0, "preshear": self.preshear >= 0,
-            "lid_mass": self.lid_mass > 0,
+            "lid_mass": self.lid_mass > 0, "mu_r": self.mu_r is None or self.mu_r >= 0,
             "skin": 0 < self.skin <= 1, "loads": len(self.loads) >= 1 and all(v > 0 for v in self.loads),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"ShearCell3D: invalid {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
-        if self.mu_r is not None:
-            raise ValueError("ShearCell3D: mu_r must be None: the 3-D engine has no rolling resistance yet")
         self._check_loads("cell")
 
     @property
@@ -144,12 +153,17 @@ SHEAR_CELL_3D_FILE = (
     Key("particles", "d_max", "d_max", "length", "mm", "largest diameter (uniform in between)"),
     Key("particles", "density", "density", "density", "kg/m^3", "solid density"),
 ) + tuple(k for k in SHEAR_TESTER_FILE if k.section in ("contact", "protocol", "numerics")
-          and k.field not in ("mu_r", "prep_mu")) + (
+          and k.field != "prep_mu") + (
     Key("protocol", "preshear", "preshear", "length", "mm", "chamber travel under the first load before measuring"),
     Key("protocol", "prep_mu", "prep_mu", "number", "", "friction while the sample is compressed and pre-sheared"),
 )
-"""The ``--config`` file of the 3-D cell (``dem-jax calibrate shear-tester --dim 3``); the loads
-are not in it: they are the reference's."""
+"""The keys of the 3-D cell (``dem-jax calibrate shear-tester --dim 3 --config``)."""
+
+CELL_RUN_FILE = tuple(k._replace(field="tester." + k.field) for k in SHEAR_CELL_3D_FILE) + tuple(
+    k for k in TESTER_RUN_FILE if k.section == "run")
+"""The settings file of ``dem-jax run shear-tester --dim 3``: the cell's keys and a [run] section
+(the friction and the loads of the run; a calibration fits the friction and takes its loads
+from the reference)."""
 
 
 def quick_cell() -> ShearCell3D:
@@ -157,15 +171,24 @@ def quick_cell() -> ShearCell3D:
     return ShearCell3D(n_particles=150, width=7e-3, stage_shear=0.3e-3, preshear=0.5e-3)
 
 
+def read_run(path, base: Optional[TesterRun] = None) -> TesterRun:
+    """The run of a TOML settings file (``dem-jax run shear-tester --dim 3 --config``): a
+    :class:`~dem_jax.scenarios.shear_tester.TesterRun` of a 3-D cell."""
+    return read_settings(path, TesterRun, CELL_RUN_FILE, TesterRun(tester=ShearCell3D()) if base is None else base)
+
+
 def read_cell(path, base: ShearCell3D = ShearCell3D()) -> ShearCell3D:
-    """The cell of a TOML settings file (keys left out keep ``base``'s values)."""
-    return read_settings(path, ShearCell3D, SHEAR_CELL_3D_FILE, base)
+    """The cell of a TOML settings file (keys left out keep ``base``'s values); a [run] section
+    is read and checked, its loads kept (a calibration replaces them with the reference's)."""
+    return read_run(path, TesterRun(tester=base)).tester
 
 
-def cell_text(cell: ShearCell3D = ShearCell3D()) -> str:
-    """The settings file of ``cell`` (``dem-jax show-config shear-tester --dim 3``)."""
-    return settings_text(cell, SHEAR_CELL_3D_FILE, "dem-jax 3-D shear cell (a calibration fits mu and takes the "
-                         "loads from the reference)")
+def cell_text(cell: ShearCell3D = ShearCell3D(), mu: float = 0.4) -> str:
+    """The settings file of ``cell`` with a [run] section at friction ``mu`` (``dem-jax
+    show-config shear-tester --dim 3``)."""
+    return settings_text(TesterRun(tester=cell, mu=mu), CELL_RUN_FILE,
+                         "dem-jax 3-D shear cell ([run] is for `dem-jax run`; a calibration fits mu and takes "
+                         "the loads from the reference)")
 
 
 def _geometry(cell: ShearCell3D):
@@ -197,7 +220,7 @@ def _config(cell: ShearCell3D, particles, lo, hi, rebuild: str) -> SimConfig:
     area = 2 * cell.width**2 + 4 * cell.width * cell.fill_height
     wall_pairs = int(2 * area / cell.d_min**2) + 64
     config = make_config(particles, cell.dt, lo, hi, skin=skin, rebuild=rebuild, rebuild_every=cell.rebuild_every,
-                         max_neighbors=16, max_wall_contacts=wall_pairs, contact_model="linear")
+                         max_neighbors=16, max_wall_contacts=wall_pairs, contact_model=contact_model(cell))
     return config.replace(cell_size=cell.d_max + skin)
 
 

@@ -231,8 +231,9 @@ def quick_tester() -> ShearTester:
 
 @dataclasses.dataclass(frozen=True)
 class TesterRun:
-    """The shear tester (:class:`~dem_jax.scenarios.shear_tester.ShearTester`) run at one
-    friction ``mu`` (particles) and ``mu_wall`` (plate and chamber; None: mu)."""
+    """The shear tester (:class:`~dem_jax.scenarios.shear_tester.ShearTester`, or the 3-D cell
+    :class:`~dem_jax.scenarios.shear_cell_3d.ShearCell3D`) run at one friction ``mu``
+    (particles) and ``mu_wall`` (plate and chamber; None: mu)."""
 
     tester: ShearTester = ShearTester()
     mu: float = 0.75
