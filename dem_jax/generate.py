@@ -300,6 +300,56 @@ def lattice_spheres(key, n: int, lo, width: float, d_min: float, d_max: float, d
     return make_spheres(pos, d / 2, density=density, dtype=dtype)
 
 
+def cylinder_lattice(centre, radius: float, length: float, pitch: float, axis: str = "y", clearance: float = 0.0,
+                     above: float = -math.inf) -> np.ndarray:
+    """(M, 3) [m] the sites of a cubic lattice of ``pitch`` [m] inside a cylinder of ``radius``
+    and ``length`` [m] about ``axis`` ("x", "y" or "z") through ``centre`` (3,), lowest first
+    (by z, then x, then y), each site's cell (a cube of side ``pitch`` about it) ``clearance``
+    [m] or more inside the mantle, within the ends, and above the height ``above`` [m]. Along
+    the axis the sites sit at half a pitch and then whole pitches from one end, so a slice
+    periodic over ``length`` keeps the pitch across its seam."""
+    if axis not in ("x", "y", "z"):
+        raise ValueError(f"cylinder_lattice: axis={axis!r} must be 'x', 'y' or 'z'")
+    if not (radius > 0 and length > 0 and pitch > 0):
+        raise ValueError(f"cylinder_lattice: radius, length and pitch must be > 0; got {radius}, {length}, {pitch}")
+    a = "xyz".index(axis)
+    across = [d for d in range(3) if d != a]
+    reach = radius - clearance - 0.5 * math.sqrt(2) * pitch  # the cell's corners stay inside
+    half = max(0, int(np.floor(reach / pitch))) if reach > 0 else -1
+    span = np.arange(-half, half + 1) * pitch
+    u, v = (w.ravel() for w in np.meshgrid(span, span, indexing="ij"))
+    disc = np.hypot(u, v) <= reach
+    u, v = u[disc], v[disc]
+    along = (np.arange(int(np.floor(length / pitch))) + 0.5) * pitch - 0.5 * length
+    sites = np.zeros((len(along) * len(u), 3))
+    sites[:, a] = np.repeat(along, len(u))
+    sites[:, across[0]], sites[:, across[1]] = np.tile(u, len(along)), np.tile(v, len(along))
+    sites = sites + np.asarray(centre, np.float64)
+    sites = sites[sites[:, 2] - 0.5 * pitch >= above]
+    return sites[np.lexsort((sites[:, 1], sites[:, 0], sites[:, 2]))]
+
+
+def cylinder_spheres(key, n: int, centre, radius: float, length: float, d_min: float, d_max: float,
+                     axis: str = "y", density: float = 2500.0, pitch: Optional[float] = None, clearance: float = 0.0,
+                     dtype=None):
+    """``n`` spheres with diameters uniform in [d_min, d_max] on the lowest ``n`` sites of
+    :func:`cylinder_lattice` (pitch default 1.05 d_max): a loose fill of a drum (axis y) or a
+    silo (axis z) to settle under gravity along -z, every sphere ``clearance`` [m] or more
+    inside the mantle. No overlaps; the key (jax.random) decides the diameters and a small
+    jitter. Raises ValueError (with the number that fits) when n sites do not fit."""
+    from .particles.spheres import make_spheres
+
+    pitch = 1.05 * d_max if pitch is None else pitch
+    if pitch < d_max:
+        raise ValueError(f"cylinder_spheres: pitch={pitch} m is below d_max={d_max} m: the spheres would overlap")
+    sites = cylinder_lattice(centre, radius, length, pitch, axis, clearance)
+    if n > len(sites):
+        raise ValueError(f"cylinder_spheres: {n} spheres do not fit: a cylinder of radius {radius} m (clearance "
+                         f"{clearance} m) and length {length} m holds {len(sites)} lattice sites of pitch {pitch} m")
+    _, d, jitter = _lattice_draws(key, n, pitch, d_min, d_max, pitch, 3)
+    return make_spheres(sites[:n] + jitter, d / 2, density=density, dtype=dtype)
+
+
 def settle(
     particles: Particles,
     walls,
@@ -314,6 +364,7 @@ def settle(
     bodies=None,
     periodic_x: bool = False,
     max_overlap: float = 0.05,
+    periodic_y: bool = False,
 ) -> Particles:
     """Relax a loose fill under gravity inside ``walls`` until it is at rest.
 
@@ -322,10 +373,11 @@ def settle(
     particle by a mean diameter, m g d. Returns the settled particles with zero velocities.
 
     Args:
-      domain_lo, domain_hi: (x, y) [m] the box of the cell grid (must hold the fill).
+      particles: discs or super-ellipses (walls: segments) or spheres (walls: Planes).
+      domain_lo, domain_hi: (x, y[, z]) [m] the box of the cell grid (must hold the fill).
       dt: [s] default dem_jax.stable_timestep for these particles and params.
       bodies: the bodies that segments of ``walls`` belong to (held still: give them no motion).
-      periodic_x: the domain is periodic in x (SimConfig.periodic_x).
+      periodic_x, periodic_y: the domain is periodic along x or y (SimConfig.periodic_x, periodic_y).
       max_overlap: the largest initial overlap accepted, a fraction of the radius (dem_jax.run).
     Raises:
       ValueError when the fill is still moving after ``max_steps`` (raise max_steps or tol, or
@@ -343,7 +395,7 @@ def settle(
         raise ValueError("settle: params.gravity is zero; nothing makes the fill settle")
     threshold = tol * m * g * d
     config = make_config(particles, dt or stable_timestep(particles, params), domain_lo, domain_hi, walls=walls,
-                         periodic_x=periodic_x)
+                         periodic_x=periodic_x, periodic_y=periodic_y)
     state, done = particles, 0
     while done < max_steps:
         res = run(state, params, config, check_every, walls=walls, bodies=bodies if done == 0 else None, grow=True,
@@ -351,7 +403,9 @@ def settle(
         state, config, done = res.state, res.config, done + check_every
         p = state.particles
         a = np.asarray(p.active)
-        ke = 0.5 * np.asarray(p.mass) * np.sum(np.asarray(p.vel) ** 2, axis=1) + 0.5 * np.asarray(p.inertia) * np.asarray(p.omega) ** 2
+        spin2 = np.asarray(p.omega) ** 2
+        spin2 = spin2.sum(axis=1) if spin2.ndim == 2 else spin2  # 3-D: (N, 3)
+        ke = 0.5 * np.asarray(p.mass) * np.sum(np.asarray(p.vel) ** 2, axis=1) + 0.5 * np.asarray(p.inertia) * spin2
         if np.mean(ke[a]) < threshold:
             return p.replace(vel=jnp.zeros_like(p.vel), omega=jnp.zeros_like(p.omega))
     raise ValueError(

@@ -120,3 +120,38 @@ def test_pour_places_a_bed_one_fill_cannot():
     assert dj.particles.superellipse.max_initial_overlap(bed) < 0.2  # overlaps of a settled bed, not of a jam
     with pytest.raises(ValueError, match="space above the bed is full"):
         gen.pour(KEY, box, groups, 3 * count, walls, params, lo, hi)
+
+
+@pytest.mark.parametrize("axis", ["y", "z"])
+def test_cylinder_fill_lies_inside_lowest_first_without_overlap(axis):
+    """cylinder_spheres: every sphere within the mantle by the clearance and within the ends,
+    no pair overlapping, the lowest sites taken first; too many spheres are refused with the
+    number that fits."""
+    from scipy.spatial.distance import pdist, squareform
+
+    centre, radius, length, clearance = np.array([0.01, -0.02, 0.03]), 0.04, 0.03, 0.004
+    sp = gen.cylinder_spheres(jax.random.PRNGKey(2), 400, centre, radius, length, 2e-3, 3e-3, axis=axis,
+                              clearance=clearance)
+    pos, r = np.asarray(sp.pos, np.float64) - centre, np.asarray(sp.radius, np.float64)
+    a = "xyz".index(axis)
+    off_axis = np.linalg.norm(np.delete(pos, a, axis=1), axis=1)
+    assert np.all(off_axis + r <= radius - clearance)
+    assert np.all(np.abs(pos[:, a]) + r <= length / 2)
+    gap = squareform(pdist(pos)) - (r[:, None] + r[None, :])
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() > 0
+    sites = gen.cylinder_lattice(centre, radius, length, 1.05 * 3e-3, axis=axis, clearance=clearance)
+    assert np.all(np.diff(sites[:, 2]) >= 0)  # lowest first
+    assert pos[:, 2].max() <= sites[400:, 2].min() - centre[2] + 0.5 * 1.05 * 3e-3  # the 400 lowest taken
+    with pytest.raises(ValueError, match=f"holds {len(sites)} lattice sites"):
+        gen.cylinder_spheres(jax.random.PRNGKey(2), len(sites) + 1, centre, radius, length, 2e-3, 3e-3, axis=axis,
+                             clearance=clearance)
+
+
+def test_cylinder_lattice_keeps_its_pitch_across_a_periodic_seam():
+    pitch, length = 0.01, 0.043
+    along = np.unique(gen.cylinder_lattice((0, 0, 0), 0.05, length, pitch)[:, 1])
+    assert np.allclose(np.diff(along), pitch)
+    assert along[0] + length - along[-1] >= pitch  # across the seam of a slice periodic over length
+    high = gen.cylinder_lattice((0, 0, 0), 0.05, length, pitch, above=0.01)
+    assert high[:, 2].min() - 0.5 * pitch >= 0.01

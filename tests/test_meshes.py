@@ -292,3 +292,32 @@ def test_a_run_in_a_mesh_box_writes_and_exports_its_triangles(tmp_path):
     walls = meshio.read(tmp_path / "run_frames" / "planes_00000.vtu")
     corners = walls.points[walls.cells[0].data]  # (10, 3, 3): each triangle as itself
     np.testing.assert_allclose(corners, dj.walls.planes.triangle_vertices(box), atol=1e-12)
+
+
+def test_drum_of_triangles_with_lifters():
+    """drum_triangles: the mantle's panels face the axis, each lifter's face stands
+    lifter_height inside the circle and its three faces look away from the bar's core, the
+    caps come and go with ``caps``; a lifter lower than the panels' sag is refused."""
+    from dem_jax.walls.planes import drum_triangles, triangle_vertices
+
+    radius, length, sides, h, w = 0.1, 0.04, 24, 0.012, 0.008
+    drum = drum_triangles((0.0, 0.0, 0.0), radius, length, sides=sides, lifters=3, lifter_height=h, lifter_width=w,
+                          first_lifter=0.3)
+    assert drum.n == 4 * sides + 3 * 6
+    v = triangle_vertices(drum)
+    centroid, normal = v.mean(axis=1), np.asarray(drum.normal, np.float64)
+    mantle = slice(0, 2 * sides)
+    assert np.all(np.sum(normal[mantle] * -centroid[mantle] * [1, 0, 1], axis=1) > 0)
+    assert np.allclose(normal[2 * sides:4 * sides, 1] * np.sign(centroid[2 * sides:4 * sides, 1]), -1)  # caps face in
+    for k in range(3):
+        angle = 0.3 + 2 * np.pi * k / 3
+        e_r = np.array([np.cos(angle), 0.0, np.sin(angle)])
+        bar = slice(4 * sides + 6 * k, 4 * sides + 6 * (k + 1))
+        face = v[bar][2:4].reshape(-1, 3)  # the face's two triangles
+        np.testing.assert_allclose(face @ e_r, radius - h, atol=1e-6)
+        core = (radius - h / 2) * e_r
+        assert np.all(np.sum(normal[bar] * (centroid[bar] - core) * [1, 0, 1], axis=1) > 0)
+    assert drum_triangles((0.0, 0.0, 0.0), radius, length, sides=sides, caps=False).n == 2 * sides
+    sag = radius * (1 - np.cos(np.pi / sides))
+    with pytest.raises(ValueError, match="the panels' sag"):
+        drum_triangles((0.0, 0.0, 0.0), radius, length, sides=sides, lifters=2, lifter_height=0.5 * sag, lifter_width=w)

@@ -291,30 +291,58 @@ def box_triangles(lo, hi, material=0, open_top: bool = False, body=-1, dtype=Non
     return make_triangles(corners, np.array(faces), material=material, body=body, dtype=dtype)
 
 
-def drum_triangles(centre, radius: float, length: float, sides: int = 48, material=0, body=-1,
+def drum_triangles(centre, radius: float, length: float, sides: int = 48, material=0, body=-1, caps: bool = True,
+                   lifters: int = 0, lifter_height: float = 0.0, lifter_width: float = 0.0, first_lifter: float = 0.0,
                    dtype=None) -> Planes:
-    """A closed drum: a cylinder of ``radius`` [m] about the y axis through ``centre`` (3,) [m],
+    """A drum: a cylinder of ``radius`` [m] about the y axis through ``centre`` (3,) [m],
     ``length`` [m] long (centre in the middle), as a mesh of ``sides`` flat panels (two
-    triangles each) inscribed in the circle and two end caps (fans of ``sides`` triangles about
-    the axis), normals pointing inwards. Turn it with a body about y (``turn_axis`` (0, 1, 0))
-    for a rotating drum; its panels stand for the cylinder to within radius (1 - cos(pi / sides))."""
+    triangles each) inscribed in the circle, closed by two end caps (fans of ``sides`` triangles
+    about the axis) unless ``caps`` is False (a slice of a long drum in a domain periodic along
+    y: make it longer than the period), normals pointing inwards. Turn it with a body about y
+    (``turn_axis`` (0, 1, 0)) for a rotating drum; its panels stand for the cylinder to within
+    radius (1 - cos(pi / sides)).
+
+    ``lifters`` bars run the drum's length at angles ``first_lifter`` + 2 pi k / lifters [rad]
+    (from +x towards +z), each ``lifter_width`` [m] wide with its face ``lifter_height`` [m]
+    inside the circle: two sides and a face (two triangles each); the sides reach through the
+    mantle, so the bars meet it without a gap."""
+    sag = radius * (1 - np.cos(np.pi / sides)) if sides >= 3 else 0.0
     if sides < 3 or not radius > 0 or not length > 0:
         raise ValueError(f"drum_triangles: need sides >= 3, radius > 0 and length > 0; got {sides}, {radius}, {length}")
+    if lifters < 0 or (lifters and not (radius > lifter_height > sag and 0 < lifter_width < radius)):
+        raise ValueError(f"drum_triangles: {lifters} lifters need {sag:.3g} m (the panels' sag) < lifter_height < radius "
+                         f"and 0 < lifter_width < radius; got lifter_height={lifter_height}, lifter_width={lifter_width}")
     c = np.asarray(centre, np.float64)
+    half = np.array([0.0, 0.5 * length, 0.0])
     phi = 2 * np.pi * np.arange(sides) / sides
     ring = np.stack([radius * np.cos(phi), np.zeros(sides), radius * np.sin(phi)], axis=1)
-    half = np.array([0.0, 0.5 * length, 0.0])
-    vertices = np.concatenate([c + ring - half, c + ring + half, [c - half, c + half]])
+    vertices = [c + ring - half, c + ring + half]
     k, nxt = np.arange(sides), (np.arange(sides) + 1) % sides
-    front, back = 2 * sides, 2 * sides + 1
-    faces = np.concatenate([
-        np.stack([k, nxt, nxt + sides], axis=1), np.stack([k, nxt + sides, k + sides], axis=1),  # the mantle
-        np.stack([np.full(sides, front), nxt, k], axis=1), np.stack([np.full(sides, back), k + sides, nxt + sides], axis=1),
-    ])
+    faces = [np.stack([k, nxt, nxt + sides], axis=1), np.stack([k, nxt + sides, k + sides], axis=1)]  # the mantle
+    toward = [np.zeros((2 * sides, 3))]  # a point each face's normal should face (set below for the mantle)
+    if caps:
+        front, back = 2 * sides, 2 * sides + 1
+        vertices.append(np.stack([c - half, c + half]))
+        faces += [np.stack([np.full(sides, front), nxt, k], axis=1), np.stack([np.full(sides, back), k + sides, nxt + sides], axis=1)]
+        toward.append(np.tile(c, (2 * sides, 1)))
+    for j in range(lifters):
+        a = first_lifter + 2 * np.pi * j / lifters
+        e_r, e_t = np.array([np.cos(a), 0.0, np.sin(a)]), np.array([-np.sin(a), 0.0, np.cos(a)])
+        w = 0.5 * lifter_width * e_t
+        line = [c + radius * e_r - w, c + (radius - lifter_height) * e_r - w,  # base and face corners, left to right
+                c + (radius - lifter_height) * e_r + w, c + radius * e_r + w]
+        base = sum(len(v) for v in vertices)
+        vertices.append(np.concatenate([np.stack(line) - half, np.stack(line) + half]))
+        for q in range(3):  # the left side, the face, the right side
+            faces.append(base + np.array([[q, q + 1, q + 5], [q, q + 5, q + 4]]))
+        toward.append(np.tile(c + (radius - 0.5 * lifter_height) * e_r, (6, 1)))
+    vertices, faces, toward = np.concatenate(vertices), np.concatenate(faces), np.concatenate(toward)
     a, b, cc = (vertices[faces[:, j]] for j in range(3))
     centroid = (a + b + cc) / 3
-    inward = c - centroid
+    inward = toward - centroid
+    inward[: 2 * sides] = c - centroid[: 2 * sides]
     inward[: 2 * sides, 1] = 0.0  # the mantle faces the axis
+    inward[len(inward) - 6 * lifters:] *= -1  # a lifter's faces look away from the bar's core
     flip = np.sum(np.cross(b - a, cc - a) * inward, axis=1) < 0
     faces[flip] = faces[flip][:, ::-1]
     return make_triangles(vertices, faces, material=material, body=body, dtype=dtype)
