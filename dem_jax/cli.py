@@ -6,8 +6,8 @@
       EXPERIMENT: shear-tester (the main job), vibrated-bed
   dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K] [--dim 3]
       NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
-      (--dim 3: shear-tester, the cell of spheres)
-  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester)]     NAME: a scenario or vibrated-bed
+      (--dim 3: shear-tester, the cell of spheres; ball-mill, a periodic slice of spheres)
+  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester, ball-mill)]  NAME: a scenario or vibrated-bed
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -113,13 +113,14 @@ def parser() -> argparse.ArgumentParser:
     rn.add_argument("--frames", type=_positive_int, default=50, help="segments per member, each ending with a "
                     "checkpoint and a trajectory frame (default 50)")
     rn.add_argument("--dim", type=int, choices=[2, 3], default=2,
-                    help="3: the scenario in 3-D (shear-tester: the cell of spheres, dem_jax.scenarios.shear_cell_3d)")
+                    help="3: the scenario in 3-D (shear-tester: the cell of spheres, dem_jax.scenarios.shear_cell_3d; "
+                         "ball-mill: a periodic slice of spheres, dem_jax.scenarios.ball_mill_3d)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=SCENARIOS + [e for e in EXPERIMENTS if e not in SCENARIOS])
     show.add_argument("--quick", action="store_true", help="the settings of `dem-jax run NAME --quick`")
     show.add_argument("--dim", type=int, choices=[2, 3], default=2,
-                      help="shear-tester only: 3 prints the settings file of the 3-D cell (`calibrate --dim 3`)")
+                      help="3: the 3-D version's settings file (shear-tester: the cell of `calibrate --dim 3`; ball-mill)")
     exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
     exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])
@@ -153,19 +154,20 @@ def main(argv=None) -> int:
 
 def _show_config(args) -> int:
     from .scenarios.catalog import SCENARIOS as CATALOG
+    from .scenarios.catalog import SCENARIOS_3D
     from .scenarios.files import settings_text
 
-    if args.dim == 3 and args.scenario != "shear-tester":
-        print(f"dem-jax show-config: error: --dim 3 is for shear-tester (the 3-D cell); {args.scenario} is 2-D",
+    if args.dim == 3 and args.scenario not in SCENARIOS_3D:
+        print(f"dem-jax show-config: error: --dim 3 is for {', '.join(sorted(SCENARIOS_3D))}; {args.scenario} is 2-D",
               file=sys.stderr)
         return 2
-    if args.dim == 3 or args.scenario not in CATALOG or (args.scenario == "shear-tester" and not args.quick):
+    if args.scenario not in CATALOG or (args.scenario == "shear-tester" and (args.dim == 3 or not args.quick)):
         from calibration import experiments  # a calibration experiment's file
 
         spec = experiments.get(args.scenario, args.dim)
         print(spec.config_text(spec.setup(args.quick)), end="")
         return 0
-    spec = CATALOG[args.scenario]
+    spec = (SCENARIOS_3D if args.dim == 3 else CATALOG)[args.scenario]
     print(settings_text(spec.quick() if args.quick else spec.settings(), spec.schema,
                         f"dem-jax {spec.name}: {spec.summary}"), end="")
     return 0

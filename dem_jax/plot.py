@@ -120,10 +120,10 @@ def plot_power_speed(speeds, curves: dict, torque: dict = None, seed_points: dic
                             fmt="s-", capsize=3, label=label)
     if torque:
         axes[0, 1].set_ylabel("torque [kN m per m]")
-    for a, where in zip(axes[0], ("lower center", "lower left")):
+    for a in axes[0]:
         a.set_xlabel("mill speed N [% of critical]")
         a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc=where)
+        a.legend(fontsize=8, loc="best")
     fig.suptitle(title)
     fig.tight_layout()
     return fig

@@ -32,6 +32,7 @@ w("range.toml", '[particles]\naspect = 0.05\n')
 w("noref.csv", "normal_force [N],nu [-]\n400,0.5\n")
 w("fast_mill.toml", '[run]\nspeed = 4.0\n')
 w("mill_typo.toml", '[mill]\nlifter = 8\n')
+w("thin_slice.toml", '[mill]\nlength = "3 cm"\n')
 w("weak.csv", "gamma [-],h_over_d [-],h_over_d_sigma [-],v2 [m^2/s^2],v2_sigma [m^2/s^2]\n0.8,5,0.1,0.1,0.01\n")
 w("bed.toml", "[shaking]\ngammas = [10, 0.5]\n")
 os.makedirs("held")
@@ -62,6 +63,7 @@ cases = [
  ("plot of a non-HDF5 file", ["plot","junk.h5"]),
  ("run: a mill faster than 3 x critical", ["run","ball-mill","--config","fast_mill.toml","--out","o"]),
  ("run: a misspelt key", ["run","ball-mill","--config","mill_typo.toml","--out","o"]),
+ ("run: a 3-D mill slice too thin to be periodic", ["run","ball-mill","--dim","3","--config","thin_slice.toml","--out","o"]),
  ("run: a folder that holds a run", ["run","tumbler","--quick","--out","held"]),
  ("run: --resume with other settings", ["run","tumbler","--quick","--out","held","--resume"]),
  ("run: --resume where no run is", ["run","tumbler","--quick","--out","nothing","--resume"]),

@@ -1,17 +1,20 @@
 """The ball-mill scenario on a small mill: the charge (balls, and super-ellipses) fills what was
 asked, the power is what the torque says, and forward-mode derivatives of the mean power match
-central finite differences over a short horizon (float64)."""
+central finite differences over a short horizon (float64); the 3-D slice of spheres keeps
+its energy books."""
 
 import dataclasses
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from dem_jax.contact import with_mu_eps
 from dem_jax.particles.superellipse import boundary_points
 from dem_jax.scenarios import ball_mill as bm
+from dem_jax.scenarios import ball_mill_3d as bm3
 
 SMALL = bm.BallMill(diameter=0.5, lifters=8, lifter_height=0.03, lifter_width=0.04, fill=0.3,
                     sizes=((0.04, 0.5), (0.03, 0.5)), kn=1e6, spin_up=0.25, measure=0.25, settle_steps=30_000)
@@ -82,3 +85,49 @@ def test_bad_mill_is_refused():
         bm.BallMill(aspect=0.05)
     with pytest.raises(ValueError, match="sharpness"):
         bm.BallMill.scaled(sharpness=25.0)
+
+
+# --- the 3-D slice ------------------------------------------------------------------------------
+
+SMALL_3D = bm3.small_mill()
+
+
+def test_bad_3d_mill_is_refused():
+    with pytest.raises(ValueError, match="below 3 cells of the periodic slice"):
+        dataclasses.replace(SMALL_3D, length=0.015)
+    with pytest.raises(ValueError, match="bed_solid_fraction"):
+        bm3.BallMill3D(bed_solid_fraction=0.8)
+    with pytest.raises(ValueError, match="the panels' sag"):
+        bm3.shell(dataclasses.replace(SMALL_3D, lifter_height=1e-4))
+
+
+@pytest.mark.slow
+def test_3d_mill_slice_delivers_the_energy_its_charge_gains_and_dissipates():
+    """Spheres charged into a periodic slice of a mill with lifters fill what was asked, and
+    while it spins up, at every step's record the work the mill has done (its power integrated)
+    equals the charge's energy gain plus what the contacts dissipated: contacts across the
+    slice's periodic seam and with the turning lifters keep the books."""
+    from dem_jax import measure, run
+
+    mill = SMALL_3D
+    bed, info = bm3.prepare(mill, jax.random.PRNGKey(0))
+    assert info["n_balls"] == mill.n_balls
+    assert abs(info["fill"] - mill.fill) < 0.08
+    params, cfg = bm3.mill_params(mill), bm3.config(mill, bed)
+
+    def obs(state, params):
+        e = measure.kinetic_energy(state) + measure.potential_energy(state, params) + \
+            measure.elastic_energy(state, params, cfg)
+        return jnp.stack([e, measure.contact_dissipation(state, params, cfg), state.bodies.power[0]])
+
+    steps = mill.steps(0.8, 0.4)
+    res = run(bed, params, cfg, steps, walls=bm3.shell(mill), bodies=bm3.mill_bodies(mill, 0.8), observe=obs,
+              record_every=1, grow=True, max_overlap=0.2)
+    assert int(res.state.diag.flags) == 0
+    e, loss, power = np.asarray(res.records).T
+    work = np.cumsum(0.5 * (power[1:] + power[:-1]) * mill.dt)
+    dissipated = np.cumsum(0.5 * (loss[1:] + loss[:-1]) * mill.dt)
+    assert e[-1] - e[0] > 0.5 * work[-1] > 0  # the lifters raise the charge
+    np.testing.assert_allclose(work, e[1:] - e[0] + dissipated, atol=0.01 * work[-1])
+    y = np.asarray(res.state.particles.pos)[:, 1]
+    assert np.all((y >= -0.5 * mill.length) & (y < 0.5 * mill.length))  # wrapped into the slice

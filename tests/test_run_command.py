@@ -87,6 +87,22 @@ def test_shear_tester_in_3d(tmp_path):
     assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
 
 
+def test_ball_mill_in_3d(tmp_path):
+    """`run ball-mill --dim 3 --quick`: the periodic slice of spheres; power per metre = torque
+    per metre x speed, the charge the size asked for, a 3-D trajectory."""
+    from dem_jax.scenarios.catalog import SCENARIOS_3D
+
+    out = tmp_path / "mill3d"
+    assert cli.main(_command("ball-mill", out, "--dim", "3")) == 0
+    m = _outcome(out)
+    spec = SCENARIOS_3D["ball-mill"].quick()
+    assert m["power"] > 0 and m["power"] == pytest.approx(abs(m["torque"] * spec.mill.omega(spec.speed)), rel=0.01)
+    assert m["n_balls"] == spec.mill.n_balls and m["fill"] == pytest.approx(spec.mill.fill, rel=0.3)
+    assert (out / "power.png").stat().st_size > 10_000
+    traj = read_trajectory(out / "member_0" / "trajectory.h5")
+    assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
+
+
 def test_shaken_box_starts_with_the_large_discs_below(tmp_path):
     m = _run("shaken-box", tmp_path / "box")
     assert m["separation_start"] < -0.3  # the hexagonal bed of large discs under the small ones

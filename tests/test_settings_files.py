@@ -84,6 +84,22 @@ def test_every_scenarios_printed_settings_read_back(tmp_path, capsys, name, quic
 
 
 @pytest.mark.parametrize("quick", [False, True])
+def test_the_3d_mills_printed_settings_read_back(tmp_path, capsys, quick):
+    from dem_jax.scenarios.catalog import SCENARIOS_3D
+    from dem_jax.scenarios.files import read_settings
+
+    spec = SCENARIOS_3D["ball-mill"]
+    assert cli.main(["show-config", "ball-mill", "--dim", "3"] + (["--quick"] if quick else [])) == 0
+    path = tmp_path / "mill.toml"
+    path.write_text(capsys.readouterr().out)
+    assert read_settings(path, spec.settings, spec.schema) == (spec.quick() if quick else spec.settings())
+    path.write_text(path.read_text().replace('length = "0.08 m"', 'length = "3 cm"'))
+    if not quick:
+        with pytest.raises(ValueError, match="below 3 cells of the periodic slice"):
+            read_settings(path, spec.settings, spec.schema)
+
+
+@pytest.mark.parametrize("quick", [False, True])
 def test_the_3d_cells_printed_settings_read_back_for_run_and_calibrate(tmp_path, capsys, quick):
     """`show-config shear-tester --dim 3` prints one file that `run --dim 3` and `calibrate
     --dim 3` both read: the run's settings (with mu_r) and the cell with its loads."""

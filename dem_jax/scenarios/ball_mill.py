@@ -178,17 +178,20 @@ def prepare(mill: BallMill, key, progress: bool = False):
 
 
 def bed_fill(mill: BallMill, particles) -> float:
-    """The fraction of the mill's cross-section the settled bed covers: the free surface
-    (the mean over columns one largest diameter wide of the highest ball top in each) turned
-    into the area of the circular segment below it."""
+    """The fraction of the mill's cross-section the settled bed covers (:func:`segment_fill`
+    of the balls' tops)."""
     pos, r = np.asarray(particles.pos, np.float64), np.asarray(particles.radius, np.float64)
-    top = pos[:, 1] + r
-    width = 2 * r.max()
-    column = np.floor(pos[:, 0] / width).astype(int)
-    surface = float(np.mean([top[column == c].max() for c in np.unique(column)]))
-    R = mill.radius
-    h = np.clip(surface, -R, R)
-    theta = 2 * math.acos(-h / R)  # central angle of the segment below y = h
+    return segment_fill(pos[:, 0], pos[:, 1] + r, mill.radius, 2 * float(r.max()))
+
+
+def segment_fill(x, top, radius: float, width: float) -> float:
+    """The fraction of a circle of ``radius`` [m] (centred at 0) below a bed's free surface:
+    the mean over columns ``width`` [m] wide in ``x`` [m] of the highest ball ``top`` [m] in
+    each, turned into the area of the circular segment below it."""
+    column = np.floor(np.asarray(x) / width).astype(int)
+    surface = float(np.mean([np.max(top[column == c]) for c in np.unique(column)]))
+    h = np.clip(surface, -radius, radius)
+    theta = 2 * math.acos(-h / radius)  # central angle of the segment below the surface
     return float((theta - math.sin(theta)) / (2 * math.pi))
 
 

@@ -38,6 +38,7 @@ from .. import plot
 from ..measure import fits
 from ..simulate import start_state
 from . import ball_mill as bm
+from . import ball_mill_3d as bm3
 from . import centrifugal_mill as cm
 from . import conveyor as cv
 from . import cutter as ct
@@ -131,6 +132,37 @@ class BallMillRun(_Base):
         revolutions = members[0]["records"]["time"] * abs(s.mill.omega(s.speed)) / (2 * math.pi)
         return self._series(members, folder, "power.png", {"power": "power [W/m]"}, revolutions, "revolutions",
                             f"ball mill at {s.speed:g} of critical")
+
+
+class BallMill3DRun(BallMillRun):
+    """The periodic 3-D slice of the mill (:mod:`dem_jax.scenarios.ball_mill_3d`): the same
+    outcomes per metre of mill; ``dem-jax run ball-mill --dim 3``."""
+
+    settings, summary = bm3.Mill3DRun, "power draw of a slice of a ball mill of spheres with lifters (3-D)"
+    schema = bm3.MILL_3D_FILE
+
+    def quick(self):
+        return bm3.Mill3DRun(mill=bm3.small_mill())
+
+    def prepare(self, s: bm3.Mill3DRun, key, progress: bool):
+        bed, _ = bm3.prepare(s.mill, key, progress)
+        params = bm3.mill_params(s.mill)
+        state, config = start_state(bed, params, bm3.config(s.mill, bed), bm3.shell(s.mill),
+                                    bm3.mill_bodies(s.mill, s.speed), grow=True, max_overlap=0.2)
+        return state, params, config
+
+    def outcomes(self, s: bm3.Mill3DRun, start, final, records, config) -> dict:
+        k = s.mill.steps(s.speed, s.mill.spin_up) // s.mill.record_every
+        return {"power": float(records["power"][k:].mean()) / s.mill.length,
+                "torque": float(records["torque"][k:].mean()) / s.mill.length,
+                "fill": bm3.bed_fill(s.mill, start.particles), "n_balls": int(start.particles.n)}
+
+    def figures(self, s: bm3.Mill3DRun, members: list, folder: Path) -> list:
+        revolutions = members[0]["records"]["time"] * abs(s.mill.omega(s.speed)) / (2 * math.pi)
+        series = {f"power [W per slice], member {i}": m["records"]["power"] for i, m in enumerate(members)}
+        plot.save(plot.plot_series(revolutions, series, xlabel="revolutions",
+                                   title=f"3-D ball mill slice at {s.speed:g} of critical"), folder / "power.png")
+        return [folder / "power.png"]
 
 
 # ---- tumbler -------------------------------------------------------------------------------
@@ -457,5 +489,5 @@ SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun
                                           ShakenBoxRun(), ConveyorRun(), CentrifugalMillRun(), DraglineRun())}
 """Every scenario ``dem-jax run`` runs, by its command-line name."""
 
-SCENARIOS_3D = {spec.name: spec for spec in (ShearCell3DRun(),)}
+SCENARIOS_3D = {spec.name: spec for spec in (ShearCell3DRun(), BallMill3DRun())}
 """The scenarios ``dem-jax run NAME --dim 3`` runs."""
