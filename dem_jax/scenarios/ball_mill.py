@@ -71,20 +71,7 @@ class BallMill:
 
     def __post_init__(self):
         superellipse.check_ranges(self.d_min / 2, self.aspect, self.sharpness)
-        bad = [k for k in ("diameter", "lifter_height", "lifter_width", "density", "critical_rpm", "kn")
-               if not getattr(self, k) > 0]
-        if not 0 < self.fill < 0.9:
-            bad.append("fill")
-        if not 0 < self.bed_solid_fraction < 0.91:
-            bad.append("bed_solid_fraction")
-        if not (self.measure > 0 and self.spin_up >= self.ramp_revolutions >= 0):
-            bad += ["measure/spin_up/ramp_revolutions"]
-        sizes = np.asarray(self.sizes, np.float64)
-        if sizes.ndim != 2 or sizes.shape[1] != 2 or np.any(sizes <= 0) or not np.isclose(sizes[:, 1].sum(), 1.0):
-            bad.append("sizes")
-        if bad:
-            raise ValueError(f"BallMill: invalid {', '.join(f'{k}={getattr(self, k, None)!r}' for k in bad)} "
-                             "(sizes: (diameter, number fraction) rows with fractions summing to 1)")
+        check_mill(self, ("diameter", "lifter_height", "lifter_width", "density", "critical_rpm", "kn"), 0.9, 0.91)
 
     @classmethod
     def scaled(cls, scale: float = 20.0, **kw) -> "BallMill":
@@ -132,6 +119,25 @@ class BallMill:
         """Whole records covering ``revolutions`` at ``speed``."""
         n = revolutions * 2 * math.pi / abs(self.omega(speed)) / self.dt
         return max(1, int(round(n / self.record_every))) * self.record_every
+
+
+def check_mill(mill, positive: tuple, fill_max: float, packing_max: float) -> None:
+    """Raise ValueError naming every invalid field of a mill (2-D or 3-D): the ``positive``
+    fields > 0, 0 < fill < ``fill_max``, 0 < bed_solid_fraction < ``packing_max``, the run plan's
+    revolutions, and the size mix (diameter, number fraction) rows summing to 1."""
+    bad = [k for k in positive if not getattr(mill, k) > 0]
+    if not 0 < mill.fill < fill_max:
+        bad.append("fill")
+    if not 0 < mill.bed_solid_fraction < packing_max:
+        bad.append("bed_solid_fraction")
+    if not (mill.measure > 0 and mill.spin_up >= mill.ramp_revolutions >= 0):
+        bad += ["measure/spin_up/ramp_revolutions"]
+    sizes = np.asarray(mill.sizes, np.float64)
+    if sizes.ndim != 2 or sizes.shape[1] != 2 or np.any(sizes <= 0) or not np.isclose(sizes[:, 1].sum(), 1.0):
+        bad.append("sizes")
+    if bad:
+        raise ValueError(f"{type(mill).__name__}: invalid {', '.join(f'{k}={getattr(mill, k, None)!r}' for k in bad)} "
+                         "(sizes: (diameter, number fraction) rows with fractions summing to 1)")
 
 
 def mill_params(mill: BallMill, mu=None, eps=None, mu_wall=None, eps_wall=None, kn=None, dtype=None) -> ContactParams:

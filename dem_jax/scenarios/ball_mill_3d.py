@@ -31,7 +31,7 @@ from ..simulate import run
 from ..state import SimConfig, make_config
 from ..walls.bodies import make_bodies
 from ..walls.planes import drum_triangles
-from .ball_mill import RPM, mill_observe, segment_fill
+from .ball_mill import MILL_FILE, RPM, MillRun, check_mill, mill_observe, segment_fill
 from .files import Key
 
 AXIS = (0.0, 1.0, 0.0)  # the mill turns about y; gravity along -z
@@ -64,20 +64,8 @@ class BallMill3D:
     settle_steps: int = 60_000
 
     def __post_init__(self):
-        bad = [k for k in ("diameter", "length", "lifter_height", "lifter_width", "density", "critical_rpm", "kn")
-               if not getattr(self, k) > 0]
-        if not 0 < self.fill < 0.8:
-            bad.append("fill")
-        if not 0 < self.bed_solid_fraction < 0.74:
-            bad.append("bed_solid_fraction")
-        if not (self.measure > 0 and self.spin_up >= self.ramp_revolutions >= 0):
-            bad += ["measure/spin_up/ramp_revolutions"]
-        sizes = np.asarray(self.sizes, np.float64)
-        if sizes.ndim != 2 or sizes.shape[1] != 2 or np.any(sizes <= 0) or not np.isclose(sizes[:, 1].sum(), 1.0):
-            bad.append("sizes")
-        if bad:
-            raise ValueError(f"BallMill3D: invalid {', '.join(f'{k}={getattr(self, k, None)!r}' for k in bad)} "
-                             "(sizes: (diameter, number fraction) rows with fractions summing to 1)")
+        check_mill(self, ("diameter", "length", "lifter_height", "lifter_width", "density", "critical_rpm", "kn"),
+                   0.8, 0.74)
         cell = self.d_max + self.skin
         if self.length < 3 * cell:
             raise ValueError(f"BallMill3D: length={self.length} m is below 3 cells of the periodic slice "
@@ -236,15 +224,10 @@ def power_draw(mill: BallMill3D, particles, speed: float, params=None, cfg=None,
 
 
 @dataclasses.dataclass(frozen=True)
-class Mill3DRun:
+class Mill3DRun(MillRun):
     """The 3-D mill slice (:class:`BallMill3D`) and its speed, a fraction of the critical speed."""
 
     mill: BallMill3D = BallMill3D.scaled()
-    speed: float = 0.8
-
-    def __post_init__(self):
-        if not 0 < self.speed < 3:
-            raise ValueError(f"Mill3DRun: speed={self.speed} must be a fraction of the critical speed in (0, 3)")
 
 
 def small_mill() -> BallMill3D:
@@ -254,27 +237,10 @@ def small_mill() -> BallMill3D:
                       measure=0.25, settle_steps=40_000)
 
 
-_M = "mill."
-MILL_3D_FILE = (
-    Key("mill", "diameter", _M + "diameter", "length", "m", "shell diameter"),
-    Key("mill", "length", _M + "length", "length", "m", "the slice along the axis (periodic)"),
-    Key("mill", "lifters", _M + "lifters", "count", "", "lifter bars"),
-    Key("mill", "lifter_height", _M + "lifter_height", "length", "m", "lifter height"),
-    Key("mill", "lifter_width", _M + "lifter_width", "length", "m", "lifter width"),
-    Key("mill", "sides", _M + "sides", "count", "", "flat panels of the mantle"),
-    Key("mill", "critical_rpm", _M + "critical_rpm", "number", "", "critical speed [rpm]"),
-    Key("run", "speed", "speed", "number", "", "mill speed as a fraction of critical"),
-    Key("charge", "fill", _M + "fill", "number", "", "fraction of the mill's cross-section the settled charge fills"),
-    Key("charge", "sizes", _M + "sizes", "size-fractions", "cm", "[ball diameter, fraction by number] pairs"),
-    Key("charge", "density", _M + "density", "density", "kg/m^3", "ball density"),
-    Key("charge", "bed_solid_fraction", _M + "bed_solid_fraction", "number", "", "assumed, to size the charge"),
-    Key("contact", "mu", _M + "mu", "number", "", "friction (balls and liner)"),
-    Key("contact", "eps", _M + "eps", "number", "", "restitution (balls and liner)"),
-    Key("contact", "kn", _M + "kn", "stiffness", "N/m", "normal stiffness"),
-    Key("run", "spin_up", _M + "spin_up", "number", "", "revolutions before measuring"),
-    Key("run", "measure", _M + "measure", "number", "", "revolutions measured"),
-    Key("numerics", "steps_per_collision", _M + "steps_per_collision", "count", "", "time steps per contact"),
-    Key("numerics", "record_every", _M + "record_every", "count", "", "steps between records"),
-    Key("numerics", "settle_steps", _M + "settle_steps", "count", "", "most steps to settle each batch of the charge"),
+MILL_3D_FILE = tuple(k for k in MILL_FILE if k.name not in ("aspect", "sharpness", "kn")) + (
+    Key("mill", "length", "mill.length", "length", "m", "the slice along the axis (periodic)"),
+    Key("mill", "sides", "mill.sides", "count", "", "flat panels of the mantle"),
+    Key("charge", "bed_solid_fraction", "mill.bed_solid_fraction", "number", "", "assumed, to size the charge"),
+    Key("contact", "kn", "mill.kn", "stiffness", "N/m", "normal stiffness"),
 )
 """The settings file of ``dem-jax run ball-mill --dim 3`` (:mod:`dem_jax.scenarios.files`)."""
