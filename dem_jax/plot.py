@@ -239,6 +239,33 @@ def plot_snapshot(pos, radius, color=None, walls=None, active=None, label: str =
     return fig
 
 
+def plot_section_3d(pos, radius, planes=None, color=None, label: str = "", title: str = "", along: int = 1):
+    """3-D spheres seen along the axis ``along`` (default 1, y: the x-z plane), drawn at true
+    size with the nearest on top, coloured by ``color`` (N,); with ``planes`` (triangles) the
+    mesh's edges that lie in its nearest end plane along that axis (a drum's cross-section with
+    its lifters)."""
+    from .walls.planes import triangle_vertices
+
+    pos, radius = np.asarray(pos, float), np.asarray(radius, float)
+    shown = [a for a in range(3) if a != along]
+    order = np.argsort(-pos[:, along])  # the farthest first, the nearest drawn last
+    walls = None
+    if planes is not None and bool(np.any(np.asarray(planes.bounded))):
+        v = triangle_vertices(planes)[np.asarray(planes.bounded)]
+        depth = v[..., along]
+        end = np.isclose(depth, depth.min(), atol=1e-9 * max(1.0, float(np.abs(v).max())))
+        ends = [(t, k) for t in range(len(v)) for k in range(3) if end[t, k] and end[t, (k + 1) % 3]]
+        if ends:
+            a = np.array([v[t, k][shown] for t, k in ends])
+            b = np.array([v[t, (k + 1) % 3][shown] for t, k in ends])
+            walls = (a, b, np.zeros(len(a)))
+    fig = plot_snapshot(pos[order][:, shown], radius[order], None if color is None else np.asarray(color)[order],
+                        walls, label=label, title=title)
+    fig.axes[0].set_xlabel(f"{'xyz'[shown[0]]} [m]")
+    fig.axes[0].set_ylabel(f"{'xyz'[shown[1]]} [m]")
+    return fig
+
+
 def plot_bands(x, bands: dict, xlabel: str = "", ylabel: str = "", title: str = ""):
     """Lines with shaded bands: bands = {label: (mean (X,), lo (X,), hi (X,))}."""
     plt = _plt()

@@ -98,7 +98,7 @@ def test_ball_mill_in_3d(tmp_path):
     spec = SCENARIOS_3D["ball-mill"].quick()
     assert m["power"] > 0 and m["power"] == pytest.approx(abs(m["torque"] * spec.mill.omega(spec.speed)), rel=0.01)
     assert m["n_balls"] == spec.mill.n_balls and m["fill"] == pytest.approx(spec.mill.fill, rel=0.3)
-    assert (out / "power.png").stat().st_size > 10_000
+    assert (out / "power.png").stat().st_size > 10_000 and (out / "snapshot.png").stat().st_size > 10_000
     traj = read_trajectory(out / "member_0" / "trajectory.h5")
     assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
 

@@ -162,7 +162,12 @@ class BallMill3DRun(BallMillRun):
         series = {f"power [W per slice], member {i}": m["records"]["power"] for i, m in enumerate(members)}
         plot.save(plot.plot_series(revolutions, series, xlabel="revolutions",
                                    title=f"3-D ball mill slice at {s.speed:g} of critical"), folder / "power.png")
-        return [folder / "power.png"]
+        final = members[0]["final"]
+        p = final.particles
+        speed = np.linalg.norm(np.asarray(p.vel), axis=1)
+        plot.save(plot.plot_section_3d(p.pos, p.radius, final.walls, speed, "speed [m/s]",
+                                       "3-D ball mill slice, seen along its axis: the final state"), folder / "snapshot.png")
+        return [folder / "power.png", folder / "snapshot.png"]
 
 
 # ---- tumbler -------------------------------------------------------------------------------
