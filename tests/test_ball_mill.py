@@ -97,8 +97,8 @@ def test_bad_3d_mill_is_refused():
         dataclasses.replace(SMALL_3D, length=0.015)
     with pytest.raises(ValueError, match="bed_solid_fraction"):
         bm3.BallMill3D(bed_solid_fraction=0.8)
-    with pytest.raises(ValueError, match="the panels' sag"):
-        bm3.shell(dataclasses.replace(SMALL_3D, lifter_height=1e-4))
+    with pytest.raises(ValueError, match="lifters standing out of the panels"):
+        dataclasses.replace(SMALL_3D, lifter_height=1e-4)
 
 
 @pytest.mark.slow

@@ -66,6 +66,10 @@ class BallMill3D:
     def __post_init__(self):
         check_mill(self, ("diameter", "length", "lifter_height", "lifter_width", "density", "critical_rpm", "kn"),
                    0.8, 0.74)
+        sag = self.radius * (1 - math.cos(math.pi / max(self.sides, 3)))
+        if self.sides < 3 or self.lifters < 0 or (self.lifters and not sag < self.lifter_height < self.radius):
+            raise ValueError(f"BallMill3D: sides={self.sides} (>= 3) and lifter_height={self.lifter_height} m must leave "
+                             f"the lifters standing out of the panels: {sag:.3g} m (their sag) < lifter_height < radius")
         cell = self.d_max + self.skin
         if self.length < 3 * cell:
             raise ValueError(f"BallMill3D: length={self.length} m is below 3 cells of the periodic slice "
