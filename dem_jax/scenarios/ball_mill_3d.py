@@ -148,26 +148,26 @@ def _box(mill: BallMill3D):
     return (-reach, -0.5 * mill.length, -reach), (reach, 0.5 * mill.length, reach)
 
 
-def _diameters(mill: BallMill3D, key) -> np.ndarray:
+def _diameters(mill: BallMill3D) -> np.ndarray:
     """(n_balls,) the charge's diameters in the size mix's proportions, largest first."""
     n = mill.n_balls
     counts = [int(round(f * n)) for _, f in mill.sizes]
     counts[-1] = n - sum(counts[:-1])
     d = np.concatenate([np.full(c, size) for (size, _), c in zip(mill.sizes, counts)])
-    d = d[np.asarray(jax.random.permutation(key, n))]
     return np.sort(d)[::-1]
 
 
 def prepare(mill: BallMill3D, key, progress: bool = False):
     """Charge the mill and let the charge settle at rest (not differentiated): batches of balls
     on lattices (:func:`dem_jax.generate.cylinder_lattice`, the pitch of each batch's largest
-    ball) above the bed so far, clear of the lifters, each batch settled before the next.
+    ball; the largest balls first) above the bed so far, clear of the lifters, each batch settled
+    before the next; the key decides the balls' jitter in their lattice cells.
 
     Returns (spheres at rest, a dict with n_balls and the fill reached: the circular segment
     below the bed's free surface over the cross-section).
     """
-    k_perm, k_jit = jax.random.split(key)
-    d = _diameters(mill, k_perm)
+    d = _diameters(mill)
+    k_jit = jax.random.split(key)[1]
     walls, params, (lo, hi) = shell(mill), mill_params(mill), _box(mill)
     held = make_bodies([[0.0, 0.0, 0.0]], turn_axis=[AXIS])
     pos = np.zeros((0, 3))
@@ -224,7 +224,6 @@ def power_draw(mill: BallMill3D, particles, speed: float, params=None, cfg=None,
     return {"speed": speed, "power": float(rec["power"][k:].mean()) / mill.length,
             "torque": float(rec["torque"][k:].mean()) / mill.length, "records": rec, "state": res.state,
             "config": res.config, "dt": mill.dt}
-
 
 
 @dataclasses.dataclass(frozen=True)
