@@ -8,7 +8,8 @@ scenario module's own functions.
     run_scenario(spec, spec.quick(), "results/tumbler-run", members=2)
 
 Outcomes (outcomes.json, per member):
-- ball-mill: ``power`` [W/m] and ``torque`` [N m/m] over the measured revolutions, ``fill``.
+- ball-mill: ``power`` [W/m] and ``torque`` [N m/m] over the measured revolutions, ``fill``
+  (also in 3-D, ``--dim 3``: per metre of a periodic slice of spheres, with ``n_balls``).
 - tumbler: the centroid fit's ``gamma`` [1/rev] and ``period`` [rev], the final ``mixing`` index.
 - hopper: ``steady_rate`` [kg/s per m], the mass ``crossed`` and ``lost_above`` each line [kg/m],
   ``discharged`` [kg/m], ``wall_share`` of the bed's weight the walls carry, ``bulk_density``.
