@@ -44,7 +44,8 @@ def main() -> None:
     state, params, cfg = setup_3d(args.n, jnp.float32, 100)
     p, c, dt = state.particles, state.contacts, cfg.dt
     filled = float(jnp.mean(jnp.sum(c.nbr_idx < p.n, axis=1)))
-    print(f"N = {p.n}, K = {cfg.max_neighbors} slots ({filled:.1f} filled on average), Mw = {cfg.max_wall_contacts} "
+    print(f"N = {p.n}, K = {cfg.max_neighbors} slots ({filled:.1f} filled on average), P = {c.pair_i.shape[0]} "
+          f"pairs ({int(jnp.sum(c.pair_i < p.n))} filled), Mw = {cfg.max_wall_contacts} "
           f"wall slots ({int(jnp.sum(c.wall_pid < p.n))} filled), {state.walls.n} planes")
     run = jit_forward(lambda s, q: dj.rollout(s, q, cfg, 100)[0])
     parts = {
@@ -53,8 +54,8 @@ def main() -> None:
             s.particles.pos, s.particles.vel, s.particles.omega, s.particles, s.walls, s.contacts, q, cfg, dt)[:2]),
             state, params, reps=args.reps),
         "particle pairs": lambda: ms_per_call(jax.jit(lambda s, q: forces3d.particle_pairs(
-            s.particles.pos, s.particles.vel, s.particles.omega, s.particles, s.contacts.nbr_idx, s.contacts.nbr_xi, q,
-            cfg, dt).fx.sum(1)), state, params, reps=args.reps),
+            s.particles.pos, s.particles.vel, s.particles.omega, s.particles, s.contacts.pair_i, s.contacts.pair_j,
+            s.contacts.pair_xi, q, cfg, dt).fx), state, params, reps=args.reps),
         "wall pairs": lambda: ms_per_call(jax.jit(lambda s, q: forces3d.wall_pairs(
             s.particles.pos, s.particles.vel, s.particles.omega, s.particles, s.walls, s.contacts.wall_pid,
             s.contacts.wall_sid, s.contacts.wall_xi, q, cfg, dt).fx), state, params, reps=args.reps),

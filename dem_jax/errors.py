@@ -25,11 +25,13 @@ class ErrorCode(enum.IntFlag):
     ESCAPED = 32  # an active particle left the domain box
     NARROW_PHASE = 64  # a super-ellipse contact's normal search missed its tolerance
     BODY_ESCAPED = 128  # a free body's reference point (its centre of mass) left the domain box
+    PAIR_OVERFLOW = 256  # more particle pairs were near than max_pairs (3-D)
 
 
 CAPACITY_FIELDS = {
     ErrorCode.NEIGHBOR_OVERFLOW: "max_neighbors",
     ErrorCode.WALL_OVERFLOW: "max_wall_contacts",
+    ErrorCode.PAIR_OVERFLOW: "max_pairs",
 }
 
 
@@ -40,6 +42,7 @@ class Diagnostics:
     flags: OR of :class:`ErrorCode` bits.
     max_neighbors: the largest neighbour count any particle needed at any rebuild.
     max_wall_contacts: the largest number of particle-wall pairs within reach.
+    max_pairs: the largest number of particle pairs within reach (3-D; 0 in 2-D).
     max_displacement: float [m], the largest distance a particle (or moving wall) travelled
       between two rebuilds, over the run so far.
     n_rebuilds: neighbour rebuilds done.
@@ -50,11 +53,12 @@ class Diagnostics:
     max_wall_contacts: jnp.ndarray
     max_displacement: jnp.ndarray
     n_rebuilds: jnp.ndarray
+    max_pairs: jnp.ndarray
 
     @staticmethod
     def zeros(dtype=jnp.float32) -> "Diagnostics":
         z = jnp.zeros((), jnp.int32)
-        return Diagnostics(z, z, z, jnp.zeros((), dtype), z)
+        return Diagnostics(z, z, z, jnp.zeros((), dtype), z, z)
 
     def merge(self, other: "Diagnostics") -> "Diagnostics":
         return Diagnostics(
@@ -63,6 +67,7 @@ class Diagnostics:
             jnp.maximum(self.max_wall_contacts, other.max_wall_contacts),
             jnp.maximum(self.max_displacement, other.max_displacement),
             self.n_rebuilds + other.n_rebuilds,
+            jnp.maximum(self.max_pairs, other.max_pairs),
         )
 
 
@@ -93,6 +98,7 @@ def describe(diag, config, step_range=None) -> tuple[str, dict]:
     values = {
         ErrorCode.NEIGHBOR_OVERFLOW: int(diag.max_neighbors),
         ErrorCode.WALL_OVERFLOW: int(diag.max_wall_contacts),
+        ErrorCode.PAIR_OVERFLOW: int(diag.max_pairs),
     }
     for bit, field in CAPACITY_FIELDS.items():
         if flags & bit:
@@ -154,7 +160,7 @@ def grown_config(config, needed: dict):
     """``config`` with each capacity in ``needed`` ({field: value needed}) raised to 1.25 x the need."""
     changes = {}
     for field, value in needed.items():
-        current = getattr(config, field)
+        current = getattr(config, field) or 0
         changes[field] = max(int(np.ceil(value * 1.25)), current + 1)
     return config.replace(**changes)
 

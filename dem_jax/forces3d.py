@@ -1,9 +1,9 @@
 """The 3-D force path (spheres and planes): gather -> geometry -> contact model -> reduce.
 
-The same layout as the 2-D path (:mod:`dem_jax.forces`): particle pairs over the full (N, K)
-slot list (each pair in both rows, no scatter), wall pairs over one global list reduced with
-``segment_sum``. Geometry from :mod:`dem_jax.particles.spheres`, the law from the model's
-``response_3d``.
+Particle pairs over the pair list (``Contacts.pair_i < pair_j``, each pair once: a third to a
+fifth of the (N, K) slots a row layout evaluates), their forces and torques reduced onto both
+spheres with ``segment_sum``; wall pairs over one global list reduced the same way. Geometry
+from :mod:`dem_jax.particles.spheres`, the law from the model's ``response_3d``.
 
 Kinematics of a contact seen from sphere i, with n the unit normal from i to its partner and
 the contact point at arm_i along n from i's centre (arm_j back along n from j's):
@@ -33,21 +33,21 @@ def _respond(model, values, g, v_rel, spin, w_rel, m_eff, history, dt):
     return -r.fn[..., None] * g.n + r.ft, r
 
 
-def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt) -> PairContacts:
-    """The contacts of the (N, K) slots ``idx`` (padding N); ``fx`` holds the force vectors
-    (N, K, 3) on the row sphere (``fy`` is None)."""
+def particle_pairs(pos, vel, omega, particles, pair_i, pair_j, history, params, config, dt) -> PairContacts:
+    """The contacts of the (P,) pairs (pair_i, pair_j) (padding N); ``fx`` holds the force
+    vectors (P, 3) on sphere pair_i (``fy`` is None), ``p`` and ``seg`` the clamped indices
+    of the two spheres and ``live`` the real entries."""
     model = get_model(config.contact_model)
     n = pos.shape[0]
-    mask = idx < n
-    j = jnp.minimum(idx, n - 1)
-    g = pair_geometry(pos, particles, j, mask, config)
+    live = pair_i < n
+    i, j = jnp.minimum(pair_i, n - 1), jnp.minimum(pair_j, n - 1)
+    g = pair_geometry(pos, particles, i, j, live, config)
     m = particles.mass
-    mi, mj = m[:, None], m[j]
-    values = model.pair_values(params, particles.material[:, None], particles.material[j])
-    spin = g.arm_i[..., None] * omega[:, None, :] + g.arm_j[..., None] * omega[j]
-    f, r = _respond(model, values, g, vel[j] - vel[:, None, :], spin, omega[j] - omega[:, None, :],
-                    mi * mj / (mi + mj), history, dt)
-    return PairContacts(geometry=g, fx=f, fy=None, response=r)
+    values = model.pair_values(params, particles.material[i], particles.material[j])
+    spin = g.arm_i[:, None] * omega[i] + g.arm_j[:, None] * omega[j]
+    f, r = _respond(model, values, g, vel[j] - vel[i], spin, omega[j] - omega[i], m[i] * m[j] / (m[i] + m[j]), history,
+                    dt)
+    return PairContacts(geometry=g, fx=f, fy=None, response=r, p=i, seg=j, live=live)
 
 
 def wall_pairs(pos, vel, omega, particles, planes, pid, sid, history, params, config, dt) -> PairContacts:
@@ -74,12 +74,19 @@ def compute_forces(pos, vel, omega, particles, planes, contacts, params, config,
     Returns (force, torque, contacts with updated histories, wall_force (S, 3) [N] on each
     plane, wall_moment (S, 3) [N m] of that force about the plane's ``point``, missed: False).
     """
-    c = particle_pairs(pos, vel, omega, particles, contacts.nbr_idx, contacts.nbr_xi, params, config, dt)
-    force = c.fx.sum(1)
-    torque = _torque(c).sum(1)
-    contacts = contacts.replace(nbr_xi=c.response.history)
-    missed = jnp.zeros((), bool)
     n, s = particles.n, planes.n
+    c = particle_pairs(pos, vel, omega, particles, contacts.pair_i, contacts.pair_j, contacts.pair_xi, params, config, dt)
+    # the pair's force -F on j; the tangential torques arm n x F_t on both (n and F_t turn with
+    # the side), a rolling resistance's moment opposite on j
+    spin = jnp.cross(c.geometry.n, c.response.ft)
+    own = 0.0 if c.response.torque is None else c.response.torque
+    at_i, at_j = contacts.pair_i, jnp.where(c.live, c.seg, n)
+    force = (jax.ops.segment_sum(c.fx, at_i, n + 1, indices_are_sorted=True)
+             - jax.ops.segment_sum(c.fx, at_j, n + 1))[:n]
+    torque = (jax.ops.segment_sum(c.geometry.arm_i[:, None] * spin + own, at_i, n + 1, indices_are_sorted=True)
+              + jax.ops.segment_sum(c.geometry.arm_j[:, None] * spin - own, at_j, n + 1))[:n]
+    contacts = contacts.replace(pair_xi=c.response.history)
+    missed = jnp.zeros((), bool)
     if s == 0:
         zero = jnp.zeros((0, 3), pos.dtype)
         return force, torque, contacts, zero, zero, missed

@@ -167,22 +167,76 @@ def carry_history(new_idx, old_idx, old_xi, fill: int):
     return jnp.sum(jnp.where(match.reshape(match.shape + extra), old_xi[:, None], 0.0), axis=2)
 
 
+def _upper_rank(idx):
+    """For the (N, K) slots ``idx`` flattened: (is the slot's partner j > its row i, the running
+    count of such slots, (N K,) int32 each)."""
+    n, k = idx.shape
+    rows = jnp.repeat(jnp.arange(n, dtype=jnp.int32), k)
+    cols = idx.reshape(-1)
+    upper = (cols < n) & (cols > rows)
+    return upper, jnp.cumsum(upper, dtype=jnp.int32)
+
+
+def build_pairs(idx, capacity: int):
+    """The pairs i < j of the (N, K) slots ``idx`` (each pair sits in both rows), once each, in
+    row order, packed into ``capacity`` entries.
+
+    Returns (pair_i, pair_j (P,) int32, N for an empty entry; slot (P,) int32, the flat index
+    into the (N, K) slots each pair came from, N K for an empty entry; the number of pairs).
+    """
+    n, k = idx.shape
+    upper, rank = _upper_rank(idx)
+    at = jnp.where(upper & (rank <= capacity), rank - 1, capacity)
+    slot = jnp.full((capacity + 1,), n * k, jnp.int32).at[at].set(jnp.arange(n * k, dtype=jnp.int32), mode="drop")
+    slot = slot[:capacity]
+    filled = slot < n * k
+    pair_j = idx.reshape(-1)[jnp.minimum(slot, n * k - 1)]
+    return jnp.where(filled, slot // k, n), jnp.where(filled, pair_j, n), slot, rank[-1]
+
+
+def carry_pair_history(idx, slot, old_idx, old_xi):
+    """History (P, *H) of each new pair (its upper slot ``slot`` in the new slots ``idx``),
+    taken from the old pair list (the packing of the old slots ``old_idx``, histories
+    ``old_xi``); zero for new pairs."""
+    n, k = idx.shape
+    p = old_xi.shape[0]
+    upper, rank = _upper_rank(old_idx)
+    padded = jnp.concatenate([old_xi, jnp.zeros((1,) + old_xi.shape[1:], old_xi.dtype)])
+    per_slot = padded[jnp.where(upper & (rank <= p), rank - 1, p)].reshape(old_idx.shape + old_xi.shape[1:])
+    carried = carry_history(idx, old_idx, per_slot, n).reshape((n * k,) + old_xi.shape[1:])
+    return jnp.where((slot < n * k).reshape(slot.shape + (1,) * (old_xi.ndim - 1)), carried[jnp.minimum(slot, n * k - 1)],
+                     0.0)
+
+
 def rebuild(particles: Particles, walls, contacts: Contacts, config: SimConfig, bodies=None):
     """New contact slots for the current positions, history carried over; the body poses of
-    the build are recorded for the skin check of moving walls.
+    the build are recorded for the skin check of moving walls. In 3-D the slots are packed
+    into the pair list (each pair once), which holds the histories.
 
     Returns (Contacts, Diagnostics of this build).
     """
     n, s = particles.n, walls.n
     idx, need_k = build_neighbors(particles, config)
     pid, sid, need_kw = build_wall_list(particles, walls, config)
+    pairs = dict(pair_i=contacts.pair_i, pair_j=contacts.pair_j, pair_xi=contacts.pair_xi)
+    need_p = jnp.zeros((), jnp.int32)
+    capacity = config.pair_capacity(n)
+    if capacity:
+        pair_i, pair_j, slot, need_p = build_pairs(idx, capacity)
+        pairs = dict(pair_i=pair_i, pair_j=pair_j,
+                     pair_xi=carry_pair_history(idx, slot, contacts.nbr_idx, contacts.pair_xi))
+        nbr_xi = contacts.nbr_xi
+    else:
+        nbr_xi = carry_history(idx, contacts.nbr_idx, contacts.nbr_xi, n)
     flags = (
         jnp.where(need_k > config.max_neighbors, ErrorCode.NEIGHBOR_OVERFLOW, 0)
         | jnp.where(need_kw > config.max_wall_contacts, ErrorCode.WALL_OVERFLOW, 0)
+        | jnp.where(need_p > capacity, ErrorCode.PAIR_OVERFLOW, 0)
     ).astype(jnp.int32)
     new = Contacts(
         nbr_idx=idx,
-        nbr_xi=carry_history(idx, contacts.nbr_idx, contacts.nbr_xi, n),
+        nbr_xi=nbr_xi,
+        **pairs,
         wall_pid=pid,
         wall_sid=sid,
         wall_xi=carry_wall_history(pid, sid, contacts.wall_pid, contacts.wall_sid, contacts.wall_xi, s),
@@ -196,6 +250,7 @@ def rebuild(particles: Particles, walls, contacts: Contacts, config: SimConfig, 
         max_wall_contacts=need_kw.astype(jnp.int32),
         max_displacement=jnp.zeros((), particles.pos.dtype),
         n_rebuilds=jnp.ones((), jnp.int32),
+        max_pairs=need_p.astype(jnp.int32),
     )
     return new, diag
 

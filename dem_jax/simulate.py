@@ -60,7 +60,7 @@ def init_state(particles: Particles, walls: Walls, params, config: SimConfig, bo
     walls, bodies = place(walls, bodies, t0)
     model = get_model(config.contact_model)
     contacts = empty_contacts(particles.n, config.max_neighbors, config.max_wall_contacts, walls.n, particles.pos, bodies.n,
-                              model.history_shape_for(config.dim))
+                              model.history_shape_for(config.dim), config.pair_capacity(particles.n))
     contacts, diag = rebuild(particles, walls, contacts, config, bodies)
     compute_forces = forces3d.compute_forces if is_3d(particles) else forces.compute_forces
     force, torque, _, wall_force, wall_moment, _ = compute_forces(
@@ -146,8 +146,8 @@ def _unchanging(state, config):
         fixed_p["active"] = p.active
     fixed_c = {}
     if config.rebuild == "fixed":
-        fixed_c = dict(nbr_idx=c.nbr_idx, wall_pid=c.wall_pid, wall_sid=c.wall_sid, ref_pos=c.ref_pos,
-                       body_ref=c.body_ref, body_angle=c.body_angle)
+        fixed_c = dict(nbr_idx=c.nbr_idx, pair_i=c.pair_i, pair_j=c.pair_j, wall_pid=c.wall_pid, wall_sid=c.wall_sid,
+                       ref_pos=c.ref_pos, body_ref=c.body_ref, body_angle=c.body_angle)
     fixed = dict(walls=state.walls) if state.bodies.n == 0 else {}
 
     def restore(s):
@@ -330,7 +330,8 @@ def resize(state: SimState, config: SimConfig) -> SimState:
 
 def _shapes_match(state: SimState, config: SimConfig) -> bool:
     c = state.contacts
-    return c.nbr_idx.shape[1] == config.max_neighbors and c.wall_xi.shape[0] == config.max_wall_contacts
+    return (c.nbr_idx.shape[1] == config.max_neighbors and c.wall_xi.shape[0] == config.max_wall_contacts
+            and c.pair_i.shape[0] == config.pair_capacity(c.nbr_idx.shape[0]))
 
 
 @dataclasses.dataclass

@@ -146,6 +146,10 @@ class Contacts:
     wall_pid: (Mw,) int32 particle of each particle-wall pair slot, N for an empty slot.
     wall_sid: (Mw,) int32 segment of each pair slot, S for an empty slot.
     wall_xi: (Mw, *H) the history of each pair slot.
+    pair_i, pair_j: (P,) int32, 3-D only (P = 0 in 2-D): the particle pairs i < j of the slots,
+      each pair once, in ascending order of i; N for an empty entry. The 3-D force path works
+      on this list, so that each pair is computed once rather than from both rows.
+    pair_xi: (P, *H) the history of each pair, seen from pair_i (3-D: ``nbr_xi`` is (N, 0, *H)).
     ref_pos: (N, 2) [m] positions at the last rebuild (for the skin check).
     body_ref: (B, D) [m] and body_angle: (B,) [rad] body poses at the last rebuild (moving
       walls count toward the skin check too).
@@ -156,6 +160,9 @@ class Contacts:
     wall_pid: jnp.ndarray
     wall_sid: jnp.ndarray
     wall_xi: jnp.ndarray
+    pair_i: jnp.ndarray
+    pair_j: jnp.ndarray
+    pair_xi: jnp.ndarray
     ref_pos: jnp.ndarray
     body_ref: jnp.ndarray
     body_angle: jnp.ndarray
@@ -205,6 +212,8 @@ class SimConfig:
     rebuild_every: steps between neighbour rebuilds with rebuild="fixed".
     max_neighbors: K, neighbour slots per particle.
     max_wall_contacts: Mw, particle-wall pairs (within r + skin) over all particles.
+    max_pairs: P, 3-D only: particle pairs (within r_i + r_j + skin) over all particles, each
+      pair counted once; None: N K / 2, which never overflows (make_config sizes it to the bed).
     periodic_x, periodic_y, periodic_z: the domain is periodic along that axis (period
       domain_hi - domain_lo there; periodic_z only in 3-D, periodic_y not with outflow_y). A
       periodic axis needs at least 3 cells across; its cells are widened so that a whole
@@ -229,6 +238,7 @@ class SimConfig:
     rebuild: str = "adaptive"
     max_neighbors: int = 8
     max_wall_contacts: int = 256
+    max_pairs: Optional[int] = None
     periodic_x: bool = False
     periodic_y: bool = False
     periodic_z: bool = False
@@ -284,6 +294,12 @@ class SimConfig:
         """Run lengths must be multiples of this (the fixed rebuild block, or 1)."""
         return self.rebuild_every if self.rebuild == "fixed" else 1
 
+    def pair_capacity(self, n: int) -> int:
+        """P, the length of the 3-D pair list for ``n`` particles (0 in 2-D)."""
+        if self.dim == 2:
+            return 0
+        return max(1, n * self.max_neighbors // 2) if self.max_pairs is None else int(self.max_pairs)
+
     def replace(self, **kw) -> "SimConfig":
         return dataclasses.replace(self, **kw)
 
@@ -304,12 +320,16 @@ def make_config(
     :attr:`SimConfig.cell_widths`).
     With ``walls`` given, max_wall_contacts defaults to twice the particle-wall pairs of the
     initial state plus 64 (room for the bed to spread; overflow is flagged, never dropped).
-    The same for 3-D: Spheres, Planes and a 3-D domain.
+    The same for 3-D: Spheres, Planes and a 3-D domain; there max_pairs defaults to 1.25 x
+    the pairs within reach at the start or 5 per sphere (10 partners each), whichever is
+    more, plus 64, and at most N K / 2.
     """
     r = np.asarray(particles.radius)[np.asarray(particles.active)]
     skin = float(0.4 * r.min()) if skin is None else float(skin)
     if walls is not None and walls.n and "max_wall_contacts" not in kwargs:
         kwargs["max_wall_contacts"] = 2 * count_wall_pairs(particles, walls, skin) + 64
+    if len(domain_lo) == 3 and "max_pairs" not in kwargs:
+        kwargs["max_pairs"] = default_max_pairs(particles, skin, kwargs.get("max_neighbors", SimConfig.max_neighbors))
     cell = float(2 * r.max() + skin)
     return SimConfig(
         dt=float(dt),
@@ -319,6 +339,16 @@ def make_config(
         skin=skin,
         **kwargs,
     )
+
+
+def default_max_pairs(particles, skin: float, max_neighbors: int) -> int:
+    """make_config's pair capacity for spheres (see there; host, numpy)."""
+    from .space import near_pairs
+
+    act = np.asarray(particles.active)
+    n = particles.n
+    found = near_pairs(np.asarray(particles.pos)[act], np.asarray(particles.radius)[act] + 0.5 * skin)[0].size
+    return max(1, min(n * max_neighbors // 2, max(int(np.ceil(1.25 * found)), 5 * n) + 64))
 
 
 def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
@@ -338,16 +368,22 @@ def count_wall_pairs(particles: Particles, walls: Walls, skin: float) -> int:
     return int(np.sum((d < r + skin) & np.asarray(particles.active)[:, None]))
 
 
-def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0, history_shape: tuple = ()) -> Contacts:
+def empty_contacts(n: int, k: int, mw: int, n_walls: int, pos, n_bodies: int = 0, history_shape: tuple = (),
+                   n_pairs: int = 0) -> Contacts:
     """Empty slots: N neighbour slots of width K, Mw wall slots, histories of trailing shape
-    ``history_shape`` (the contact model's) at zero."""
+    ``history_shape`` (the contact model's) at zero; with ``n_pairs`` = P > 0 (3-D) the
+    histories live in a pair list of P entries instead of the (N, K) slots."""
     dtype = pos.dtype
+    h = tuple(history_shape)
     return Contacts(
         nbr_idx=jnp.full((n, k), n, jnp.int32),
-        nbr_xi=jnp.zeros((n, k) + tuple(history_shape), dtype),
+        nbr_xi=jnp.zeros((n, 0 if n_pairs else k) + h, dtype),
         wall_pid=jnp.full((mw,), n, jnp.int32),
         wall_sid=jnp.full((mw,), n_walls, jnp.int32),
-        wall_xi=jnp.zeros((mw,) + tuple(history_shape), dtype),
+        wall_xi=jnp.zeros((mw,) + h, dtype),
+        pair_i=jnp.full((n_pairs,), n, jnp.int32),
+        pair_j=jnp.full((n_pairs,), n, jnp.int32),
+        pair_xi=jnp.zeros((n_pairs,) + h, dtype),
         ref_pos=pos,
         body_ref=jnp.zeros((n_bodies, pos.shape[1]), dtype),
         body_angle=jnp.zeros((n_bodies,), dtype),

@@ -156,6 +156,10 @@ def validate_config(config) -> None:
     for name in ("rebuild_every", "max_neighbors", "max_wall_contacts"):
         if int(getattr(config, name)) < 1:
             raise ValueError(f"SimConfig.{name} must be >= 1; got {getattr(config, name)}")
+    if config.max_pairs is not None and int(config.max_pairs) < 1:
+        raise ValueError(f"SimConfig.max_pairs must be >= 1 or None (N K / 2); got {config.max_pairs}")
+    if config.max_pairs is not None and config.dim == 2:
+        raise ValueError("SimConfig.max_pairs sizes the 3-D pair list; leave it None in 2-D")
     if config.rebuild not in ("adaptive", "fixed"):
         raise ValueError(f"SimConfig.rebuild must be 'adaptive' or 'fixed'; got {config.rebuild!r}")
     if config.force_velocities not in ("predicted", "half-step"):

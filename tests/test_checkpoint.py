@@ -90,3 +90,46 @@ def scene_3d(model):
     cfg = dj.make_config(parts, dj.stable_timestep(parts, params, 25, impact_speed=1.0), (-1e-3, 0.0, -1e-3),
                          (0.011, 0.01, 0.021), walls=walls, contact_model=model, periodic_y=True, max_neighbors=16)
     return parts, walls, bodies, params, cfg
+
+
+def test_a_3d_checkpoint_of_version_4_loads_with_its_springs(tmp_path):
+    """Version 4 kept 3-D springs in the (N, K) slots, each pair in both rows (row j holding
+    minus row i's spring); loaded, its pairs and springs are the pair list's, and the run goes
+    on as from a current file."""
+    import h5py
+
+    parts = dj.generate.lattice_spheres(jax.random.PRNGKey(7), 60, (0.0, 0.0, 0.0), 0.004, 0.8e-3, 1.2e-3)
+    spin = np.random.default_rng(1).normal(0.0, 50.0, (60, 3))
+    parts = parts.replace(omega=jnp.asarray(spin), pos=parts.pos + 6e-4)
+    walls = dj.box_planes((0.0, 0.0, 0.0), (0.0052, 0.0052, 0.02), open_top=True)
+    params = dj.make_params(kn=1e2, mu=0.5, eps=0.4, gravity=(0.0, 0.0, -9.81))
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params, 25), (-1e-3,) * 3, (0.007, 0.007, 0.021), walls=walls,
+                         max_neighbors=16)
+    half = dj.run(parts, params, cfg, 4000, walls=walls)
+    c = half.state.contacts
+    n, k = c.nbr_idx.shape
+    idx, pi, pj, xi = (np.asarray(v) for v in (c.nbr_idx, c.pair_i, c.pair_j, c.pair_xi))
+    real = pi < n
+    assert real.sum() > 10 and np.abs(xi[real]).max() > 0
+    slots = np.zeros((n, k, 3))
+    for i, j, x in zip(pi[real], pj[real], xi[real]):
+        slots[i, list(idx[i]).index(j)] = x
+        slots[j, list(idx[j]).index(i)] = -x
+    new, old = tmp_path / "new.h5", tmp_path / "old.h5"
+    save_checkpoint(new, half.state, half.config, params)
+    save_checkpoint(old, half.state, half.config, params)
+    with h5py.File(old, "r+") as f:
+        f.attrs["version"] = 4
+        g = f["state/contacts"]
+        for name in ("pair_i", "pair_j", "pair_xi", "nbr_xi"):
+            del g[name]
+        g["nbr_xi"] = slots
+        del f["state/diag/max_pairs"]
+    state, config, p = load_checkpoint(old)
+    m = int(real.sum())
+    np.testing.assert_array_equal(np.asarray(state.contacts.pair_i), pi[:m])
+    np.testing.assert_array_equal(np.asarray(state.contacts.pair_j), pj[:m])
+    np.testing.assert_array_equal(np.asarray(state.contacts.pair_xi), xi[:m])
+    a = dj.run(state, p, config, 1000).state
+    b = dj.run(*load_checkpoint(new)[:1], params, config, 1000).state
+    np.testing.assert_allclose(np.asarray(a.particles.pos), np.asarray(b.particles.pos), rtol=0, atol=1e-12)

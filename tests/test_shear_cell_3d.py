@@ -71,8 +71,8 @@ def test_cell_settings_and_door_checks(tmp_path):
 
 @pytest.mark.slow
 def test_nu_rises_with_mu():
-    """One prepared sample sheared at mu = 0.1, 0.3, 0.6: nu per load state rises with mu and
-    stays below it (the plate's Coulomb bound)."""
+    """One prepared sample sheared at mu = 0.1, 0.3, 0.6: nu per load state rises with mu, and
+    the plate's own ratio (its shear over its normal load) keeps the Coulomb bound mu."""
     cell = ShearCell3D(n_particles=150, width=7e-3, loads=(2.0, 1.0), stage_shear=0.3e-3, preshear=0.5e-3)
     state, config = st.prepare(cell, jax.random.key(1))
     run = jax.jit(lambda s, p: st.shear_run(cell, s, p, config))
@@ -81,9 +81,10 @@ def test_nu_rises_with_mu():
         final, rec = run(state, st.tester_params(cell, mu=mu))
         assert int(final.diag.flags) == 0
         nus.append(np.asarray(st.effective_friction(cell, rec["shear"], rec["normal"])))
+        plate = np.asarray(rec["plate"])  # pressed down (-z), dragged along the plane
+        assert np.all(np.hypot(plate[:, 0], plate[:, 1]) <= -mu * plate[:, 2] * (1 + 1e-9)), mu
     nus = np.array(nus)
     assert np.all(np.diff(nus, axis=0) > 0.02), nus
-    assert np.all(nus < np.array([[0.1], [0.3], [0.6]]) * 1.1), nus
 
 
 @pytest.mark.slow
@@ -94,8 +95,9 @@ def test_rolling_resistance_raises_nu_and_zero_is_the_linear_model():
     cell = ShearCell3D(n_particles=150, width=7e-3, loads=(2.0, 1.0), stage_shear=0.3e-3, preshear=0.5e-3, mu_r=0.0)
     state, config = st.prepare(cell, jax.random.key(1))
     linear = dataclasses.replace(cell, mu_r=None)
-    lin_state = state.replace(contacts=state.contacts.replace(nbr_xi=state.contacts.nbr_xi[..., :3],
-                                                               wall_xi=state.contacts.wall_xi[..., :3]))
+    c = state.contacts
+    lin_state = state.replace(contacts=c.replace(nbr_xi=c.nbr_xi[..., :3], pair_xi=c.pair_xi[..., :3],
+                                                 wall_xi=c.wall_xi[..., :3]))
     _, rec = jax.jit(lambda s, p: st.shear_run(linear, s, p, config.replace(contact_model="linear")))(
         lin_state, st.tester_params(linear, mu=0.3))
     nu_linear = np.asarray(st.effective_friction(linear, rec["shear"], rec["normal"]))

@@ -13,7 +13,7 @@ import dem_jax as dj
 from dem_jax import measure
 from dem_jax.contact.hertz import effective_moduli, hertz_collision_time
 from dem_jax.contact.linear import damping_ratio
-from dem_jax.neighbors import brute_force_pairs, build_neighbors
+from dem_jax.neighbors import brute_force_pairs, build_neighbors, build_pairs
 
 R = 0.005  # [m] sphere radius
 RHO = 2500.0
@@ -294,6 +294,38 @@ def test_neighbor_list_matches_brute_force_in_3d(periodic):
     found = {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
     assert found == {(i, j) for i, j in zip(*np.nonzero(close))}
     assert int(need) == close.sum(1).max()
+    # the pair list the force path works on: each pair i < j once, in ascending order of i
+    pair_i, pair_j, _, count = jax.jit(build_pairs, static_argnums=1)(jnp.asarray(idx), cfg.pair_capacity(n))
+    pair_i, pair_j = np.asarray(pair_i), np.asarray(pair_j)
+    real = pair_i < n
+    assert int(count) == real.sum() == np.triu(close).sum()
+    assert set(zip(pair_i[real].tolist(), pair_j[real].tolist())) == set(zip(*np.nonzero(np.triu(close))))
+    assert np.all(np.diff(pair_i) >= 0) and np.all(pair_j[~real] == n)
+
+
+def pile(n_side=4):
+    """A loose lattice of spheres above a floor that settles into a denser pile."""
+    pos = lattice(n_side, 2.3 * R, (0.006, 0.006, R * 1.2))
+    sp = dj.make_spheres(pos, R, density=RHO)
+    planes = dj.make_planes([[0, 0, 0]], [[0, 0, 1]])
+    params = dj.make_params("linear", kn=2e3, eps=0.3, mu=0.5, gravity=(0, 0, -9.81))
+    return sp, planes, params, dj.stable_timestep(sp, params, 25)
+
+
+def test_pair_overflow_names_max_pairs_and_growth_equals_ample_capacity():
+    """A pile whose contacts outgrow a pair list of 4 entries stops with PAIR_OVERFLOW naming
+    max_pairs and the count needed; grown, it runs as with ample capacity (the same pairs in
+    the same order)."""
+    sp, planes, params, dt = pile()
+    cfg = dj.make_config(sp, dt, (-0.05, -0.05, -0.01), (0.1, 0.1, 0.1), walls=planes, max_neighbors=16, max_pairs=4)
+    with pytest.raises(dj.SimulationError, match="max_pairs=4 but") as err:
+        dj.run(sp, params, cfg, 3000, walls=planes)
+    assert err.value.needed["max_pairs"] > 4 and err.value.code & dj.ErrorCode.PAIR_OVERFLOW
+    grown = dj.run(sp, params, cfg, 3000, walls=planes, grow=True)
+    ample = dj.run(sp, params, cfg.replace(max_pairs=None), 3000, walls=planes)
+    assert 4 < grown.config.max_pairs < ample.state.contacts.pair_i.shape[0]
+    assert int(jnp.sum(grown.state.contacts.pair_i < sp.n)) > 4
+    np.testing.assert_array_equal(np.asarray(grown.state.particles.pos), np.asarray(ample.state.particles.pos))
 
 
 @pytest.mark.slow  # compile-heavy; the 2-D twin stays in the default suite

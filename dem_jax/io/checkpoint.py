@@ -30,8 +30,8 @@ from ..walls.bodies import Bodies, Cables, no_cables
 from ..walls.planes import Planes
 from .files import atomic_path
 
-FORMAT, VERSION = "dem-jax checkpoint", 4  # 2: particles carry their shape; 3: bodies free DOFs and cables;
-# 4: 3-D states (spheres, planes and triangles) and the bodies' turn axis
+FORMAT, VERSION = "dem-jax checkpoint", 5  # 2: particles carry their shape; 3: bodies free DOFs and cables;
+# 4: 3-D states (spheres, planes and triangles) and the bodies' turn axis; 5: the 3-D pair list
 CLASSES = {c.__name__: c for c in (SimState, Particles, Spheres, Contacts, Walls, Planes, Bodies, Cables, Diagnostics)}
 
 
@@ -72,6 +72,11 @@ def _read(group):
         kw = dict(free=z, inertia=jnp.zeros_like(m), q=z, q_dot=z, q_acc=z, cables=no_cables(m.dtype))
     if cls is Bodies and "turn_axis" not in group:  # a version-3 file: bodies turn about z
         kw["turn_axis"] = jnp.tile(jnp.asarray([0.0, 0.0, 1.0], group["mass"].dtype), (group["mass"].shape[0], 1))
+    if cls is Contacts and "pair_i" not in group:  # a version-4 file: 3-D springs in the (N, K) slots
+        spheres = group.parent["particles"].attrs["class"] == "Spheres"
+        kw = _pairs_from_slots(np.asarray(group["nbr_idx"][()]), np.asarray(group["nbr_xi"][()]), spheres)
+    if cls is Diagnostics and "max_pairs" not in group:
+        kw["max_pairs"] = jnp.zeros((), jnp.int32)
     for f in dataclasses.fields(cls):
         if f.metadata.get("static"):
             if f.name in group.attrs:
@@ -86,6 +91,20 @@ def _read(group):
     if cls is Planes and "kind" not in group.attrs:
         kw["kind"] = "mesh" if bool(np.any(np.asarray(kw["bounded"]))) else "planes"
     return cls(**kw)
+
+
+def _pairs_from_slots(idx, xi, spheres: bool) -> dict:
+    """The pair list of (N, K) slots ``idx`` whose histories ``xi`` sit in both rows: in 2-D
+    none (the slots keep them); for spheres each pair i < j once, its history from row i."""
+    n, k = idx.shape
+    if not spheres:
+        h = xi.shape[2:]
+        return dict(pair_i=jnp.zeros((0,), jnp.int32), pair_j=jnp.zeros((0,), jnp.int32),
+                    pair_xi=jnp.zeros((0,) + h, xi.dtype))
+    rows = np.repeat(np.arange(n), k).reshape(n, k)
+    upper = (idx < n) & (idx > rows)
+    return dict(pair_i=jnp.asarray(rows[upper], jnp.int32), pair_j=jnp.asarray(idx[upper], jnp.int32),
+                pair_xi=jnp.asarray(xi[upper]), nbr_xi=jnp.zeros((n, 0) + xi.shape[2:], xi.dtype))
 
 
 def save_checkpoint(path, state: SimState, config: SimConfig, params=None) -> None:

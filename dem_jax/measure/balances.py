@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from .. import forces, forces3d
 from ..contact import get_model
-from ..particles import pair_geometry, wall_geometry
+from ..particles import pair_geometry, spheres, wall_geometry
 from ..state import SimConfig, SimState
 
 
@@ -24,14 +24,29 @@ def _is_3d(state: SimState) -> bool:
     return state.particles.shape == "sphere"
 
 
+def _slots(state: SimState):
+    """(i, j, history, per pair): the particle contacts as the force path holds them: in 2-D
+    the (N, K) slots (i the row, each pair in both rows: per pair 1/2), in 3-D the pair list
+    (each pair once: 1)."""
+    c = state.contacts
+    if _is_3d(state):
+        return c.pair_i, c.pair_j, c.pair_xi, 1.0
+    rows = jnp.broadcast_to(jnp.arange(c.nbr_idx.shape[0], dtype=jnp.int32)[:, None], c.nbr_idx.shape)
+    return rows, c.nbr_idx, c.nbr_xi, 0.5
+
+
 def _slot_geometry(state: SimState, config: SimConfig):
     p, c = state.particles, state.contacts
     n = p.n
+    if _is_3d(state):
+        return spheres.pair_geometry(p.pos, p, jnp.minimum(c.pair_i, n - 1), jnp.minimum(c.pair_j, n - 1), c.pair_i < n,
+                                     config)
     return pair_geometry(p.pos, p, jnp.minimum(c.nbr_idx, n - 1), c.nbr_idx < n, config)
 
 
 def pair_overlaps(state: SimState, config: SimConfig):
-    """(N, K) overlap [m] of every neighbour slot (0 for empty slots and gaps)."""
+    """Overlap [m] of every particle contact slot (0 for empty slots and gaps): (N, K) in 2-D
+    (each pair in both rows), (P,) in 3-D (the pair list, each pair once)."""
     g = _slot_geometry(state, config)
     return jnp.where(g.touching, g.overlap, 0.0)
 
@@ -46,15 +61,14 @@ def wall_overlaps(state: SimState):
 
 
 def elastic_energy(state: SimState, params, config: SimConfig):
-    """Energy [J] stored in the contacts, as the contact model counts it (pairs are listed
-    twice: halved)."""
+    """Energy [J] stored in the contacts, as the contact model counts it."""
     model = get_model(config.contact_model)
     energy = model.elastic_energy_3d if _is_3d(state) else model.elastic_energy
     p, c, w = state.particles, state.contacts, state.walls
     n = p.n
-    j = jnp.minimum(c.nbr_idx, n - 1)
-    values = model.pair_values(params, p.material[:, None], p.material[j])
-    total = 0.5 * jnp.sum(energy(values, _slot_geometry(state, config), c.nbr_xi))
+    i, j, xi, per_pair = _slots(state)
+    values = model.pair_values(params, p.material[jnp.minimum(i, n - 1)], p.material[jnp.minimum(j, n - 1)])
+    total = per_pair * jnp.sum(energy(values, _slot_geometry(state, config), xi))
     if w.n:
         i, seg, _, g = wall_geometry(p.pos, p, w, c.wall_pid, c.wall_sid)
         xi = jnp.where(g.touching.reshape(g.touching.shape + (1,) * (c.wall_xi.ndim - 1)), c.wall_xi, 0.0)  # a shadowed slot's copy
@@ -63,11 +77,14 @@ def elastic_energy(state: SimState, params, config: SimConfig):
 
 
 def contact_pairs(state: SimState, params, config: SimConfig):
-    """The force path's contacts at this state (its velocities and springs): particle slots,
-    and wall slots (None without walls)."""
+    """The force path's contacts at this state (its velocities and springs): particle slots
+    ((N, K) in 2-D, the pair list in 3-D), and wall slots (None without walls)."""
     p, c, w = state.particles, state.contacts, state.walls
-    path = forces3d if _is_3d(state) else forces
-    pp = path.particle_pairs(p.pos, p.vel, p.omega, p, c.nbr_idx, c.nbr_xi, params, config, config.dt)
+    if _is_3d(state):
+        path, slots = forces3d, (c.pair_i, c.pair_j, c.pair_xi)
+    else:
+        path, slots = forces, (c.nbr_idx, c.nbr_xi)
+    pp = path.particle_pairs(p.pos, p.vel, p.omega, p, *slots, params, config, config.dt)
     pw = path.wall_pairs(p.pos, p.vel, p.omega, p, w, c.wall_pid, c.wall_sid, c.wall_xi, params, config, config.dt) if w.n else None
     return pp, pw
 
@@ -77,7 +94,7 @@ def contact_dissipation(state: SimState, params, config: SimConfig):
     dashpots, and friction while sliding), evaluated with the state's velocities and springs.
     In steady forcing its time average equals the power the boundary objects deliver."""
     pp, pw = contact_pairs(state, params, config)
-    total = 0.5 * jnp.sum(pp.response.dissipation)  # each pair sits in both rows
+    total = _slots(state)[3] * jnp.sum(pp.response.dissipation)
     if pw is not None:
         total = total + jnp.sum(pw.response.dissipation)
     return total
@@ -110,7 +127,7 @@ def coordination(state: SimState, config: SimConfig):
     """Mean number of particle-particle contacts per active particle."""
     touching = pair_overlaps(state, config) > 0
     act = state.particles.active
-    return jnp.sum(touching) / jnp.maximum(jnp.sum(act), 1)
+    return jnp.sum(touching) / _slots(state)[3] / jnp.maximum(jnp.sum(act), 1)
 
 
 def total_wall_force(state: SimState):

@@ -75,14 +75,14 @@ def make_spheres(pos, radius, density: float = 2500.0, vel=None, omega=None, mat
 
 @pytree_dataclass
 class SphereGeometry:
-    """Contact geometry of a batch of pairs ((N, K) particle slots or (Mw,) wall slots), seen
+    """Contact geometry of a batch of pairs ((P,) particle pairs or (Mw,) wall slots), seen
     from particle i.
 
     n: (..., 3) unit normal from i towards its partner.
     overlap: [m] r_i + r_j - |x_j - x_i| (a wall: r_i - distance), > 0 in contact.
     touching: bool, a real slot with overlap > 0.
     arm_i, arm_j: [m] distances from each centre to the contact point along n (r_i, r_j; a
-      wall: arm_j = 0). For the (N, K) slots arm_i is (N, 1): one arm per row. The surface velocity of i there is v_i + omega_i x (arm_i n).
+      wall: arm_j = 0). The surface velocity of i there is v_i + omega_i x (arm_i n).
     r_eff: [m] r_i r_j / (r_i + r_j) (a wall: r_i).
     c: (..., 3) [m] contact point.
     carrier: (Mw,) int32, wall slots only: the triangle that carries a shadowed slot's contact
@@ -115,20 +115,20 @@ def displacement(pos_i, pos_j, config):
     return minimum_image(pos_j - pos_i, config)
 
 
-def pair_geometry(pos, particles: Spheres, j, mask, config) -> SphereGeometry:
-    """Geometry of the (N, K) neighbour slots: sphere i (the row) against partner ``j``.
+def pair_geometry(pos, particles: Spheres, i, j, mask, config) -> SphereGeometry:
+    """Geometry of a batch of sphere pairs (the pair list): sphere ``i`` against ``j``.
 
-    pos: (N, 3) [m] positions to use; j: (N, K) int32 clamped partner index; mask: (N, K)
-    bool, a real slot; config: SimConfig (its periodic axes).
+    pos: (N, 3) [m] positions to use; i, j: (P,) int32 clamped indices; mask: (P,) bool, a real
+    pair; config: SimConfig (its periodic axes).
     """
-    d = displacement(pos[:, None, :], pos[j], config)
+    d = displacement(pos[i], pos[j], config)
     n, dist = safe_unit3(d, mask)
     r = particles.radius
-    ri, rj = r[:, None], r[j]
+    ri, rj = r[i], r[j]
     overlap = ri + rj - dist
-    share = (ri / (ri + rj))[..., None]
+    share = (ri / (ri + rj))[:, None]
     return SphereGeometry(n=n, overlap=overlap, touching=mask & (overlap > 0), arm_i=ri, arm_j=rj,
-                          r_eff=ri * rj / (ri + rj), c=pos[:, None, :] + share * d)
+                          r_eff=ri * rj / (ri + rj), c=pos[i] + share * d)
 
 
 def wall_geometry(pos, particles: Spheres, planes, pid, sid, shadowed: bool = False):

@@ -394,7 +394,8 @@ def prepare_ensemble(tester: ShearTester, keys, progress: bool = False) -> tuple
     if not keys:
         raise ValueError("prepare_ensemble: give at least one key")
     preps = [prepare(tester, k) for k in (_progress(keys, "prepare samples") if progress else keys)]
-    config = preps[0][1].replace(**{f: max(getattr(c, f) for _, c in preps) for f in CAPACITY_FIELDS.values()})
+    config = preps[0][1].replace(**{f: max((getattr(c, f) for _, c in preps), key=lambda v: v or 0)
+                                    for f in CAPACITY_FIELDS.values()})
     return stack([s for s, _ in preps], config)
 
 
