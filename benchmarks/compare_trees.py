@@ -6,6 +6,7 @@ load; the table gives each tree's best round and the ratio.
 
     git worktree add /tmp/base HEAD~3
     python benchmarks/compare_trees.py /tmp/base . --n 4000 16000 --rebuild-every 10 100
+    python benchmarks/compare_trees.py /tmp/base . --dim 3 --n 4000 --rebuild-every 10 100
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ import subprocess
 import sys
 
 
-def one(tree: pathlib.Path, n: int, ns: int, dtype: str, work: float) -> float:
+def one(tree: pathlib.Path, n: int, ns: int, dtype: str, work: float, dim: int) -> float:
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run([sys.executable, str(tree / "benchmarks" / "throughput.py"), "--n", str(n), "--rebuild-every",
-                          str(ns), "--dtype", dtype, "--particle-steps", str(work), "--json"],
+                          str(ns), "--dtype", dtype, "--particle-steps", str(work), "--dim", str(dim), "--json"],
                          env=env, capture_output=True, text=True, check=True).stdout
     return json.loads(out.strip().splitlines()[-1])["rows"][0]["particle_steps_per_s"]
 
@@ -35,6 +36,7 @@ def main(argv=None):
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--particle-steps", type=float, default=2e7)
+    ap.add_argument("--dim", type=int, default=2, choices=(2, 3), help="3: the bed of spheres")
     args = ap.parse_args(argv)
     trees = {"base": args.base.resolve(), "new": args.new.resolve()}
     best = {}
@@ -42,7 +44,7 @@ def main(argv=None):
         for n in args.n:
             for ns in args.rebuild_every:
                 for name, tree in (trees.items() if r % 2 == 0 else reversed(trees.items())):
-                    v = one(tree, n, ns, args.dtype, args.particle_steps)
+                    v = one(tree, n, ns, args.dtype, args.particle_steps, args.dim)
                     best[name, n, ns] = max(best.get((name, n, ns), 0.0), v)
                     print(f"round {r} {name:>4} N={n} n_s={ns}: {v / 1e6:.2f} M particle-steps/s", flush=True)
     print(f"\n{'N':>7} {'n_s':>4} {'base':>8} {'new':>8} {'new/base':>8}   (M particle-steps/s, {args.dtype}, best of {args.rounds})")
