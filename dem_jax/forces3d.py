@@ -80,7 +80,7 @@ def compute_forces(pos, vel, omega, particles, planes, contacts, params, config,
     # the side), a rolling resistance's moment opposite on j
     spin = jnp.cross(c.geometry.n, c.response.ft)
     own = 0.0 if c.response.torque is None else c.response.torque
-    at_i, at_j = contacts.pair_i, jnp.where(c.live, c.seg, n)
+    at_i, at_j = contacts.pair_i, contacts.pair_j  # an empty entry holds N: the dropped bin
     force = (jax.ops.segment_sum(c.fx, at_i, n + 1, indices_are_sorted=True)
              - jax.ops.segment_sum(c.fx, at_j, n + 1))[:n]
     torque = (jax.ops.segment_sum(c.geometry.arm_i[:, None] * spin + own, at_i, n + 1, indices_are_sorted=True)

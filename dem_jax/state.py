@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import Diagnostics
 from .particles import Particles
+from .space import near_pairs
 from .struct import pytree_dataclass
 from .walls import segments
 from .walls.bodies import Bodies
@@ -343,8 +344,6 @@ def make_config(
 
 def default_max_pairs(particles, skin: float, max_neighbors: int) -> int:
     """make_config's pair capacity for spheres (see there; host, numpy)."""
-    from .space import near_pairs
-
     act = np.asarray(particles.active)
     n = particles.n
     found = near_pairs(np.asarray(particles.pos)[act], np.asarray(particles.radius)[act] + 0.5 * skin)[0].size

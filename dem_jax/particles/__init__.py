@@ -20,7 +20,9 @@ def _module(particles: Particles):
 
 
 def pair_geometry(pos, particles: Particles, j, mask, config) -> PairGeometry:
-    """Geometry of the (N, K) neighbour slots (see :func:`dem_jax.particles.discs.pair_geometry`)."""
+    """Geometry of the (N, K) neighbour slots of 2-D particles (see
+    :func:`dem_jax.particles.discs.pair_geometry`); spheres take the pair list instead
+    (:func:`dem_jax.particles.spheres.pair_geometry`)."""
     return _module(particles).pair_geometry(pos, particles, j, mask, config)
 
 
