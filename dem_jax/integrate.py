@@ -50,6 +50,20 @@ def wrap_positions(pos, config: SimConfig):
     return pos
 
 
+def drain(pos, vel_half, vel_pred, omega_half, omega_pred, act, config: SimConfig):
+    """The open bottom (``SimConfig.outflow_y`` in 2-D, ``outflow_z`` in 3-D): an active
+    particle whose centre fell below it leaves the run, turned inactive, at rest, parked two
+    cells below the domain. Returns the arguments (but config) updated; unchanged without one."""
+    if config.outflow is None:
+        return pos, vel_half, vel_pred, omega_half, omega_pred, act
+    axis, height = config.outflow
+    gone = act & (pos[:, axis] < height)
+    park = jnp.asarray(config.domain_lo[axis] - 2 * config.cell_size, pos.dtype)
+    pos = pos.at[:, axis].set(jnp.where(gone, park, pos[:, axis]))
+    stop = lambda v: jnp.where(gone.reshape(gone.shape + (1,) * (v.ndim - 1)), 0.0, v)  # noqa: E731
+    return pos, stop(vel_half), stop(vel_pred), stop(omega_half), stop(omega_pred), act & ~gone
+
+
 def update_bodies(b, walls, wall_force, wall_moment, params, t, predicted, dt):
     """Loads on each body, and the corrector of its force-controlled DOF (m s'' = F . u + ...)
     and of its free DOFs (m q'' = F + m g + F_cables, I q_angle'' = T + T_cables).
@@ -135,14 +149,9 @@ def step(state: SimState, params, config: SimConfig) -> SimState:
     angle = p.angle + dt * omega_half
     # Predictor: full-step velocities for the velocity-dependent forces (second order).
     vel_pred, omega_pred = force_velocities(p, acc, alpha, vel_half, omega_half, config)
-    if config.outflow_y is not None:  # an open bottom: what falls through leaves the run
-        gone = act & (pos[:, 1] < config.outflow_y)
-        park = jnp.asarray(config.domain_lo[1] - 2 * config.cell_size, pos.dtype)
-        pos = pos.at[:, 1].set(jnp.where(gone, park, pos[:, 1]))
-        vel_half, vel_pred = (jnp.where(gone[:, None], 0.0, v) for v in (vel_half, vel_pred))
-        omega_half, omega_pred = (jnp.where(gone, 0.0, w) for w in (omega_half, omega_pred))
-        act = act & ~gone
-        p = p.replace(active=act)
+    pos, vel_half, vel_pred, omega_half, omega_pred, act = drain(pos, vel_half, vel_pred, omega_half, omega_pred, act,
+                                                                 config)
+    p = p.replace(active=act)
     force, torque, contacts, wall_force, wall_moment, missed = compute_forces(
         pos, vel_pred, omega_pred, p.replace(angle=angle), walls, state.contacts, params, config, dt
     )

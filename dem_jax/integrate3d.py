@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .forces3d import compute_forces
-from .integrate import force_velocities, move_bodies, step_flags, update_bodies, wrap_positions
+from .integrate import drain, force_velocities, move_bodies, step_flags, update_bodies, wrap_positions
 
 
 def accelerations(force, torque, particles, gravity):
@@ -35,6 +35,9 @@ def step(state, params, config):
     omega_half = p.omega + 0.5 * dt * alpha
     pos = wrap_positions(jnp.where(act[:, None], p.pos + dt * vel_half, p.pos), config)
     vel_pred, omega_pred = force_velocities(p, acc, alpha, vel_half, omega_half, config)
+    pos, vel_half, vel_pred, omega_half, omega_pred, act = drain(pos, vel_half, vel_pred, omega_half, omega_pred, act,
+                                                                 config)
+    p = p.replace(active=act)
     force, torque, contacts, wall_force, wall_moment, _ = compute_forces(
         pos, vel_pred, omega_pred, p, walls, state.contacts, params, config, dt)
     b = update_bodies(b, walls, wall_force, wall_moment, params, t_new, predicted, dt)

@@ -142,7 +142,7 @@ def _unchanging(state, config):
     p, c = state.particles, state.contacts
     names = ("radius", "mass", "inertia", "material", "semi_axes", "sharpness")
     fixed_p = {k: getattr(p, k) for k in names if hasattr(p, k)}
-    if config.outflow_y is None:
+    if config.outflow is None:
         fixed_p["active"] = p.active
     fixed_c = {}
     if config.rebuild == "fixed":

@@ -222,7 +222,8 @@ class SimConfig:
     outflow_y: [m] or None. An open bottom: an active particle whose centre drops below this
       height leaves the run (it turns inactive, at rest, parked two cells below the domain, so
       its contacts end at once); the mass turned inactive is what left (the hopper's discharge). Without it a falling
-      particle sets ESCAPED at the domain's floor.
+      particle sets ESCAPED at the domain's floor. 2-D only.
+    outflow_z: [m] or None. The same open bottom in 3-D (a height along z; not with periodic_z).
     contact_model: the name of the contact law (dem_jax.contact; default "linear", the seed's
       eqs. 2-3); the run's params must be that model's parameter pytree.
     force_velocities: "predicted" (default: the dashpots and spring increments see the
@@ -244,6 +245,7 @@ class SimConfig:
     periodic_y: bool = False
     periodic_z: bool = False
     outflow_y: Optional[float] = None
+    outflow_z: Optional[float] = None
     contact_model: str = "linear"
     force_velocities: str = "predicted"
 
@@ -251,6 +253,12 @@ class SimConfig:
     def dim(self) -> int:
         """2 or 3: the domain's dimension (the length of domain_lo)."""
         return len(self.domain_lo)
+
+    @property
+    def outflow(self) -> Optional[tuple]:
+        """(axis, height) of the open bottom (y in 2-D, z in 3-D), or None."""
+        height = self.outflow_y if self.dim == 2 else self.outflow_z
+        return None if height is None else (self.dim - 1, height)
 
     @property
     def periodic(self) -> tuple:

@@ -174,10 +174,18 @@ def validate_config(config) -> None:
         raise ValueError("SimConfig.outflow_y opens the bottom of a domain that periodic_y closes on itself; "
                          "choose one of them")
     if config.outflow_y is not None and lo.size == 3:
-        raise ValueError("SimConfig.outflow_y is not available in 3-D; leave it None")
+        raise ValueError("SimConfig.outflow_y is the 2-D open bottom; in 3-D use outflow_z")
     if config.outflow_y is not None and not lo[1] < config.outflow_y < hi[1]:
         raise ValueError(f"SimConfig.outflow_y={config.outflow_y} must lie inside the domain's height "
                          f"({config.domain_lo[1]}, {config.domain_hi[1]})")
+    if config.outflow_z is not None and lo.size == 2:
+        raise ValueError("SimConfig.outflow_z opens the bottom of a 3-D domain; in 2-D use outflow_y")
+    if config.outflow_z is not None and config.periodic_z:
+        raise ValueError("SimConfig.outflow_z opens the bottom of a domain that periodic_z closes on itself; "
+                         "choose one of them")
+    if config.outflow_z is not None and not lo[2] < config.outflow_z < hi[2]:
+        raise ValueError(f"SimConfig.outflow_z={config.outflow_z} must lie inside the domain's height "
+                         f"({config.domain_lo[2]}, {config.domain_hi[2]})")
     _ = config.grid_shape  # raises for a too-narrow periodic domain
 
 
