@@ -348,6 +348,24 @@ def drum_triangles(centre, radius: float, length: float, sides: int = 48, materi
     return make_triangles(vertices, faces, material=material, body=body, dtype=dtype)
 
 
+def extruded_triangles(polyline, y_lo: float, y_hi: float, material=0, body=-1, dtype=None) -> Planes:
+    """A profile in the x-z plane extruded along y: ``polyline`` (M, 2) [m] of (x, z) points,
+    each of its M - 1 segments a strip from ``y_lo`` to ``y_hi`` [m] of two triangles,
+    neighbouring strips sharing their edge (one contact where a sphere meets the fold). Walls
+    of a slot hopper or a chute's profile; in a domain periodic along y make the strips reach
+    past the period at both ends."""
+    pts = np.asarray(polyline, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+        raise ValueError(f"extruded_triangles: polyline must be (M >= 2, 2) (x, z) points; got shape {pts.shape}")
+    if not y_hi > y_lo:
+        raise ValueError(f"extruded_triangles: need y_lo < y_hi; got {y_lo}, {y_hi}")
+    m = len(pts)
+    ends = [np.stack([pts[:, 0], np.full(m, y), pts[:, 1]], axis=1) for y in (y_lo, y_hi)]
+    k = np.arange(m - 1)
+    faces = np.concatenate([np.stack([k, k + 1, k + 1 + m], axis=1), np.stack([k, k + 1 + m, k + m], axis=1)])
+    return make_triangles(np.concatenate(ends), faces, material=material, body=body, dtype=dtype)
+
+
 def triangle_vertices(planes: Planes) -> np.ndarray:
     """(S, 3, 3) [m] the current vertices of each triangle (host; meaningless for planes)."""
     point, edges = np.asarray(planes.point, np.float64), np.asarray(planes.edges, np.float64)
