@@ -6,8 +6,8 @@
       EXPERIMENT: shear-tester (the main job), vibrated-bed
   dem-jax run NAME [--config F] [--quick] [--members M] [--seed S] [--out DIR] [--resume] [--frames K] [--dim 3]
       NAME: ball-mill, tumbler, hopper, shear-tester, cutter, shaken-box, conveyor, centrifugal-mill, dragline
-      (--dim 3: shear-tester, the cell of spheres; ball-mill, a periodic slice of spheres)
-  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester, ball-mill)]  NAME: a scenario or vibrated-bed
+      (--dim 3: shear-tester, the cell of spheres; ball-mill and hopper, periodic slices of spheres)
+  dem-jax show-config NAME [--quick] [--dim 3 (shear-tester, ball-mill, hopper)]  NAME: a scenario or vibrated-bed
   dem-jax export TRAJECTORY.h5 --format vtk|lammps-dump [--out PATH]
   dem-jax plot TRAJECTORY.h5 [--frame K] [--color species|speed|force] [--out PNG]
   dem-jax plot TRAJECTORY.h5 --animate OUT.mp4|OUT.gif [--every K] [--fps F]
@@ -114,13 +114,15 @@ def parser() -> argparse.ArgumentParser:
                     "checkpoint and a trajectory frame (default 50)")
     rn.add_argument("--dim", type=int, choices=[2, 3], default=2,
                     help="3: the scenario in 3-D (shear-tester: the cell of spheres, dem_jax.scenarios.shear_cell_3d; "
-                         "ball-mill: a periodic slice of spheres, dem_jax.scenarios.ball_mill_3d)")
+                         "ball-mill: a periodic slice of spheres, dem_jax.scenarios.ball_mill_3d; hopper: a periodic "
+                         "slice of a slot hopper, dem_jax.scenarios.hopper_3d)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bars")
     show = sub.add_parser("show-config", help="print a scenario's settings file (the defaults) to start from")
     show.add_argument("scenario", choices=SCENARIOS + [e for e in EXPERIMENTS if e not in SCENARIOS])
     show.add_argument("--quick", action="store_true", help="the settings of `dem-jax run NAME --quick`")
     show.add_argument("--dim", type=int, choices=[2, 3], default=2,
-                      help="3: the 3-D version's settings file (shear-tester: the cell of `calibrate --dim 3`; ball-mill)")
+                      help="3: the 3-D version's settings file (shear-tester: the cell of `calibrate --dim 3`; ball-mill; "
+                           "hopper)")
     exp = sub.add_parser("export", help="write an H5MD trajectory for ParaView (VTK) or OVITO / MDAnalysis (LAMMPS dump)")
     exp.add_argument("trajectory", help="an .h5 file written by TrajectoryWriter")
     exp.add_argument("--format", required=True, choices=["vtk", "lammps-dump"])

@@ -103,6 +103,22 @@ def test_ball_mill_in_3d(tmp_path):
     assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
 
 
+def test_hopper_in_3d(tmp_path):
+    """`run hopper --dim 3 --quick`: the slice of the slot hopper drains; the rate over the run
+    (discharged / the time after the first beads left) is near the steady rate."""
+    from dem_jax.scenarios.catalog import SCENARIOS_3D
+
+    out = tmp_path / "hopper3d"
+    assert cli.main(_command("hopper", out, "--dim", "3")) == 0
+    m = _outcome(out)
+    spec = SCENARIOS_3D["hopper"].quick()
+    assert m["n_spheres"] == spec.n_spheres and 1000 < m["bulk_density"] < 0.7 * spec.density
+    assert m["steady_rate"] > 0 and 0 < m["discharged"] < m["steady_rate"] * spec.duration
+    assert (out / "discharge.png").stat().st_size > 10_000 and (out / "snapshot.png").stat().st_size > 10_000
+    traj = read_trajectory(out / "member_0" / "trajectory.h5")
+    assert traj["position"].shape[-1] == 3 and len(traj["step"]) >= 5
+
+
 def test_shaken_box_starts_with_the_large_discs_below(tmp_path):
     m = _run("shaken-box", tmp_path / "box")
     assert m["separation_start"] < -0.3  # the hexagonal bed of large discs under the small ones

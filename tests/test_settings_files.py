@@ -84,6 +84,22 @@ def test_every_scenarios_printed_settings_read_back(tmp_path, capsys, name, quic
 
 
 @pytest.mark.parametrize("quick", [False, True])
+def test_the_3d_hoppers_printed_settings_read_back(tmp_path, capsys, quick):
+    from dem_jax.scenarios.catalog import SCENARIOS_3D
+    from dem_jax.scenarios.files import read_settings
+
+    spec = SCENARIOS_3D["hopper"]
+    assert cli.main(["show-config", "hopper", "--dim", "3"] + (["--quick"] if quick else [])) == 0
+    path = tmp_path / "hopper.toml"
+    path.write_text(capsys.readouterr().out)
+    assert read_settings(path, spec.settings, spec.schema) == (spec.quick() if quick else spec.settings())
+    text = path.read_text()
+    path.write_text(text.replace('outlet = "0.03 m"', 'outlet = "8 mm"').replace('outlet = "0.02 m"', 'outlet = "8 mm"'))
+    with pytest.raises(ValueError, match="outlet=0.008 m jams at once"):
+        read_settings(path, spec.settings, spec.schema)
+
+
+@pytest.mark.parametrize("quick", [False, True])
 def test_the_3d_mills_printed_settings_read_back(tmp_path, capsys, quick):
     from dem_jax.scenarios.catalog import SCENARIOS_3D
     from dem_jax.scenarios.files import read_settings

@@ -12,7 +12,9 @@ Outcomes (outcomes.json, per member):
   (also in 3-D, ``--dim 3``: per metre of a periodic slice of spheres, with ``n_balls``).
 - tumbler: the centroid fit's ``gamma`` [1/rev] and ``period`` [rev], the final ``mixing`` index.
 - hopper: ``steady_rate`` [kg/s per m], the mass ``crossed`` and ``lost_above`` each line [kg/m],
-  ``discharged`` [kg/m], ``wall_share`` of the bed's weight the walls carry, ``bulk_density``.
+  ``discharged`` [kg/m], ``wall_share`` of the bed's weight the walls carry, ``bulk_density``
+  (in 3-D, ``--dim 3``: ``steady_rate``, ``discharged`` and ``bulk_density`` of a periodic
+  slice of spheres, per metre of slot, with ``n_spheres``).
 - shear-tester: ``nu`` per load state, beside the ``loads`` [N] (also in 3-D, ``--dim 3``:
   the cell of spheres).
 - cutter: the sample's ``score`` (100 x its mass-weighted mean size over the stream's),
@@ -45,6 +47,7 @@ from . import conveyor as cv
 from . import cutter as ct
 from . import dragline as dg
 from . import hopper as hp
+from . import hopper_3d as hp3
 from . import shear_cell_3d as sc
 from . import shear_tester as st
 from . import tumbler as tb
@@ -240,6 +243,43 @@ class HopperRun(_Base):
         fig = plot.plot_lines(a["t"], a["band_speed"], a["crossing_rate"], [f"y = {y:.3g} m" for y in s.heights])
         plot.save(fig, folder / "lines.png")
         return [folder / "lines.png", self._snapshot(members[0], folder)]
+
+
+class Hopper3DRun(_Base):
+    """The periodic 3-D slice of a slot hopper (:mod:`dem_jax.scenarios.hopper_3d`); ``dem-jax
+    run hopper --dim 3``."""
+
+    name, settings, summary = "hopper", hp3.SlotHopper3D, "discharge of a slice of a slot hopper of spheres (3-D)"
+    schema = hp3.HOPPER_3D_FILE
+
+    def quick(self):
+        return hp3.SlotHopper3D.small()
+
+    def prepare(self, s: hp3.SlotHopper3D, key, progress: bool):
+        bed = hp3.fill(s, key, progress)
+        params = hp3.hopper_params(s, dtype=bed.pos.dtype)
+        state, config = start_state(bed, params, hp3.config_for(s, bed), hp3.hopper_walls(s, dtype=bed.pos.dtype),
+                                    grow=True, max_overlap=0.15)
+        return state, params, config
+
+    def plan(self, s: hp3.SlotHopper3D, state, config) -> Plan:
+        return Plan(s.n_steps, hp3.discharged_observe, s.record_every, max_overlap=0.15)
+
+    def outcomes(self, s: hp3.SlotHopper3D, start, final, records, config) -> dict:
+        return hp3.outcomes(s, start, records)
+
+    def figures(self, s: hp3.SlotHopper3D, members: list, folder: Path) -> list:
+        series = {f"member {i}": np.asarray(m["records"]["left"]) / s.depth for i, m in enumerate(members)}
+        plot.save(plot.plot_series(members[0]["records"]["time"], series, xlabel="t [s]",
+                                   title="3-D slot hopper: mass discharged [kg per m of slot]"), folder / "discharge.png")
+        final = members[0]["final"]
+        p = final.particles
+        act = np.asarray(p.active)
+        speed = np.linalg.norm(np.asarray(p.vel), axis=1)
+        plot.save(plot.plot_section_3d(np.asarray(p.pos)[act], np.asarray(p.radius)[act], final.walls, speed[act],
+                                       "speed [m/s]", "3-D slot hopper, seen along the slot: the final state"),
+                  folder / "snapshot.png")
+        return [folder / "discharge.png", folder / "snapshot.png"]
 
 
 # ---- shear tester --------------------------------------------------------------------------
@@ -495,5 +535,5 @@ SCENARIOS = {spec.name: spec for spec in (BallMillRun(), TumblerRun(), HopperRun
                                           ShakenBoxRun(), ConveyorRun(), CentrifugalMillRun(), DraglineRun())}
 """Every scenario ``dem-jax run`` runs, by its command-line name."""
 
-SCENARIOS_3D = {spec.name: spec for spec in (ShearCell3DRun(), BallMill3DRun())}
+SCENARIOS_3D = {spec.name: spec for spec in (ShearCell3DRun(), BallMill3DRun(), Hopper3DRun())}
 """The scenarios ``dem-jax run NAME --dim 3`` runs."""

@@ -33,6 +33,7 @@ from ..particles.spheres import make_spheres
 from ..simulate import run
 from ..state import SimConfig, SimState, make_config
 from ..walls.planes import extruded_triangles, join_planes
+from .files import Key
 from .hopper import steady_rate
 from .timing import RecordPlan
 
@@ -238,9 +239,48 @@ def discharge(hopper: SlotHopper3D, particles, params=None, progress: bool = Fal
     t = np.asarray(res.times)
     q = np.asarray(res.records["left"], np.float64) / hopper.depth
     total = float(np.sum(np.asarray(particles.mass, np.float64))) / hopper.depth
+    return {"t": t, "discharged": q, "rate": _steady(hopper, t, q, total), "total": total, "records": res.records,
+            "state": res.state, "config": res.config}
+
+
+def _steady(hopper: SlotHopper3D, t, q, total: float) -> float:
+    """The steady rate of discharged(t) from 0.1 s until ``STEADY_UPTO`` of ``total`` has left
+    (NaN when the run is too short for it)."""
     try:
-        rate = steady_rate(t, q, total, start=min(0.1, 0.3 * hopper.duration), upto=STEADY_UPTO)
+        return steady_rate(t, q, total, start=min(0.1, 0.3 * hopper.duration), upto=STEADY_UPTO)
     except ValueError:
-        rate = float("nan")
-    return {"t": t, "discharged": q, "rate": rate, "total": total, "records": res.records, "state": res.state,
-            "config": res.config}
+        return float("nan")
+
+
+HOPPER_3D_FILE = (
+    Key("hopper", "width", "width", "length", "m", "width of the vertical section"),
+    Key("hopper", "outlet", "outlet", "length", "m", "slot width"),
+    Key("hopper", "half_angle", "half_angle", "number", "", "convergent walls from the vertical [deg]"),
+    Key("hopper", "depth", "depth", "length", "m", "the periodic slice along the slot"),
+    Key("hopper", "drop", "drop", "length", "m", "below the slot, where beads leave the run"),
+    Key("bed", "fill_height", "fill_height", "length", "m", "settled bed above the transition"),
+    Key("bed", "d_min", "d_min", "length", "mm", "smallest bead diameter"),
+    Key("bed", "d_max", "d_max", "length", "mm", "largest bead diameter (uniform in between)"),
+    Key("bed", "density", "density", "density", "kg/m^3", "bead density"),
+    Key("bed", "bed_solid_fraction", "bed_solid_fraction", "number", "", "assumed, to size the fill"),
+    Key("contact", "mu", "mu", "number", "", "bead-bead friction"),
+    Key("contact", "mu_wall", "mu_wall", "number", "", "bead-wall friction"),
+    Key("contact", "eps", "eps", "number", "", "restitution"),
+    Key("contact", "kn", "kn", "stiffness", "N/m", "normal stiffness"),
+    Key("run", "duration", "duration", "time", "s", "discharge time"),
+    Key("run", "record_interval", "record_interval", "time", "ms", "time between records"),
+    Key("numerics", "steps_per_collision", "steps_per_collision", "count", "", "time steps per contact"),
+    Key("numerics", "settle_steps", "settle_steps", "count", "", "steps the fill may take to come to rest"),
+)
+"""The settings file of ``dem-jax run hopper --dim 3`` (:mod:`dem_jax.scenarios.files`)."""
+
+
+def outcomes(hopper: SlotHopper3D, start, records) -> dict:
+    """The run's outcomes from its records (``left`` against ``time``): the ``steady_rate`` [kg/s
+    per m of slot] (NaN when the run is too short for it), the ``discharged`` mass [kg/m], the
+    settled bed's ``bulk_density`` [kg/m^3] and its ``n_spheres``."""
+    t = np.asarray(records["time"], np.float64)
+    q = np.asarray(records["left"], np.float64) / hopper.depth
+    total = float(np.sum(np.asarray(start.particles.mass, np.float64))) / hopper.depth
+    return {"steady_rate": _steady(hopper, t, q, total), "discharged": float(q[-1]), "bulk_density": bulk_density(hopper, start.particles),
+            "n_spheres": int(start.particles.n)}
