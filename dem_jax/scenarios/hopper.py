@@ -56,8 +56,53 @@ G = 9.81
 SETTLED_FRACTION = 0.82  # the solid fraction of a settled 2-D bed of these discs (for sizing the fill)
 
 
+class SlotGeometry:
+    """The cross-section both slot hoppers share (2-D and the 3-D slice): ``width``, ``outlet``,
+    ``half_angle`` and the bead sizes of a frozen dataclass (a mixin)."""
+
+    @property
+    def transition(self) -> float:
+        """[m] the height where the walls become vertical."""
+        return 0.5 * (self.width - self.outlet) / math.tan(math.radians(self.half_angle)) \
+            if self.half_angle > 0 else 0.0
+
+    @property
+    def d_mean(self) -> float:
+        return 0.5 * (self.d_min + self.d_max)
+
+    def width_at(self, y: float) -> float:
+        """[m] the inside width at height y >= 0 above the slot."""
+        h = self.transition
+        return self.width if y >= h or h == 0 else self.outlet + (self.width - self.outlet) * y / h
+
+
+def check_slot_hopper(h, positive: tuple) -> None:
+    """The door checks of a slot hopper's settings (2-D or 3-D): the fields ``positive`` > 0,
+    sizes, angle, friction, restitution, a slot narrower than the hopper and wider than two top
+    sizes, a drop of two top sizes. Raises ValueError naming the setting."""
+    name = type(h).__name__
+    bad = [k for k in positive if not getattr(h, k) > 0]
+    if not h.d_max >= h.d_min:
+        bad.append("d_max (>= d_min)")
+    if not 0 <= h.half_angle < 80:
+        bad.append("half_angle (in [0, 80) degrees from the vertical)")
+    if not h.mu >= 0 or not h.mu_wall >= 0:
+        bad.append("mu / mu_wall (>= 0)")
+    if not 0 < h.eps <= 1:
+        bad.append("eps (in (0, 1])")
+    if bad:
+        raise ValueError(f"{name}: invalid {', '.join(bad)}")
+    if h.outlet >= h.width:
+        raise ValueError(f"{name}: outlet={h.outlet} m must be narrower than width={h.width} m")
+    if h.outlet <= 2 * h.d_max:
+        raise ValueError(f"{name}: outlet={h.outlet} m jams at once: make it more than two top sizes "
+                         f"(d_max={h.d_max} m; Beverloo's law holds above about 5)")
+    if h.drop < 2 * h.d_max:
+        raise ValueError(f"{name}: drop={h.drop} m must be at least two top sizes ({2 * h.d_max} m)")
+
+
 @dataclasses.dataclass(frozen=True)
-class SlotHopper(RecordPlan):
+class SlotHopper(SlotGeometry, RecordPlan):
     """The hopper, its material and the run plan (SI units, masses per metre of depth;
     defaults: our reading of the seed's case, see the module doc)."""
 
@@ -81,27 +126,10 @@ class SlotHopper(RecordPlan):
     loose_fraction: float = 0.38  # solid fraction of the poured (random) fill
 
     def __post_init__(self):
-        bad = [k for k in ("width", "outlet", "fill_height", "d_min", "density", "kn", "duration",
-                           "record_interval", "drop", "band") if not getattr(self, k) > 0]
-        if not self.d_max >= self.d_min:
-            bad.append("d_max (>= d_min)")
-        if not 0 <= self.half_angle < 80:
-            bad.append("half_angle (in [0, 80) degrees from the vertical)")
-        if not self.mu >= 0 or not self.mu_wall >= 0:
-            bad.append("mu / mu_wall (>= 0)")
-        if not 0 < self.eps <= 1:
-            bad.append("eps (in (0, 1])")
+        check_slot_hopper(self, ("width", "outlet", "fill_height", "d_min", "density", "kn", "duration",
+                                 "record_interval", "drop", "band"))
         if not 0 < self.loose_fraction < 0.55:
-            bad.append("loose_fraction (in (0, 0.55): a random fill jams above)")
-        if bad:
-            raise ValueError(f"SlotHopper: invalid {', '.join(bad)}")
-        if self.outlet >= self.width:
-            raise ValueError(f"SlotHopper: outlet={self.outlet} m must be narrower than width={self.width} m")
-        if self.outlet <= 2 * self.d_max:
-            raise ValueError(f"SlotHopper: outlet={self.outlet} m jams at once: make it more than two top sizes "
-                             f"(d_max={self.d_max} m; Beverloo's law holds above about 5)")
-        if self.drop < 2 * self.d_max:
-            raise ValueError(f"SlotHopper: drop={self.drop} m must be at least two top sizes ({2 * self.d_max} m)")
+            raise ValueError("SlotHopper: invalid loose_fraction (in (0, 0.55): a random fill jams above)")
         lo, hi = -self.drop, self.wall_top
         outside = [h for h in self.heights if not lo < h < hi]
         if outside:
@@ -119,16 +147,6 @@ class SlotHopper(RecordPlan):
     # ---- geometry and timing -------------------------------------------------------------
 
     @property
-    def transition(self) -> float:
-        """[m] the height where the walls become vertical."""
-        return 0.5 * (self.width - self.outlet) / math.tan(math.radians(self.half_angle)) \
-            if self.half_angle > 0 else 0.0
-
-    @property
-    def d_mean(self) -> float:
-        return 0.5 * (self.d_min + self.d_max)
-
-    @property
     def mean_area(self) -> float:
         return math.pi / 4 * self.d_mean**2 * (1 + (self.d_max - self.d_min) ** 2 / (12 * self.d_mean**2))
 
@@ -138,11 +156,6 @@ class SlotHopper(RecordPlan):
         if y <= h:
             return 0.5 * (self.outlet + self.width_at(y)) * y
         return 0.5 * (self.outlet + self.width) * h + self.width * (y - h)
-
-    def width_at(self, y: float) -> float:
-        """[m] the inside width at height y (0 <= y)."""
-        h = self.transition
-        return self.width if y >= h or h == 0 else self.outlet + (self.width - self.outlet) * y / h
 
     @property
     def n_discs(self) -> int:

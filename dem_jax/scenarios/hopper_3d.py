@@ -34,7 +34,7 @@ from ..simulate import run
 from ..state import SimConfig, SimState, make_config
 from ..walls.planes import extruded_triangles, join_planes
 from .files import Key
-from .hopper import steady_rate
+from .hopper import SlotGeometry, check_slot_hopper, steady_rate
 from .timing import RecordPlan
 
 G = 9.81
@@ -42,7 +42,7 @@ STEADY_UPTO = 0.4  # the steady rate is fitted until this fraction of the bed ha
 
 
 @dataclasses.dataclass(frozen=True)
-class SlotHopper3D(RecordPlan):
+class SlotHopper3D(SlotGeometry, RecordPlan):
     """The hopper slice, its beads and the run plan (SI units; defaults: the module doc)."""
 
     width: float = 0.1  # B
@@ -65,25 +65,10 @@ class SlotHopper3D(RecordPlan):
     settle_steps: int = 100_000
 
     def __post_init__(self):
-        bad = [k for k in ("width", "outlet", "depth", "fill_height", "d_min", "density", "kn", "duration",
-                           "record_interval", "drop") if not getattr(self, k) > 0]
-        if not self.d_max >= self.d_min:
-            bad.append("d_max (>= d_min)")
-        if not 0 <= self.half_angle < 80:
-            bad.append("half_angle (in [0, 80) degrees from the vertical)")
-        if not self.mu >= 0 or not self.mu_wall >= 0:
-            bad.append("mu / mu_wall (>= 0)")
-        if not 0 < self.eps <= 1:
-            bad.append("eps (in (0, 1])")
+        check_slot_hopper(self, ("width", "outlet", "depth", "fill_height", "d_min", "density", "kn", "duration",
+                                 "record_interval", "drop"))
         if not 0.3 < self.bed_solid_fraction < 0.74:
-            bad.append("bed_solid_fraction (in (0.3, 0.74))")
-        if bad:
-            raise ValueError(f"SlotHopper3D: invalid {', '.join(bad)}")
-        if self.outlet >= self.width:
-            raise ValueError(f"SlotHopper3D: outlet={self.outlet} m must be narrower than width={self.width} m")
-        if self.outlet <= 2 * self.d_max:
-            raise ValueError(f"SlotHopper3D: outlet={self.outlet} m jams at once: make it more than two top sizes "
-                             f"(d_max={self.d_max} m; Beverloo's law holds above about 5)")
+            raise ValueError("SlotHopper3D: invalid bed_solid_fraction (in (0.3, 0.74))")
         if self.width < 4 * self.pitch:
             raise ValueError(f"SlotHopper3D: width={self.width} m holds fewer than 4 beads across; widen it")
         if self.outlet < 2 * self.pitch:
@@ -92,8 +77,6 @@ class SlotHopper3D(RecordPlan):
         if self.depth < 3 * (self.d_max + self.skin):
             raise ValueError(f"SlotHopper3D: depth={self.depth} m is below 3 cells of the periodic slice "
                              f"(3 x (d_max + skin) = {3 * (self.d_max + self.skin):.4g} m); make the slice deeper")
-        if self.drop < 2 * self.d_max:
-            raise ValueError(f"SlotHopper3D: drop={self.drop} m must be at least two top sizes ({2 * self.d_max} m)")
 
     @classmethod
     def small(cls, **kw) -> "SlotHopper3D":
@@ -103,16 +86,6 @@ class SlotHopper3D(RecordPlan):
         return cls(**base)
 
     # ---- geometry and timing -------------------------------------------------------------
-
-    @property
-    def transition(self) -> float:
-        """[m] the height where the walls become vertical."""
-        return 0.5 * (self.width - self.outlet) / math.tan(math.radians(self.half_angle)) \
-            if self.half_angle > 0 else 0.0
-
-    @property
-    def d_mean(self) -> float:
-        return 0.5 * (self.d_min + self.d_max)
 
     @property
     def pitch(self) -> float:
@@ -130,11 +103,6 @@ class SlotHopper3D(RecordPlan):
         area = 0.5 * (self.outlet + self.width) * h + self.width * self.fill_height
         mean_volume = math.pi / 6 * self.d_mean**3 * (1 + (self.d_max - self.d_min) ** 2 / (4 * self.d_mean**2))
         return int(round(area * self.depth * self.bed_solid_fraction / mean_volume))
-
-    def width_at(self, z: float) -> float:
-        """[m] the inside width at height z >= 0."""
-        h = self.transition
-        return self.width if z >= h or h == 0 else self.outlet + (self.width - self.outlet) * z / h
 
     @property
     def wall_top(self) -> float:
