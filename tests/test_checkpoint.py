@@ -92,6 +92,7 @@ def scene_3d(model):
     return parts, walls, bodies, params, cfg
 
 
+@pytest.mark.slow  # compile-heavy (two 3-D runs and their resumes)
 def test_a_3d_checkpoint_of_version_4_loads_with_its_springs(tmp_path):
     """Version 4 kept 3-D springs in the (N, K) slots, each pair in both rows (row j holding
     minus row i's spring); loaded, its pairs and springs are the pair list's, and the run goes
