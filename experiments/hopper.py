@@ -155,14 +155,8 @@ def beverloo(args, out: pathlib.Path) -> None:
               "residuals": fit["residuals"].tolist(), "relative_residuals": (fit["residuals"] / W).tolist()}}
     print(report["fit"], flush=True)
     write_json(out / "beverloo.json", report)
-    Dg = np.linspace(D.min() * 0.9, D.max() * 1.05, 100)
-    law = fit["C"] * rho_b * np.sqrt(H.G) * np.clip(Dg - fit["k"] * h.d_mean, 0, None) ** 1.5
-    fig = plot.plot_curves(D, {"simulated": (W, [r["rate_sem"] for r in rows], "o")}, xlabel="slot width D [m]",
-                           ylabel="discharge rate [kg/s per m]",
-                           title=f"2-D Beverloo: C = {fit['C']:.2f}, k = {fit['k']:.2f}")
-    fig.axes[0].plot(Dg, law, "k-", lw=1, label="fit")
-    fig.axes[0].legend(fontsize=7)
-    plot.save(fig, out / "beverloo.png")
+    plot.save(H.beverloo_figure(D, W, [r["rate_sem"] for r in rows], fit, h.d_mean, rho_b, "2-D Beverloo"),
+              out / "beverloo.png")
 
 
 def main():

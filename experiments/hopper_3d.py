@@ -84,14 +84,8 @@ def main():
     ax.legend(fontsize=7)
     plot.save(fig, out / "discharge.png")
     if "fit" in report:
-        Dg = np.linspace(D.min() * 0.9, D.max() * 1.05, 100)
-        law = report["fit"]["C"] * rho_b * np.sqrt(H.G) * np.clip(Dg - report["fit"]["k"] * base.d_mean, 0, None) ** 1.5
-        fig = plot.plot_curves(D, {"simulated": (W, [r["rate_sem"] for r in rows], "o")}, xlabel="slot width D [m]",
-                               ylabel="discharge rate [kg/s per m of slot]",
-                               title=f"3-D slot, Beverloo: C = {report['fit']['C']:.2f}, k = {report['fit']['k']:.2f}")
-        fig.axes[0].plot(Dg, law, "k-", lw=1, label="fit")
-        fig.axes[0].legend(fontsize=7)
-        plot.save(fig, out / "beverloo.png")
+        plot.save(H.beverloo_figure(D, W, [r["rate_sem"] for r in rows], report["fit"], base.d_mean, rho_b,
+                                    "3-D slot, Beverloo"), out / "beverloo.png")
 
 
 if __name__ == "__main__":

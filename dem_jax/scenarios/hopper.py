@@ -341,6 +341,27 @@ def steady_rate(t, discharged, total: float, start: float = 0.3, upto: float = 0
     return float(np.polyfit(t[sel], q[sel], 1)[0])
 
 
+def beverloo_rate(outlet, C: float, k: float, d: float, bulk_density: float):
+    """[kg/s per m of slot] Beverloo's law for a slot, C rho_b sqrt(g) (D - k d)^(3/2), at slot
+    widths ``outlet`` D [m] (0 where D <= k d)."""
+    return C * bulk_density * math.sqrt(G) * np.clip(np.asarray(outlet, np.float64) - k * d, 0.0, None) ** 1.5
+
+
+def beverloo_figure(outlet, rate, rate_sem, fit: dict, d: float, bulk_density: float, title: str):
+    """The discharge rates (with their standard errors) against the slot width and the fitted
+    law (``fit``: C and k of :func:`beverloo_fit`); a matplotlib figure."""
+    from .. import plot
+
+    D = np.asarray(outlet, np.float64)
+    fig = plot.plot_curves(D, {"simulated": (np.asarray(rate), rate_sem, "o")}, xlabel="slot width D [m]",
+                           ylabel="discharge rate [kg/s per m of slot]",
+                           title=f"{title}: C = {fit['C']:.2f}, k = {fit['k']:.2f}")
+    grid = np.linspace(D.min() * 0.9, D.max() * 1.05, 100)
+    fig.axes[0].plot(grid, beverloo_rate(grid, fit["C"], fit["k"], d, bulk_density), "k-", lw=1, label="fit")
+    fig.axes[0].legend(fontsize=7)
+    return fig
+
+
 def beverloo_fit(outlet, rate, d: float, bulk_density: float):
     """Fit the 2-D Beverloo law W = C rho_b sqrt(g) (D - k d)^(3/2) to discharge rates.
 
@@ -352,10 +373,8 @@ def beverloo_fit(outlet, rate, d: float, bulk_density: float):
     D, W = np.asarray(outlet, np.float64), np.asarray(rate, np.float64)
     if D.shape != W.shape or D.size < 3:
         raise ValueError(f"beverloo_fit: needs at least 3 (outlet, rate) pairs of equal length; got {D.size}, {W.size}")
-    scale = bulk_density * math.sqrt(G)
-
     def law(D, C, k):
-        return C * scale * np.clip(D - k * d, 0.0, None) ** 1.5
+        return beverloo_rate(D, C, k, d, bulk_density)
 
     (C, k), _ = curve_fit(law, D, W, p0=(1.0, 1.5), bounds=([0.0, 0.0], [10.0, 0.99 * D.min() / d]))
     return {"C": float(C), "k": float(k), "residuals": W - law(D, C, k)}
