@@ -52,6 +52,21 @@ def _assemble(model, values, g: PairGeometry, vx, vy, spin, spin_n, w_rel, m_eff
     return -r.fn * g.nx + r.ft * tx, -r.fn * g.ny + r.ft * ty, r
 
 
+def computed_once(particles, *arrays):
+    """``arrays`` (leading axis N) bitwise unchanged, in a form XLA:CPU computes once before
+    the gathers that read them: divided by an exact 1 known only at run time (mass / mass).
+
+    The step's predicted velocities v + dt F / m are a chain of cheap elementwise operations,
+    which XLA fuses into every consumer, a gather included: each of the N K slots' reads would
+    then recompute its partner's prediction from four arrays (1.4x the time of a 2-D step at
+    N = 16 000). XLA does not fuse a division into a consumer that reads its elements more
+    than once, so the division ends the chain there. The 1 carries no derivative.
+    """
+    m = particles.mass
+    one = jax.lax.stop_gradient(m / m)
+    return tuple(a / one.reshape(one.shape + (1,) * (a.ndim - 1)) for a in arrays)
+
+
 def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt) -> PairContacts:
     """The contacts of the (N, K) neighbour slots ``idx`` (padding N) with slot ``history``."""
     model = get_model(config.contact_model)
@@ -62,7 +77,8 @@ def particle_pairs(pos, vel, omega, particles, idx, history, params, config, dt)
     m = particles.mass
     mi, mj = m[:, None], m[j]
     values = model.pair_values(params, particles.material[:, None], particles.material[j])
-    vx, vy = vel[:, 0], vel[:, 1]  # gathers of columns: one index array, not (N, K, 2) index pairs
+    # gathers of columns (one index array, not (N, K, 2) index pairs), each computed once
+    vx, vy, omega = computed_once(particles, vel[:, 0], vel[:, 1], omega)
     spin_n = None if g.off_i is None else omega[j] * g.off_j - omega[:, None] * g.off_i
     fx, fy, r = _assemble(model, values, g, vx[j] - vx[:, None], vy[j] - vy[:, None],
                           omega[:, None] * g.arm_i + omega[j] * g.arm_j, spin_n, omega[j] - omega[:, None],

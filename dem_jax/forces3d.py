@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .contact import Kinematics, get_model
-from .forces import PairContacts
+from .forces import PairContacts, computed_once
 from .particles.spheres import hand_over_history, pair_geometry, wall_geometry
 
 
@@ -44,6 +44,7 @@ def particle_pairs(pos, vel, omega, particles, pair_i, pair_j, history, params, 
     g = pair_geometry(pos, particles, i, j, live, config)
     m = particles.mass
     values = model.pair_values(params, particles.material[i], particles.material[j])
+    vel, omega = computed_once(particles, vel, omega)
     spin = g.arm_i[:, None] * omega[i] + g.arm_j[:, None] * omega[j]
     f, r = _respond(model, values, g, vel[j] - vel[i], spin, omega[j] - omega[i], m[i] * m[j] / (m[i] + m[j]), history,
                     dt)
