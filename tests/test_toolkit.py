@@ -223,3 +223,20 @@ def test_wall_power_bins_hold_each_sliding_disc_friction_power_under_it():
     _, (binned, total) = jax.jit(lambda s: dj.rollout(s, params, cfg, 400, observe=observe, record_every=20))(state)
     assert float(np.min(total)) > 0
     np.testing.assert_allclose(binned, total, rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_coordination_counts_each_contact_at_both_ends(dim):
+    """A chain of four touching particles and one apart: 3 contacts, each at two particles, so
+    6 / 5 contacts per particle, in the slots (2-D) and in the pair list (3-D)."""
+    r = 1e-3
+    x = np.array([0.0, 1.99, 3.98, 5.97, 12.0]) * r  # neighbours overlap by 0.01 r
+    pos = np.stack([x] + [np.zeros_like(x)] * (dim - 1), axis=1)
+    make = dj.make_discs if dim == 2 else dj.make_spheres
+    parts = make(pos, np.full(5, r))
+    params = dj.make_params(kn=1e3, gravity=(0.0,) * dim)
+    lo, hi = (-0.01,) * dim, (0.02,) + (0.01,) * (dim - 1)
+    cfg = dj.make_config(parts, dj.stable_timestep(parts, params), lo, hi, max_neighbors=4)
+    walls = dj.no_walls() if dim == 2 else dj.walls.planes.no_planes()
+    state = dj.init_state(parts, walls, params, cfg)
+    assert float(measure.coordination(state, cfg)) == pytest.approx(6 / 5)

@@ -127,7 +127,8 @@ def coordination(state: SimState, config: SimConfig):
     """Mean number of particle-particle contacts per active particle."""
     touching = pair_overlaps(state, config) > 0
     act = state.particles.active
-    return jnp.sum(touching) / _slots(state)[3] / jnp.maximum(jnp.sum(act), 1)
+    contacts = jnp.sum(touching) * _slots(state)[3]
+    return 2 * contacts / jnp.maximum(jnp.sum(act), 1)  # each contact touches two particles
 
 
 def total_wall_force(state: SimState):
