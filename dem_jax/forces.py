@@ -58,9 +58,9 @@ def computed_once(particles, *arrays):
 
     The step's predicted velocities v + dt F / m are a chain of cheap elementwise operations,
     which XLA fuses into every consumer, a gather included: each of the N K slots' reads would
-    then recompute its partner's prediction from four arrays (1.4x the time of a 2-D step at
-    N = 16 000). XLA does not fuse a division into a consumer that reads its elements more
-    than once, so the division ends the chain there. The 1 carries no derivative.
+    then recompute its partner's prediction from four arrays (docs/performance.md measures
+    the cost). XLA does not fuse a division into a consumer that reads its elements more than
+    once, so the division ends the chain there. The 1 carries no derivative.
     """
     m = particles.mass
     one = jax.lax.stop_gradient(m / m)
