@@ -8,13 +8,15 @@ n = 4, random orientation) inscribed in it, so the bed starts without overlaps a
 under gravity while it is timed; ``--shape disc superellipse`` runs both, side by side.
 With ``--dim 3`` the bed is one of spheres (benchmarks/packing.py, settled_packing_3d) in a
 box of planes, linear law at kn = 1e4 N/m; ``--walls planes mesh`` runs it also in the same box
-made of 10 triangles, side by side.
+made of 10 triangles, side by side. ``--tiles K`` sets K copies of a 2-D bed side by side, a wall
+between neighbours (each copy rests as it settled, so large beds need no settling of their own).
 
     python benchmarks/throughput.py                 # N = 1000, 4000, 16000, 64000
     python benchmarks/throughput.py --n 16000 --rebuild-every 10 100 --json
     python benchmarks/throughput.py --n 4000 16000 --shape disc superellipse --dtype float32 --rebuild-every 10
     python benchmarks/throughput.py --dim 3 --n 4000 32000 --dtype float32
     python benchmarks/throughput.py --dim 3 --n 4000 --dtype float32 --walls planes mesh
+    python benchmarks/throughput.py --n 16000 --tiles 4 16 --dtype float32   # 64 000 and 256 000 discs
 """
 
 from __future__ import annotations
@@ -50,13 +52,26 @@ def make_particles(packing, shape, dtype):
     return dj.make_superellipses(packing["pos"], packing["radius"] * fit * 0.999, aspect, sharpness, angle=angle, dtype=dtype)
 
 
-def setup(n, dtype, rebuild_every, shape="disc"):
+def tiled(packing, width, height, tiles: int):
+    """``tiles`` copies of a settled bed side by side in x, each in its own cell of one box (a
+    wall between neighbours, so every copy rests as it settled): (packing, walls, width)."""
+    pos = np.concatenate([packing["pos"] + [i * width, 0.0] for i in range(tiles)])
+    top = height + 1e-3
+    a = [(0.0, 0.0), (0.0, top)] + [(i * width, 0.0) for i in range(tiles + 1)]
+    b = [(tiles * width, 0.0), (tiles * width, top)] + [(i * width, top) for i in range(tiles + 1)]
+    return dict(pos=pos, radius=np.tile(packing["radius"], tiles)), (a, b), tiles * width
+
+
+def setup(n, dtype, rebuild_every, shape="disc", tiles=1):
+    """The settled bed of n discs (``tiles`` copies of it side by side: tiles x n discs) in its
+    box, fixed rebuilds: (state, params, config)."""
     packing, width, height = settled_packing(n)
+    packing, (a, b), width = tiled(packing, width, height, tiles)
     parts = make_particles(packing, shape, dtype)
     params = dj.make_params(kn=KN, mu=0.5, eps=0.5, dtype=dtype)
     dt = dj.stable_timestep(parts, params)
     lo, hi = (-1e-3, -1e-3), (width + 1e-3, height + 2e-3)
-    walls = dj.box_walls((0.0, 0.0), (width, height + 1e-3), dtype=dtype)
+    walls = dj.make_walls(a, b, dtype=dtype)
     cfg = dj.make_config(parts, dt, lo, hi, rebuild="fixed", rebuild_every=rebuild_every, skin=0.2e-3, max_neighbors=8, walls=walls)
     state = jax.jit(dj.init_state, static_argnums=3)(parts, walls, params, cfg)
     return state, params, cfg
@@ -75,11 +90,12 @@ def setup_3d(n, dtype, rebuild_every, mesh=False):
     return state, params, cfg
 
 
-def bench(n, dtype, rebuild_every, steps, shape="disc"):
+def bench(n, dtype, rebuild_every, steps, shape="disc", tiles=1):
     if shape.startswith("sphere"):
         state, params, cfg = setup_3d(n, dtype, rebuild_every, mesh=shape == "sphere-mesh")
     else:
-        state, params, cfg = setup(n, dtype, rebuild_every, shape)
+        state, params, cfg = setup(n, dtype, rebuild_every, shape, tiles)
+    n = state.particles.n
     steps = max(rebuild_every, steps // rebuild_every * rebuild_every)
     fn = jit_forward(lambda s, p: dj.rollout(s, p, cfg, steps)[0])  # compiled as dj.run compiles
     t0 = time.perf_counter()
@@ -123,24 +139,29 @@ def main(argv=None):
     ap.add_argument("--dim", type=int, default=2, choices=(2, 3), help="3: spheres (overrides --shape)")
     ap.add_argument("--walls", nargs="+", default=["planes"], choices=["planes", "mesh"],
                     help="--dim 3: the box as planes, as triangles, or both")
+    ap.add_argument("--tiles", type=int, nargs="+", default=[1],
+                    help="2-D: also K copies of each bed side by side, walls between (K x N discs)")
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
     args = ap.parse_args(argv)
+    if args.dim == 3 and args.tiles != [1]:
+        ap.error("--tiles is for the 2-D beds")
     if args.dim == 3:
         args.shape = ["sphere" if w == "planes" else "sphere-mesh" for w in args.walls]
     rows = []
     print(f"{'N':>7} {'shape':>12} {'dtype':>8} {'n_s':>4} {'compile s':>9} {'Mpart-steps/s':>13} {'peak MB':>8} {'z':>5} {'cost':>5}")
-    for n in args.n:
+    for n, tiles in ((n, k) for n in args.n for k in args.tiles):
         for dtype in args.dtype:
             for ns in args.rebuild_every:
                 base = None
                 for shape in args.shape:
-                    steps = int(max(ns, args.particle_steps / SHAPE_COST[shape] // n))
-                    r = bench(n, jnp.dtype(dtype), ns, steps, shape)
+                    steps = int(max(ns, args.particle_steps / SHAPE_COST[shape] // (n * tiles)))
+                    r = bench(n, jnp.dtype(dtype), ns, steps, shape, tiles)
                     rows.append(r)
                     base = base or r["particle_steps_per_s"]
                     peak = f"{r['peak_bytes'] / 1e6:8.1f}" if r["peak_bytes"] else "     n/a"
-                    print(f"{n:>7} {shape:>12} {r['dtype']:>8} {ns:>4} {r['compile_s']:>9.2f} {r['particle_steps_per_s'] / 1e6:>13.4f} "
-                          f"{peak} {r['contacts_per_particle']:>5.2f} {base / r['particle_steps_per_s']:>5.1f}", flush=True)
+                    print(f"{r['n']:>7} {shape:>12} {r['dtype']:>8} {ns:>4} {r['compile_s']:>9.2f} "
+                          f"{r['particle_steps_per_s'] / 1e6:>13.4f} {peak} {r['contacts_per_particle']:>5.2f} "
+                          f"{base / r['particle_steps_per_s']:>5.1f}", flush=True)
     if args.json:
         print(json.dumps({"benchmark": "throughput", "device": str(jax.devices()[0]), "rows": rows}))
 
