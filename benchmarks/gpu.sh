@@ -32,7 +32,7 @@ EOF
     ls -l "$DEM_JAX_CACHE"
     exit 0 ;;
   run)
-    tiles=(1 4 16 64); steps=5e8; members=46; grad_n=(1000 4000); grad_steps=(1000 10000) ;;
+    tiles=(1 4 16 64); steps=1e8; members=46; grad_n=(1000 4000); grad_steps=(1000 10000) ;;
   quick)
     tiles=(1 2); steps=2e6; members=4; grad_n=(1000); grad_steps=(100) ;;
   *)
