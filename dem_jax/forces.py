@@ -54,16 +54,17 @@ def _assemble(model, values, g: PairGeometry, vx, vy, spin, spin_n, w_rel, m_eff
 
 def computed_once(particles, *arrays):
     """``arrays`` (leading axis N) bitwise unchanged, in a form XLA:CPU computes once before
-    the gathers that read them: divided by an exact 1 known only at run time (mass / mass).
+    the gathers that read them: divided by an exact 1 known only at run time (1 where the
+    particle's mass is positive, which every mass is).
 
     The step's predicted velocities v + dt F / m are a chain of cheap elementwise operations,
     which XLA fuses into every consumer, a gather included: each of the N K slots' reads would
     then recompute its partner's prediction from four arrays (docs/performance.md measures
     the cost). XLA does not fuse a division into a consumer that reads its elements more than
-    once, so the division ends the chain there. The 1 carries no derivative.
+    once, so the division ends the chain there. (A quotient such as mass / mass would not do:
+    XLA rewrites a / (b / c) as a c / b, which rounds.)
     """
-    m = particles.mass
-    one = jax.lax.stop_gradient(m / m)
+    one = jnp.where(particles.mass > 0, 1.0, jnp.nan).astype(arrays[0].dtype)
     return tuple(a / one.reshape(one.shape + (1,) * (a.ndim - 1)) for a in arrays)
 
 

@@ -243,3 +243,22 @@ def test_unknown_model_and_parameter_are_refused_at_the_door():
     cfg = dj.make_config(parts, 1e-6, (-0.01, -0.01), (0.01, 0.01))
     with pytest.raises(ValueError, match=r"contact_model='linear' takes ContactParams .*got HookeParams"):
         dj.run(parts, hooke, cfg, 10)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_computed_once_leaves_values_and_derivatives_unchanged(dtype):
+    """The division that ends XLA's fusion before the gathers is by an exact 1: the arrays come
+    back bitwise, under jit too, and its derivative is the identity."""
+    rng = np.random.default_rng(3)
+    n = 50
+    radius = rng.uniform(1e-4, 5e-2, n)  # masses over seven decades
+    parts = dj.make_discs(rng.uniform(0, 1, (n, 2)), radius, density=rng.uniform(500, 8000), dtype=dtype)
+    vel = jnp.asarray(rng.normal(0, 3, (n, 2)) * 10.0 ** rng.integers(-8, 3, (n, 1)), dtype)
+    omega = jnp.asarray(rng.normal(0, 100, n), dtype)
+    for out, x in zip(jax.jit(dj.forces.computed_once)(parts, vel, omega), (vel, omega)):
+        np.testing.assert_array_equal(np.asarray(out), np.asarray(x))
+    tangent = jnp.asarray(rng.normal(size=vel.shape), dtype)
+    _, t_out = jax.jvp(lambda v: dj.forces.computed_once(parts, v)[0], (vel,), (tangent,))
+    np.testing.assert_array_equal(np.asarray(t_out), np.asarray(tangent))
+    grad = jax.grad(lambda v: jnp.sum(dj.forces.computed_once(parts, v)[0] * tangent))(vel)
+    np.testing.assert_array_equal(np.asarray(grad), np.asarray(tangent))
