@@ -69,11 +69,15 @@ def cell_runs(pos, active, config: SimConfig):
     cid = jnp.where(active, sum(int(st) * c for st, c in zip(strides, coords)), n_cells)
     ids = jnp.arange(n, dtype=jnp.int32)
     if (n_cells + 1) * n < 2**31:  # one int32 key per particle sorts fastest
-        order = jnp.sort(cid * n + ids) % n
+        key = jnp.sort(cid * n + ids)
+        sorted_cid, order = key // n, key % n
     else:
-        order = jax.lax.sort((cid, ids), num_keys=1, is_stable=True)[1]
+        sorted_cid, order = jax.lax.sort((cid, ids), num_keys=1, is_stable=True)
     count = jax.ops.segment_sum(jnp.ones_like(cid), cid, n_cells + 1)
-    start = jnp.cumsum(count) - count
+    # each cell's first place in the sorted order (N for an empty cell, whose run is empty); a
+    # scatter, which XLA computes once, where a prefix sum of the counts would be fused into
+    # every one of the N 3^D reads below
+    start = jnp.full((n_cells + 1,), n, jnp.int32).at[sorted_cid].min(ids)
     off = jnp.asarray(stencil(len(shape)), jnp.int32)
     near = [c[:, None] + off[:, d] for d, c in enumerate(coords)]  # (N, 3^D) each
     ok = jnp.ones(near[0].shape, bool)
@@ -83,6 +87,9 @@ def cell_runs(pos, active, config: SimConfig):
         else:
             ok = ok & (c >= 0) & (c < shape[d])
     cell = jnp.where(ok, sum(int(st) * c for st, c in zip(strides, near)), 0)
+    # the cells computed once (divided by an exact 1 known only at run time), not in each of
+    # the two gathers that read them (see dem_jax.forces.computed_once)
+    cell = jax.lax.div(cell, jnp.where(cell >= 0, 1, -1).astype(cell.dtype))
     begin = start[cell]
     end = begin + jnp.where(ok, count[cell], 0)
     return order, begin, end, jnp.max(count[:n_cells])
