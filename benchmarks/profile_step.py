@@ -66,31 +66,20 @@ def occupancy(state, cfg) -> str:
             f"{cfg.max_wall_contacts} wall slots ({int(jnp.sum(c.wall_pid < p.n))} filled), {state.walls.n} walls")
 
 
-def parts_2d(cfg):
-    """The 2-D force path's parts, each (state, params) -> its outputs."""
-    dt = cfg.dt
+def force_parts(cfg, dim: int):
+    """The force path's parts, each (state, params) -> its outputs (all of which the loop uses)."""
+    path, dt = (forces if dim == 2 else forces3d), cfg.dt
     args = lambda s: (s.particles.pos, s.particles.vel, s.particles.omega, s.particles)  # noqa: E731
-    c = lambda s: s.contacts  # noqa: E731
+    if dim == 2:
+        pairs = lambda s, q: forces.particle_pairs(*args(s), s.contacts.nbr_idx, s.contacts.nbr_xi, q, cfg, dt)  # noqa: E731
+    else:
+        pairs = lambda s, q: forces3d.particle_pairs(*args(s), s.contacts.pair_i, s.contacts.pair_j,  # noqa: E731
+                                                     s.contacts.pair_xi, q, cfg, dt)
     return {
-        "forces (pairs and walls)": lambda s, q: forces.compute_forces(*args(s), s.walls, c(s), q, cfg, dt)[:2],
-        "  particle pairs": lambda s, q: forces.particle_contact_forces(*args(s), c(s).nbr_idx, c(s).nbr_xi, q, cfg,
-                                                                        dt)[:3],
-        "  wall pairs": lambda s, q: forces.wall_contact_forces(*args(s), s.walls, c(s).wall_pid, c(s).wall_sid,
-                                                                c(s).wall_xi, q, cfg, dt)[:3],
-    }
-
-
-def parts_3d(cfg):
-    """The 3-D force path's parts, each (state, params) -> its outputs."""
-    dt = cfg.dt
-    args = lambda s: (s.particles.pos, s.particles.vel, s.particles.omega, s.particles)  # noqa: E731
-    c = lambda s: s.contacts  # noqa: E731
-    return {
-        "forces (pairs and walls)": lambda s, q: forces3d.compute_forces(*args(s), s.walls, c(s), q, cfg, dt)[:2],
-        "  particle pairs": lambda s, q: forces3d.particle_pairs(*args(s), c(s).pair_i, c(s).pair_j, c(s).pair_xi,
-                                                                 q, cfg, dt).fx,
-        "  wall pairs": lambda s, q: forces3d.wall_pairs(*args(s), s.walls, c(s).wall_pid, c(s).wall_sid,
-                                                         c(s).wall_xi, q, cfg, dt).fx,
+        "forces (pairs and walls)": lambda s, q: path.compute_forces(*args(s), s.walls, s.contacts, q, cfg, dt)[:2],
+        "  particle pairs": pairs,
+        "  wall pairs": lambda s, q: path.wall_pairs(*args(s), s.walls, s.contacts.wall_pid, s.contacts.wall_sid,
+                                                     s.contacts.wall_xi, q, cfg, dt),
     }
 
 
@@ -98,8 +87,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2)
     ap.add_argument("--n", type=int, default=None, help="particles (default 16 000 in 2-D, 4 000 in 3-D)")
-    ap.add_argument("--reps", type=int, default=100, help="calls of each part in one compiled loop")
+    ap.add_argument("--reps", type=int, default=100, help="calls of each part in one compiled loop (a multiple "
+                    "of 100: the rollout rebuilds every 100 steps)")
     args = ap.parse_args()
+    if args.reps < 100 or args.reps % 100:
+        ap.error(f"--reps must be a multiple of 100, got {args.reps}")
     n = args.n or (16000 if args.dim == 2 else 4000)
     state, params, cfg = (setup if args.dim == 2 else setup_3d)(n, jnp.float32, 100)
     print(occupancy(state, cfg))
@@ -109,7 +101,7 @@ def main() -> None:
     timed = {
         f"rollout ({args.reps} steps, one rebuild), per step": run,
         "step (no skin check, no rebuild)": steps,
-        **{name: in_loop(part, args.reps) for name, part in (parts_2d if args.dim == 2 else parts_3d)(cfg).items()},
+        **{name: in_loop(part, args.reps) for name, part in force_parts(cfg, args.dim).items()},
         "rebuild (neighbours, walls, history carried over)": in_loop(
             lambda s, q: neighbors.rebuild(s.particles, s.walls, s.contacts, cfg, s.bodies)[0].nbr_idx, args.reps),
     }
