@@ -55,7 +55,8 @@ def _assemble(model, values, g: PairGeometry, vx, vy, spin, spin_n, w_rel, m_eff
 def computed_once(particles, *arrays):
     """``arrays`` (leading axis N) bitwise unchanged, in a form XLA:CPU computes once before
     the gathers that read them: divided by an exact 1 known only at run time (1 where the
-    particle's mass is positive, which every mass is).
+    particle's mass is positive, which every mass is; NaN elsewhere, which the step's checks
+    would report).
 
     The step's predicted velocities v + dt F / m are a chain of cheap elementwise operations,
     which XLA fuses into every consumer, a gather included: each of the N K slots' reads would
