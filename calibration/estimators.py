@@ -32,6 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dem_jax.compile_options import jit_forward
+
 from .transforms import ParameterSpace
 
 CLIP = 3.0  # Gaussian perturbations are cut at CLIP standard deviations
@@ -97,9 +99,9 @@ def _call(outcome, space: ParameterSpace):
 
 @functools.lru_cache(maxsize=32)
 def _vmapped(outcome: Callable, space: ParameterSpace):
-    """The jitted, vmapped outcome (one per outcome function: a second estimate of the same
-    outcome at the same batch size reuses its program)."""
-    return jax.jit(jax.vmap(_call(outcome, space)))
+    """The jitted (forward options), vmapped outcome (one per outcome function: a second
+    estimate of the same outcome at the same batch size reuses its program)."""
+    return jit_forward(jax.vmap(_call(outcome, space)))
 
 
 def _batched(outcome: Callable, space: ParameterSpace, what: str):
