@@ -7,10 +7,12 @@ shared by every setting: common random numbers).
     python experiments/vibration_segregation.py --case size --members 2      # ~35 min on 2 cores
     python experiments/vibration_segregation.py --case density --members 2   # ~15 min
     python experiments/vibration_segregation.py --case density --sweep --duration 10
+    python experiments/vibration_segregation.py --case density --derivative --amplitude 0.015 --duration 10
     python experiments/vibration_segregation.py --case size --duration 2     # a quick check
 
 Writes results/vibration_segregation/{<case>.json, <case>_series.npz, <case>_snapshots.png,
-<case>_index.png} and, with --sweep, {<case>_sweep.json, <case>_sweep_series.npz, <case>_sweep.png}. Scalings:
+<case>_index.png}, with --sweep {<case>_sweep.json, <case>_sweep_series.npz, <case>_sweep.png}, with
+--derivative <case>_derivative.json. Scalings:
 dem_jax/scenarios/vibration_segregation.py.
 """
 
@@ -18,12 +20,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import pathlib
 import time
 
 import jax
 import numpy as np
 
+from calibration import estimators as est
+from calibration.transforms import LOG, Parameter, ParameterSpace
 from dem_jax import plot
 from dem_jax.ensemble import use_cpu_cores
 from dem_jax.io import write_json
@@ -52,7 +57,7 @@ def snapshots(box: V.ShakenBox, bed, final, out: pathlib.Path, t_end: float) -> 
 def one_case(args, out: pathlib.Path) -> None:
     make = V.ShakenBox.size_case if args.case == "size" else V.ShakenBox.density_case
     kw = {} if args.duration is None else {"duration": args.duration}
-    box = make(**kw)
+    box = make(amplitude=args.amplitude, frequency=args.frequency, **kw)
     t0 = time.perf_counter()
     beds = [V.prepare(box, jax.random.key(k)) for k in range(args.members)]
     t_prep = time.perf_counter() - t0
@@ -108,20 +113,55 @@ def sweep(args, out: pathlib.Path) -> None:
     plot.save(fig, out / f"{box.kind}_sweep.png")
 
 
+SHAKING = ParameterSpace((Parameter("amplitude", LOG, 0.0, math.inf), Parameter("frequency", LOG, 0.0, math.inf)))
+
+
+def derivative(args, out: pathlib.Path) -> None:
+    """d rate / d (A, f) at one setting by three estimators on the same beds: central
+    differences, Gaussian smoothing and its local regression (calibration.estimators)."""
+    make = V.ShakenBox.size_case if args.case == "size" else V.ShakenBox.density_case
+    kw = {} if args.duration is None else {"duration": args.duration}
+    box = make(amplitude=args.amplitude, frequency=args.frequency, **kw)
+    rel = max(args.rel_step, est.CLIP * args.rel_sigma)
+    far = dataclasses.replace(box, amplitude=box.amplitude * (1 + rel), frequency=box.frequency * (1 + rel))
+    box = dataclasses.replace(box, height=box.bed_height + far.throw)
+    beds = [V.prepare(box, jax.random.key(k)) for k in range(args.members)]
+    outcome, members = V.rate_outcome(box, beds, reach=(far.amplitude - box.amplitude, far.frequency - box.frequency))
+    theta = {"amplitude": box.amplitude, "frequency": box.frequency}
+    estimates = [est.finite_differences(outcome, SHAKING, theta, members, rel_step=args.rel_step),
+                 *est.smoothed_both(outcome, SHAKING, theta, members, perturbations=args.perturbations,
+                                    rel_sigma=args.rel_sigma)]
+    rows = [{"method": e.method, "rate": None if e.mean is None else float(e.mean[0]),
+             "d_rate_d_amplitude": float(e.jacobian[0, 0]), "d_rate_d_amplitude_sem": float(e.stderr[0, 0]),
+             "d_rate_d_frequency": float(e.jacobian[0, 1]), "d_rate_d_frequency_sem": float(e.stderr[0, 1]),
+             "runs_per_member": e.runs, "seconds": e.seconds} for e in estimates if e is not None]
+    for r in rows:
+        print(f"{r['method']:45s} d rate/dA {r['d_rate_d_amplitude']:+.4g} +- {r['d_rate_d_amplitude_sem']:.2g} "
+              f"1/(s m), d rate/df {r['d_rate_d_frequency']:+.4g} +- {r['d_rate_d_frequency_sem']:.2g} 1/(s Hz), "
+              f"{r['runs_per_member']:g} runs per bed, {r['seconds']:.0f} s", flush=True)
+    write_json(out / f"{box.kind}_derivative.json", {"box": dataclasses.asdict(box), "gamma": box.gamma,
+                                                     "members": args.members, "rows": rows})
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--case", choices=V.KINDS, default="size")
     ap.add_argument("--members", type=int, default=2, help="independent beds (standard errors from 2 on)")
     ap.add_argument("--duration", type=float, default=None, help="[s] of shaking (default the seed's 80 / 55)")
     ap.add_argument("--sweep", action="store_true", help="the rate over a cross of amplitudes and frequencies")
-    ap.add_argument("--amplitude", type=float, default=0.02, help="[m] centre of the sweep")
-    ap.add_argument("--frequency", type=float, default=5.0, help="[Hz] centre of the sweep")
+    ap.add_argument("--amplitude", type=float, default=0.02, help="[m] the shaking's amplitude (of a sweep: its centre)")
+    ap.add_argument("--frequency", type=float, default=5.0, help="[Hz] the shaking's frequency (of a sweep: its centre)")
+    ap.add_argument("--derivative", action="store_true",
+                    help="d rate / d (A, f) at --amplitude, --frequency by central differences and by smoothing")
+    ap.add_argument("--rel-step", type=float, default=0.1, help="--derivative: central differences' relative step")
+    ap.add_argument("--rel-sigma", type=float, default=0.1, help="--derivative: smoothing's relative sigma")
+    ap.add_argument("--perturbations", type=int, default=4, help="--derivative: smoothing's antithetic pairs K")
     ap.add_argument("--out", default="results/vibration_segregation")
     args = ap.parse_args()
     use_cpu_cores()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (sweep if args.sweep else one_case)(args, out)
+    (derivative if args.derivative else sweep if args.sweep else one_case)(args, out)
 
 
 if __name__ == "__main__":

@@ -63,3 +63,33 @@ def test_the_separation_is_negative_with_the_large_below_and_positive_above():
     # the index cannot tell the two apart: both are segregated by size (how far depends on how
     # the layers fall across the bins)
     assert float(below["index"]) > 0.5 and float(above["index"]) > 0.5
+
+
+def test_the_rate_outcome_equals_the_sweeps_rate_and_its_tangents_equal_central_differences():
+    """Two discs, heavy and light, resting on the floor of a box shaken below 1 g: the rate
+    outcome's value equals the rate of :func:`simulate`'s records, and its forward tangents
+    with respect to the amplitude and the frequency (traced body parameters) equal central
+    differences (float64)."""
+    box = V.ShakenBox.density_case(width=0.15, bed_depth=0.03, duration=0.15, amplitude=0.0005, frequency=20.0, height=0.2)
+    r = 0.5 * box.d_a
+    rho = np.array([box.rho_a, box.rho_b])
+    sag = rho * np.pi * r * r * V.G / box.kn  # each disc's resting overlap with the floor
+    bed = make_discs(np.array([[0.05, r - sag[0]], [0.10, r - sag[1]]]), np.full(2, r), density=rho,
+                     material=np.array([0, 1]))
+    with pytest.raises(ValueError, match="amplitude=0.1005 m"):  # the estimator's reach is checked at the door
+        V.rate_outcome(box, [bed], reach=(0.1, 0.0))
+    with pytest.raises(ValueError, match="fewer than 3 records"):
+        V.rate_outcome(box, [bed], start=0.1)
+    outcome, members = V.rate_outcome(box, [bed])
+    member = jax.tree_util.tree_map(lambda a: a[0], members)
+    run = jax.jit(lambda A, f, dA, df: jax.jvp(lambda A, f: outcome({"amplitude": A, "frequency": f}, member)[0][0],
+                                                 (A, f), (dA, df)))  # (rate, its tangent along (dA, df))
+    swept = V.simulate(box, [bed])
+    A, f = box.amplitude, box.frequency
+    rate, _ = run(A, f, 0.0, 0.0)
+    assert float(rate) == pytest.approx(V.separation_rate(swept["t"], swept["separation"][0, 0]), rel=1e-9)
+    h = 1e-4
+    for dA, df in ((h * A, 0.0), (0.0, h * f)):
+        central = (run(A + dA, f + df, 0.0, 0.0)[0] - run(A - dA, f - df, 0.0, 0.0)[0]) / 2
+        assert float(run(A, f, dA, df)[1]) == pytest.approx(float(central), rel=1e-6)
+        assert abs(float(central)) > 0

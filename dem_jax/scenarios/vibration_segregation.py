@@ -287,6 +287,16 @@ def separation_rate(t, separation, start: float = 0.0) -> float:
     return float(np.polyfit(t[sel], s[sel], 1)[0])
 
 
+def _check_throw(box: ShakenBox, settings) -> None:
+    """Refuse an (amplitude [m], frequency [Hz]) of ``settings`` that throws discs out of the box."""
+    for A, f in settings:
+        probe = dataclasses.replace(box, amplitude=A, frequency=f, height=None)
+        if probe.throw + box.bed_height > box.box_height:
+            raise ValueError(f"ShakenBox: the setting amplitude={A} m, frequency={f} Hz throws discs up to about "
+                             f"{probe.throw:.3f} m above the bed, out of the {box.box_height:.3f} m box: set "
+                             f"ShakenBox.height to at least {probe.throw + box.bed_height:.3f} m, or drop the setting")
+
+
 def simulate(box: ShakenBox, beds, settings=None, chunk_seconds: float = 10.0, devices=None,
              progress: bool = False, keep_final: bool = False) -> dict:
     """Shake every bed of ``beds`` at every (amplitude [m], frequency [Hz]) of ``settings``
@@ -303,12 +313,7 @@ def simulate(box: ShakenBox, beds, settings=None, chunk_seconds: float = 10.0, d
     from ..validate import validate_all
 
     settings = [(box.amplitude, box.frequency)] if settings is None else [tuple(map(float, s)) for s in settings]
-    for A, f in settings:
-        probe = dataclasses.replace(box, amplitude=A, frequency=f, height=None)
-        if probe.throw + box.bed_height > box.box_height:
-            raise ValueError(f"ShakenBox: the setting amplitude={A} m, frequency={f} Hz throws discs up to about "
-                             f"{probe.throw:.3f} m above the bed, out of the {box.box_height:.3f} m box: set "
-                             f"ShakenBox.height to at least {probe.throw + box.bed_height:.3f} m, or drop the setting")
+    _check_throw(box, settings)
     beds = list(beds)
     dtype = beds[0].pos.dtype
     params = box_params(box, dtype=dtype)
@@ -344,6 +349,52 @@ def simulate(box: ShakenBox, beds, settings=None, chunk_seconds: float = 10.0, d
         out["final"] = [jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), state.particles)
                         for i in range(len(states))]
     return out
+
+
+def rate_outcome(box: ShakenBox, beds, reach=(0.0, 0.0), start: float = 0.0):
+    """The segregation rate as a function of the shaking, for the derivative estimators of
+    :mod:`calibration.estimators`. Returns ``(outcome, members)``:
+
+    - ``outcome(values, member) -> (rate (1,) [1/s], flags)``: the bed ``member`` shaken for
+      ``box.duration`` at ``values["amplitude"]`` [m] and ``values["frequency"]`` [Hz] (traced:
+      one compiled program for every setting, differentiable in both), its rate the
+      least-squares slope of the signed separation s from ``start`` [s] on (as
+      :func:`separation_rate`, the records once per ``box.record_every`` steps), and the run's
+      ``diag.flags``;
+    - ``members``: the beds (Particles), stacked along a leading member axis.
+
+    ``reach`` (dA [m], df [Hz]): how far the estimator moves the settings from the box's own;
+    every setting within it is checked against the box's headroom here, before any run."""
+    from ..ensemble import stack, stack_members
+    from ..simulate import init_state, rollout
+    from ..validate import validate_all
+
+    dA, df = (float(r) for r in reach)
+    _check_throw(box, [(box.amplitude + dA, box.frequency + df)])
+    beds = list(beds)
+    dtype = beds[0].pos.dtype
+    params = box_params(box, dtype=dtype)
+    walls, bodies = shaken_walls(box, dtype=dtype)
+    cfg = config_for(box, beds[0])
+    for bed in beds:
+        validate_all(bed, walls, params, cfg, max_overlap=0.1, bodies=bodies)
+    _, cfg = stack([init_state(b, walls, params, cfg, bodies) for b in beds], cfg)  # capacities for every bed
+    observe = make_observe(box)
+    t = times(box, box.n_steps // box.record_every)
+    if np.count_nonzero(t >= start) < 3:
+        raise ValueError(f"rate_outcome: fewer than 3 records after start={start} s of a {box.duration} s run")
+    w = jnp.asarray(t >= start, dtype)
+    tc = jnp.asarray(t - t[t >= start].mean(), dtype) * w  # centred times of the fitted records
+
+    def outcome(values, member: Particles):
+        shaking = bodies.replace(vib_amp=bodies.vib_amp.at[0, 1].set(values["amplitude"]),
+                                 vib_freq=bodies.vib_freq.at[0].set(values["frequency"]))
+        state = init_state(member, walls, params, cfg, shaking)
+        final, rec = rollout(state, params, cfg, box.n_steps, observe=observe, record_every=box.record_every)
+        rate = jnp.sum(tc * rec["separation"]) / jnp.sum(tc * tc)
+        return rate[None], final.diag.flags
+
+    return outcome, stack_members(beds)
 
 
 SHAKEN_BOX_FILE = (
