@@ -14,7 +14,7 @@ import dem_jax as dj
 from dem_jax.io.checkpoint import load_checkpoint
 from dem_jax.io.trajectory import TrajectoryWriter, read_trajectory
 from dem_jax.scenarios.files import Key
-from dem_jax.scenarios.runner import Plan, RunFolderError, run_scenario
+from dem_jax.scenarios.runner import Plan, RunFolderError, read_member, run_scenario
 from dem_jax.simulate import start_state
 
 
@@ -112,6 +112,20 @@ def test_paused_run_resumes_to_the_same_result(whole, tmp_path):
     ke = np.array([m["ke"] for m in summary["members"]])
     np.testing.assert_allclose(summary["mean"]["ke"], ke.mean(axis=0))
     np.testing.assert_allclose(summary["stderr"]["ke"], ke.std(axis=0, ddof=1) / np.sqrt(2))
+
+
+def test_a_member_folder_reads_back_its_records_while_the_run_is_paused(whole, tmp_path):
+    out = tmp_path / "paused"
+    run_scenario(SPEC, Tiny(linger=800), out, members=2, frames=4, max_segments=2)
+    part, full = read_member(out / "member_0"), read_member(whole / "member_0")
+    np.testing.assert_array_equal(full["ke"][::40], json.loads((whole / "outcomes.json").read_text())["members"][0]["ke"])
+    n = len(part["ke"])
+    assert 0 < n < len(full["ke"])
+    np.testing.assert_array_equal(part["ke"], full["ke"][:n])
+    dt = load_checkpoint(whole / "member_0" / "prepared.h5")[1].dt
+    np.testing.assert_allclose(full["time"], (np.arange(len(full["ke"])) + 1) * 10 * dt, rtol=1e-12)
+    with pytest.raises(RunFolderError, match="member folder"):
+        read_member(whole)
 
 
 def test_killed_between_a_segments_files_resumes_to_the_same_result(whole, tmp_path):

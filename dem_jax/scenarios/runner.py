@@ -254,6 +254,29 @@ def _load_records(folder: Path, upto: int) -> list:
     return out
 
 
+def read_member(folder) -> dict:
+    """The records a member folder holds so far, read only (its run may be going on, or have
+    been interrupted): {name: (R, ...) arrays joined over the saved segments, "time": (R,) [s]
+    of each record since the start}. Raises RunFolderError when the folder has no prepared start."""
+    folder = Path(folder)
+    if not (folder / "prepared.h5").exists():
+        raise RunFolderError(f"{folder}: no prepared.h5 here; give a member folder of a run (member_K)")
+    _, config, _ = load_checkpoint(folder / "prepared.h5")
+    segments, steps = [], []
+    for path in sorted((folder / "records").glob("*.npz")) if (folder / "records").exists() else []:
+        m = _SEGMENT.match(path.name)
+        if m is None:
+            continue
+        with np.load(path) as data:
+            segments.append({k: data[k] for k in data.files})
+        first, last = int(m.group(1)), int(m.group(2))
+        n = len(next(iter(segments[-1].values())))
+        steps.append(first + (np.arange(n) + 1) * (last - first) // max(n, 1))
+    out = _concat(segments)
+    out["time"] = np.concatenate(steps) * config.dt if steps else np.zeros(0)
+    return out
+
+
 def _target(scenario: Scenario, settings, plan: Plan, unit: int, records: list, done: int) -> int:
     """The step count the member runs to: the plan's, and each extension the scenario asked for
     when the run reached the count before (replayed from the records, so that a resumed run
