@@ -20,6 +20,37 @@ def test_a_belt_sagging_deeper_than_its_spacing_allows_is_refused_naming_the_set
         C.Conveyor(size_ratio=0.5)
 
 
+def test_the_layer_shares_see_layers_that_follow_the_sagging_belt():
+    """Two layers of equal area, each following the catenary (heights above the belt under
+    each disc): small on the belt gives both shares 0, small on top both 1, a random mixture
+    about the species' shares; measured from the flat ground instead, the sag would blur them."""
+    c = C.Conveyor()
+    rng = np.random.default_rng(0)
+    n = 4000
+    x = rng.uniform(-0.2, c.idler_spacing + 0.2, n)  # a little beyond the slice: periodic
+    h = rng.uniform(0.0, 0.2, n)
+    radius = np.full(n, 0.005)
+    pos = np.stack([x, c.belt_height(np.mod(x, c.idler_spacing)) + h], axis=1)
+    assert C.layer_shares(c, pos, radius, h < 0.1) == (0.0, 0.0)
+    assert C.layer_shares(c, pos, radius, h >= 0.1) == (1.0, 1.0)
+    top, bottom = C.layer_shares(c, pos, radius, rng.uniform(size=n) < 0.3)
+    assert top == pytest.approx(0.3, abs=0.04) and bottom == pytest.approx(0.7, abs=0.04)
+    frames = C.layer_shares(c, np.stack([pos, pos]), radius, h < 0.1)
+    np.testing.assert_array_equal(frames[0], [0.0, 0.0])
+    with pytest.raises(ValueError, match="layer"):
+        C.layer_shares(c, pos, radius, h < 0.1, layer=0.7)
+
+
+def test_the_fluctuation_periods_are_found_under_a_slow_trend():
+    t = np.arange(1, 9001) * 0.05  # 450 s, as the records of the seed's 1 350 m
+    rng = np.random.default_rng(1)
+    y = 0.1 + 2e-4 * t - 3e-7 * t**2 + 0.003 * np.sin(2 * np.pi * t / 5.0) + 0.004 * np.sin(2 * np.pi * t / 75.0)
+    y += 0.002 * np.sin(2 * np.pi * t) + 0.001 * rng.standard_normal(t.size)  # the idler period, 1 s, outside both bands
+    short, long = C.fluctuation_periods(t, y)
+    assert short == pytest.approx(5.0, rel=1e-3) and long == pytest.approx(75.0, rel=1e-3)
+    assert C.fluctuation_periods(t[:1000], y[:1000]) == [pytest.approx(5.0, rel=1e-3), None]  # 50 s: no long band
+
+
 def test_the_belt_hangs_in_its_catenary_and_its_surface_moves_at_the_belt_speed():
     c = C.Conveyor()
     w = C.belt_walls(c)

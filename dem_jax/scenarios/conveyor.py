@@ -270,6 +270,52 @@ def passage_period(t, heights) -> float:
     return float(1.0 / (k * (freq[1] - freq[0])))
 
 
+def layer_shares(conveyor: Conveyor, pos, radius, small, layer: float = 1 / 3):
+    """The seed's two mechanisms from positions: (fines_top, large_bottom), the small discs'
+    share of the area in the top ``layer`` of the bed (the fines percolating down empty it) and
+    the large discs' share of the area in its bottom ``layer`` (the large ones rising empty it).
+    The layers are taken by height above the belt under each disc (the catenary at its x, the
+    slice periodic), by cumulative area from the top and from the bottom. pos (F, N, 2) [m]
+    (or (N, 2)), radius (N,) [m], small (N,) bool. Mixed at random each is about its species'
+    share of the whole bed; with the small ones all on the belt, both are 0. Returns two (F,)
+    arrays (floats for one frame)."""
+    pos = np.asarray(pos, np.float64)
+    one = pos.ndim == 2
+    pos = pos[None] if one else pos
+    if not 0 < layer <= 0.5:
+        raise ValueError(f"layer_shares: layer={layer} must be in (0, 0.5]")
+    area = np.pi * np.asarray(radius, np.float64) ** 2
+    small = np.asarray(small, bool)
+    h = pos[..., 1] - conveyor.belt_height(np.mod(pos[..., 0], conveyor.idler_spacing))
+    order = np.argsort(h, axis=1)  # bottom first
+    a = area[order]
+    s = small[order]
+    below = np.cumsum(a, axis=1) - a  # area under each disc's place in the order
+    above = area.sum() - below - a
+    bottom = below < layer * area.sum()
+    top = above < layer * area.sum()
+    fines_top = (a * (top & s)).sum(1) / (a * top).sum(1)
+    large_bottom = (a * (bottom & ~s)).sum(1) / (a * bottom).sum(1)
+    return (float(fines_top[0]), float(large_bottom[0])) if one else (fines_top, large_bottom)
+
+
+def fluctuation_periods(t, series, bands=((1.5, 20.0), (20.0, None)), degree: int = 3) -> list:
+    """[s] the period of the strongest fluctuation of ``series`` (R,) in each band (lo, hi)
+    of periods [s] (hi None: a third of the run): the peak of its power spectrum after a
+    least-squares polynomial of ``degree`` in t (the slow segregation) is removed; None for a
+    band the run cannot resolve."""
+    t, y = np.asarray(t, np.float64), np.asarray(series, np.float64)
+    y = y - np.polyval(np.polyfit(t - t.mean(), y, degree), t - t.mean())
+    power = np.abs(np.fft.rfft(y)) ** 2
+    freq = np.fft.rfftfreq(len(t), t[1] - t[0])
+    out = []
+    for lo, hi in bands:
+        hi = (t[-1] - t[0]) / 3 if hi is None else hi
+        sel = np.flatnonzero((freq > 0) & (freq >= 1 / hi) & (freq <= 1 / lo)) if hi > lo else np.zeros(0, int)
+        out.append(float(1 / freq[sel[np.argmax(power[sel])]]) if sel.size else None)
+    return out
+
+
 CONVEYOR_FILE = (
     Key("belt", "belt_speed", "belt_speed", "speed", "m/s", "belt speed"),
     Key("belt", "idler_spacing", "idler_spacing", "length", "m", "distance between idlers (the periodic slice)"),
