@@ -12,7 +12,7 @@ shared by every setting: common random numbers).
 
 Writes results/vibration_segregation/{<case>.json, <case>_series.npz, <case>_snapshots.png,
 <case>_index.png}, with --sweep {<case>_sweep.json, <case>_sweep_series.npz, <case>_sweep.png}, with
---derivative <case>_derivative.json. Scalings:
+--derivative <case>_derivative_<duration>_<estimators>.json. Scalings:
 dem_jax/scenarios/vibration_segregation.py.
 """
 
@@ -54,10 +54,15 @@ def snapshots(box: V.ShakenBox, bed, final, out: pathlib.Path, t_end: float) -> 
     plot.save(fig, out / f"{box.kind}_snapshots.png")
 
 
-def one_case(args, out: pathlib.Path) -> None:
+def case_box(args) -> V.ShakenBox:
+    """The case's box at --amplitude, --frequency (and --duration where given)."""
     make = V.ShakenBox.size_case if args.case == "size" else V.ShakenBox.density_case
     kw = {} if args.duration is None else {"duration": args.duration}
-    box = make(amplitude=args.amplitude, frequency=args.frequency, **kw)
+    return make(amplitude=args.amplitude, frequency=args.frequency, **kw)
+
+
+def one_case(args, out: pathlib.Path) -> None:
+    box = case_box(args)
     t0 = time.perf_counter()
     beds = [V.prepare(box, jax.random.key(k)) for k in range(args.members)]
     t_prep = time.perf_counter() - t0
@@ -82,12 +87,10 @@ def one_case(args, out: pathlib.Path) -> None:
 
 
 def sweep(args, out: pathlib.Path) -> None:
-    make = V.ShakenBox.size_case if args.case == "size" else V.ShakenBox.density_case
-    kw = {} if args.duration is None else {"duration": args.duration}
     A0, f0 = args.amplitude, args.frequency
     dA, df = 0.25 * A0, 0.2 * f0
     settings = [(A0, f0), (A0 - dA, f0), (A0 + dA, f0), (A0, f0 - df), (A0, f0 + df)]
-    box = make(amplitude=A0, frequency=f0, **kw)
+    box = case_box(args)
     box = dataclasses.replace(box, height=box.bed_height + max(
         dataclasses.replace(box, amplitude=A, frequency=f).throw for A, f in settings))
     beds = [V.prepare(box, jax.random.key(k)) for k in range(args.members)]
@@ -117,20 +120,23 @@ SHAKING = ParameterSpace((Parameter("amplitude", LOG, 0.0, math.inf), Parameter(
 
 
 def derivative(args, out: pathlib.Path) -> None:
-    """d rate / d (A, f) at one setting by three estimators on the same beds: central
-    differences, Gaussian smoothing and its local regression (calibration.estimators)."""
-    make = V.ShakenBox.size_case if args.case == "size" else V.ShakenBox.density_case
-    kw = {} if args.duration is None else {"duration": args.duration}
-    box = make(amplitude=args.amplitude, frequency=args.frequency, **kw)
+    """d rate / d (A, f) at one setting by the estimators of calibration.estimators on the same
+    beds: central differences, Gaussian smoothing and its local regression, forward tangents."""
+    box = case_box(args)
     rel = max(args.rel_step, est.CLIP * args.rel_sigma)
     far = dataclasses.replace(box, amplitude=box.amplitude * (1 + rel), frequency=box.frequency * (1 + rel))
     box = dataclasses.replace(box, height=box.bed_height + far.throw)
     beds = [V.prepare(box, jax.random.key(k)) for k in range(args.members)]
     outcome, members = V.rate_outcome(box, beds, reach=(far.amplitude - box.amplitude, far.frequency - box.frequency))
     theta = {"amplitude": box.amplitude, "frequency": box.frequency}
-    estimates = [est.finite_differences(outcome, SHAKING, theta, members, rel_step=args.rel_step),
-                 *est.smoothed_both(outcome, SHAKING, theta, members, perturbations=args.perturbations,
-                                    rel_sigma=args.rel_sigma)]
+    estimates = []
+    if "differences" in args.estimators:
+        estimates.append(est.finite_differences(outcome, SHAKING, theta, members, rel_step=args.rel_step))
+    if "smoothing" in args.estimators:
+        estimates += est.smoothed_both(outcome, SHAKING, theta, members, perturbations=args.perturbations,
+                                       rel_sigma=args.rel_sigma)
+    if "tangent" in args.estimators:
+        estimates.append(est.tangent(outcome, SHAKING, theta, members))
     rows = [{"method": e.method, "rate": None if e.mean is None else float(e.mean[0]),
              "d_rate_d_amplitude": float(e.jacobian[0, 0]), "d_rate_d_amplitude_sem": float(e.stderr[0, 0]),
              "d_rate_d_frequency": float(e.jacobian[0, 1]), "d_rate_d_frequency_sem": float(e.stderr[0, 1]),
@@ -139,8 +145,8 @@ def derivative(args, out: pathlib.Path) -> None:
         print(f"{r['method']:45s} d rate/dA {r['d_rate_d_amplitude']:+.4g} +- {r['d_rate_d_amplitude_sem']:.2g} "
               f"1/(s m), d rate/df {r['d_rate_d_frequency']:+.4g} +- {r['d_rate_d_frequency_sem']:.2g} 1/(s Hz), "
               f"{r['runs_per_member']:g} runs per bed, {r['seconds']:.0f} s", flush=True)
-    write_json(out / f"{box.kind}_derivative.json", {"box": dataclasses.asdict(box), "gamma": box.gamma,
-                                                     "members": args.members, "rows": rows})
+    name = f"{box.kind}_derivative_{box.duration:g}s_{'_'.join(args.estimators)}.json"
+    write_json(out / name, {"box": dataclasses.asdict(box), "gamma": box.gamma, "members": args.members, "rows": rows})
 
 
 def main():
@@ -156,6 +162,8 @@ def main():
     ap.add_argument("--rel-step", type=float, default=0.1, help="--derivative: central differences' relative step")
     ap.add_argument("--rel-sigma", type=float, default=0.1, help="--derivative: smoothing's relative sigma")
     ap.add_argument("--perturbations", type=int, default=4, help="--derivative: smoothing's antithetic pairs K")
+    ap.add_argument("--estimators", nargs="+", choices=("differences", "smoothing", "tangent"),
+                    default=["differences", "smoothing"], help="--derivative: which estimators")
     ap.add_argument("--out", default="results/vibration_segregation")
     args = ap.parse_args()
     use_cpu_cores()
