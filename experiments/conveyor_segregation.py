@@ -10,7 +10,7 @@ travelled, the segregation rate, and a sweep over the size ratio D and the mass 
 The seed's distances take hours: run them with the resumable ``dem-jax run conveyor`` (a
 settings file with ``duration = "450 s"`` is 1 350 m) and read its folder with --from-run, while
 it runs or after. Writes results/conveyor_segregation/{conveyor.json, series.npz, index.png,
-layers.png, snapshots.png} and, with --sweep, sweep.json. Scalings: dem_jax/scenarios/conveyor.py.
+layers.png, spectrum.png, snapshots.png} and, with --sweep, sweep.json. Scalings: dem_jax/scenarios/conveyor.py.
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ SEED = {"300 m": "the upper region of the belt material has become devoid of fin
 
 
 STAGES = (6.0, 90.0, 300.0, 600.0, 900.0, 1350.0)  # [m] distances the table reports, where reached
+BANDS = ((1.5, 20.0), (20.0, None))  # [s] periods searched for the strongest fluctuation (None: a third of the run)
 
 
 def rates(c: C.Conveyor, t, records) -> dict:
@@ -95,8 +96,8 @@ def report(c: C.Conveyor, t, records, frames, out_dir: pathlib.Path, extra: dict
                                   "rate_per_100m": float(np.polyfit(tf * c.belt_speed, ft, 1)[0] * 100)},
            "large_in_bottom_third": {"start": float(lb[0]), "end": float(lb[-1]),
                                      "rate_per_100m": float(np.polyfit(tf * c.belt_speed, lb, 1)[0] * 100)},
-           "fluctuation_periods_s": dict(zip(("1.5-20 s", "20 s - a third of the run"),
-                                             C.fluctuation_periods(t, records["separation"])))}
+           "fluctuations": [None if f is None else {"band_s": band, "period_s": f[0], "prominence": f[1]}
+                            for band, f in zip(BANDS, C.fluctuation_periods(t, records["separation"], BANDS))]}
     print({k: v for k, v in res.items() if k not in ("conveyor", "seed")}, flush=True)
     write_json(out_dir / "conveyor.json", {"seed": SEED, "conveyor": dataclasses.asdict(c), **res})
     np.savez_compressed(out_dir / "series.npz", t=t, index=records["index"], separation=records["separation"],
@@ -110,6 +111,12 @@ def report(c: C.Conveyor, t, records, frames, out_dir: pathlib.Path, extra: dict
                                                "large discs' share of the bottom third": (lb, None, "s-")},
                            xlabel="distance travelled [m]", ylabel="area share", title=title)
     plot.save(fig, out_dir / "layers.png")
+    periods, power = C.detrended_spectrum(t, records["separation"])
+    fig = plot.plot_curves(periods, {"separation, detrended": (power / power.max(), None, "-")}, xlabel="period [s]",
+                           ylabel="power (of its largest)", title=title, logx=True, logy=True)
+    for lo, hi in ((3.0, 5.0), (65.0, 85.0)):  # the seed's two modes
+        fig.axes[0].axvspan(lo, hi, color="0.85")
+    plot.save(fig, out_dir / "spectrum.png")
     plt = plot._plt()
     picks = sorted({0, int(np.argmin(np.abs(tf * c.belt_speed - 300.0))), len(frames) - 1})
     fig, axes = plt.subplots(len(picks), 1, figsize=(10, 2.2 * len(picks)), squeeze=False)

@@ -46,9 +46,11 @@ def test_the_fluctuation_periods_are_found_under_a_slow_trend():
     rng = np.random.default_rng(1)
     y = 0.1 + 2e-4 * t - 3e-7 * t**2 + 0.003 * np.sin(2 * np.pi * t / 5.0) + 0.004 * np.sin(2 * np.pi * t / 75.0)
     y += 0.002 * np.sin(2 * np.pi * t) + 0.001 * rng.standard_normal(t.size)  # the idler period, 1 s, outside both bands
-    short, long = C.fluctuation_periods(t, y)
+    (short, short_prominence), (long, long_prominence) = C.fluctuation_periods(t, y)
     assert short == pytest.approx(5.0, rel=1e-3) and long == pytest.approx(75.0, rel=1e-3)
-    assert C.fluctuation_periods(t[:1000], y[:1000]) == [pytest.approx(5.0, rel=1e-3), None]  # 50 s: no long band
+    assert short_prominence > 100 and long_prominence > 10
+    short_run = C.fluctuation_periods(t[:1000], y[:1000])  # 50 s: a third of it is under the long band
+    assert short_run[0][0] == pytest.approx(5.0, rel=1e-3) and short_run[1] is None
 
 
 def test_the_belt_hangs_in_its_catenary_and_its_surface_moves_at_the_belt_speed():

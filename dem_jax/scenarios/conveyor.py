@@ -299,20 +299,34 @@ def layer_shares(conveyor: Conveyor, pos, radius, small, layer: float = 1 / 3):
     return (float(fines_top[0]), float(large_bottom[0])) if one else (fines_top, large_bottom)
 
 
-def fluctuation_periods(t, series, bands=((1.5, 20.0), (20.0, None)), degree: int = 3) -> list:
-    """[s] the period of the strongest fluctuation of ``series`` (R,) in each band (lo, hi)
-    of periods [s] (hi None: a third of the run): the peak of its power spectrum after a
-    least-squares polynomial of ``degree`` in t (the slow segregation) is removed; None for a
-    band the run cannot resolve."""
+def detrended_spectrum(t, series, degree: int = 3):
+    """(periods [s], power) of ``series`` (R,) at the records' times t (R,) [s], evenly spaced,
+    after a least-squares polynomial of ``degree`` in t (the slow segregation) is removed;
+    the zero frequency left out, longest period first."""
     t, y = np.asarray(t, np.float64), np.asarray(series, np.float64)
     y = y - np.polyval(np.polyfit(t - t.mean(), y, degree), t - t.mean())
     power = np.abs(np.fft.rfft(y)) ** 2
     freq = np.fft.rfftfreq(len(t), t[1] - t[0])
+    return 1.0 / freq[1:], power[1:]
+
+
+def fluctuation_periods(t, series, bands=((1.5, 20.0), (20.0, None)), degree: int = 3) -> list:
+    """The strongest fluctuation of ``series`` (R,) in each band (lo, hi) of periods [s] (hi
+    None: a third of the run) of its :func:`detrended_spectrum`: (period [s], prominence: its
+    power over the band's median power), or None for a band the run cannot resolve. A band
+    whose power only rises towards its long end (what is left of the trend) gives its longest
+    period, with a prominence that says little."""
+    periods, power = detrended_spectrum(t, series, degree)
+    span = float(np.asarray(t)[-1] - np.asarray(t)[0])
     out = []
     for lo, hi in bands:
-        hi = (t[-1] - t[0]) / 3 if hi is None else hi
-        sel = np.flatnonzero((freq > 0) & (freq >= 1 / hi) & (freq <= 1 / lo)) if hi > lo else np.zeros(0, int)
-        out.append(float(1 / freq[sel[np.argmax(power[sel])]]) if sel.size else None)
+        hi = span / 3 if hi is None else hi
+        sel = np.flatnonzero((periods >= lo) & (periods <= hi * (1 + 1e-9)))
+        if sel.size < 3:
+            out.append(None)
+            continue
+        k = sel[np.argmax(power[sel])]
+        out.append((float(periods[k]), float(power[k] / np.median(power[sel]))))
     return out
 
 
