@@ -53,13 +53,14 @@ def rates(c: C.Conveyor, t, records) -> dict:
 
 
 def run_one(c: C.Conveyor, key, frames: bool = False):
-    """(rates, t, records, frames) of one run from a fresh bed (frames: [(time [s], Particles)])."""
+    """(rates, t, records, frames) of one run from a fresh bed (frames: [(time [s], pos, radius, small)] at
+    the start and at the end of each of the host driver's chunks)."""
     t0 = time.perf_counter()
     bed = C.prepare(c, key)
     t_prep = time.perf_counter() - t0
     shots = [(0.0, bed)]
     out = C.simulate(c, bed, progress=True, callback=(lambda s: shots.append(
-        (float(s.time), jax.tree_util.tree_map(np.asarray, s.particles)))) if frames else None)
+        (int(s.step) * c.dt, jax.tree_util.tree_map(np.asarray, s.particles)))) if frames else None)
     res = {"counts": c.counts, "times_s": {"prepare": t_prep, "run": time.perf_counter() - t0 - t_prep},
            **rates(c, out["t"], out)}
     frames = [(t, np.asarray(p.pos), np.asarray(p.radius), np.asarray(p.material) == 1) for t, p in shots]
