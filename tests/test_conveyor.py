@@ -23,7 +23,7 @@ def test_a_belt_sagging_deeper_than_its_spacing_allows_is_refused_naming_the_set
 def test_the_layer_shares_see_layers_that_follow_the_sagging_belt():
     """Two layers of equal area, each following the catenary (heights above the belt under
     each disc): small on the belt gives both shares 0, small on top both 1, a random mixture
-    about the species' shares; measured from the flat ground instead, the sag would blur them."""
+    about the species' shares."""
     c = C.Conveyor()
     rng = np.random.default_rng(0)
     n = 4000
