@@ -242,16 +242,23 @@ def _load_records(folder: Path, upto: int) -> list:
     """The saved segments' records up to step ``upto`` in order (later ones, left by a kill
     before their checkpoint, are removed)."""
     out = []
-    for path in sorted(folder.glob("*.npz")) if folder.exists() else []:
-        m = _SEGMENT.match(path.name)
-        if m is None:
-            continue
-        if int(m.group(2)) > upto:
+    for path, _, last in _segment_files(folder):
+        if last > upto:
             path.unlink()
             continue
         with np.load(path) as data:
             out.append({k: data[k] for k in data.files})
     return out
+
+
+def _segment_files(folder: Path) -> list:
+    """[(path, first step, last step)] of the segments' record files in ``folder``, in order."""
+    found = []
+    for path in sorted(folder.glob("*.npz")) if folder.exists() else []:
+        m = _SEGMENT.match(path.name)
+        if m is not None:
+            found.append((path, int(m.group(1)), int(m.group(2))))
+    return found
 
 
 def read_member(folder) -> dict:
@@ -263,13 +270,9 @@ def read_member(folder) -> dict:
         raise RunFolderError(f"{folder}: no prepared.h5 here; give a member folder of a run (member_K)")
     _, config, _ = load_checkpoint(folder / "prepared.h5")
     segments, steps = [], []
-    for path in sorted((folder / "records").glob("*.npz")) if (folder / "records").exists() else []:
-        m = _SEGMENT.match(path.name)
-        if m is None:
-            continue
+    for path, first, last in _segment_files(folder / "records"):
         with np.load(path) as data:
             segments.append({k: data[k] for k in data.files})
-        first, last = int(m.group(1)), int(m.group(2))
         n = len(next(iter(segments[-1].values())))
         steps.append(first + (np.arange(n) + 1) * (last - first) // max(n, 1))
     out = _concat(segments)
