@@ -65,6 +65,7 @@ def test_the_separation_is_negative_with_the_large_below_and_positive_above():
     assert float(below["index"]) > 0.5 and float(above["index"]) > 0.5
 
 
+@pytest.mark.slow  # three programs compiled: about 35 s from an empty compilation cache
 def test_the_rate_outcome_equals_the_sweeps_rate_and_its_tangents_equal_central_differences():
     """Two discs, heavy and light, resting on the floor of a box shaken below 1 g: the rate
     outcome's value equals the rate of :func:`simulate`'s records, and its forward tangents
