@@ -94,9 +94,9 @@ def report(c: C.Conveyor, t, records, frames, out_dir: pathlib.Path, extra: dict
     tf = np.array([f[0] for f in frames])
     res = {**extra, **rates(c, t, records), "distance_m": float(d[-1]), "stages": stages,
            "fines_in_top_third": {"start": float(ft[0]), "end": float(ft[-1]),
-                                  "rate_per_100m": float(np.polyfit(tf * c.belt_speed, ft, 1)[0] * 100)},
+                                  "rate_per_100m": 100 * separation_rate(tf * c.belt_speed, ft)},
            "large_in_bottom_third": {"start": float(lb[0]), "end": float(lb[-1]),
-                                     "rate_per_100m": float(np.polyfit(tf * c.belt_speed, lb, 1)[0] * 100)},
+                                     "rate_per_100m": 100 * separation_rate(tf * c.belt_speed, lb)},
            "fluctuations": [None if f is None else {"band_s": band, "period_s": f[0], "prominence": f[1]}
                             for band, f in zip(BANDS, C.fluctuation_periods(t, records["separation"], BANDS))]}
     print({k: v for k, v in res.items() if k not in ("conveyor", "seed")}, flush=True)
